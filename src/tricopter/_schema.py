@@ -1,0 +1,262 @@
+"""Reading and validating nested TOML tables with key-path error messages.
+
+One mechanism serves vehicle files and scenario files. A :class:`TableReader` takes values out of
+one table, checks type and range, and records a :class:`~tricopter.errors.ValidationIssue` naming
+the key path, the value and the allowed range for anything wrong; :meth:`TableReader.finish`
+reports keys nobody asked for. Readers keep going after an error so that one run reports every
+problem in the file.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from .errors import ValidationIssue
+
+__all__ = ["REQUIRED", "TableReader", "describe_range", "merge_tables"]
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, (int, float)):
+        return "number"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, dict):
+        return "table"
+    if isinstance(value, list):
+        return "array"
+    return type(value).__name__
+
+
+def describe_range(gt=None, ge=None, lt=None, le=None) -> str:
+    """Human-readable range such as ``"> 0"``, ``"in [0, 1]"`` or ``"any finite number"``."""
+    lo = (f"({gt:g}" if gt is not None else f"[{ge:g}") if (gt is not None or ge is not None) else None
+    hi = (f"{lt:g})" if lt is not None else f"{le:g}]") if (lt is not None or le is not None) else None
+    if lo and hi:
+        return f"in {lo}, {hi}"
+    if gt is not None:
+        return f"> {gt:g}"
+    if ge is not None:
+        return f">= {ge:g}"
+    if lt is not None:
+        return f"< {lt:g}"
+    if le is not None:
+        return f"<= {le:g}"
+    return "any finite number"
+
+
+def _in_range(x: float, gt, ge, lt, le) -> bool:
+    return not (
+        (gt is not None and not x > gt)
+        or (ge is not None and not x >= ge)
+        or (lt is not None and not x < lt)
+        or (le is not None and not x <= le)
+    )
+
+
+def merge_tables(base: dict, override: dict) -> dict:
+    """Deep merge: tables merge key by key, every other value of ``override`` replaces."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge_tables(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+class TableReader:
+    """Validated access to one TOML table.
+
+    Parameters
+    ----------
+    table : dict
+        The parsed table.
+    path : str
+        Dotted key path of the table itself (``""`` for the document root).
+    issues : list of ValidationIssue
+        Shared list the problems are appended to.
+    """
+
+    def __init__(self, table: dict, path: str, issues: list[ValidationIssue]):
+        self._table = table
+        self.path = path
+        self.issues = issues
+        self._used: set[str] = set()
+
+    # -- helpers ---------------------------------------------------------------------------
+    def key_path(self, key: str | int) -> str:
+        if isinstance(key, int):
+            return f"{self.path}[{key}]"
+        return f"{self.path}.{key}" if self.path else key
+
+    def add_issue(self, key: str | int | None, message: str) -> None:
+        """Record a problem at ``key`` (or at the table itself when ``key`` is None)."""
+        self.issues.append(ValidationIssue(self.path if key is None else self.key_path(key), message))
+
+    def has(self, key: str) -> bool:
+        return key in self._table
+
+    def keys(self) -> list[str]:
+        return list(self._table)
+
+    def _get(self, key: str, default: Any, expected: str) -> tuple[bool, Any]:
+        self._used.add(key)
+        if key not in self._table:
+            if default is REQUIRED:
+                self.add_issue(key, f"is required ({expected})")
+            return False, default
+        return True, self._table[key]
+
+    def _check_number(self, key, value, expected, gt, ge, lt, le, integer) -> float | int | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.add_issue(key, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
+            return None
+        if not math.isfinite(value):
+            self.add_issue(key, f"must be a finite number ({describe_range(gt, ge, lt, le)}), got {value!r}")
+            return None
+        if integer and not float(value).is_integer():
+            self.add_issue(key, f"must be an integer, got {value!r}")
+            return None
+        if not _in_range(value, gt, ge, lt, le):
+            self.add_issue(key, f"must be {describe_range(gt, ge, lt, le)}, got {value!r}")
+            return None
+        return int(value) if integer else float(value)
+
+    # -- typed getters ---------------------------------------------------------------------
+    def number(self, key: str, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
+        """A finite float within the given bounds; ``None`` (and an issue) when invalid."""
+        expected = f"a number {describe_range(gt, ge, lt, le)}".replace("number any finite number", "finite number")
+        present, value = self._get(key, default, expected)
+        if not present:
+            return value
+        return self._check_number(key, value, expected, gt, ge, lt, le, False)
+
+    def integer(self, key: str, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
+        """An integer within the given bounds; ``None`` (and an issue) when invalid."""
+        expected = f"an integer {describe_range(gt, ge, lt, le)}".replace("integer any finite number", "integer")
+        present, value = self._get(key, default, expected)
+        if not present:
+            return value
+        return self._check_number(key, value, expected, gt, ge, lt, le, True)
+
+    def vector(self, key: str, size: int, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
+        """A tuple of ``size`` finite floats, each within the bounds."""
+        expected = f"an array of {size} numbers, each {describe_range(gt, ge, lt, le)}"
+        present, value = self._get(key, default, expected)
+        if not present:
+            return value
+        if not isinstance(value, list) or len(value) != size:
+            self.add_issue(key, f"must be {expected}, got {_fmt(value)}")
+            return None
+        out = []
+        for i, item in enumerate(value):
+            checked = self._check_number(f"{key}[{i}]", item, "a number", gt, ge, lt, le, False)
+            if checked is None:
+                return None
+            out.append(checked)
+        return tuple(out)
+
+    def matrix(self, key: str, rows: int, cols: int, default: Any = REQUIRED):
+        """A ``rows`` x ``cols`` nested array of finite floats, as a tuple of tuples."""
+        expected = f"a {rows}x{cols} array of numbers"
+        present, value = self._get(key, default, expected)
+        if not present:
+            return value
+        if not isinstance(value, list) or len(value) != rows or not all(
+            isinstance(r, list) and len(r) == cols for r in value
+        ):
+            self.add_issue(key, f"must be {expected}, got {_fmt(value)}")
+            return None
+        out = []
+        for i, row in enumerate(value):
+            checked_row = []
+            for j, item in enumerate(row):
+                checked = self._check_number(f"{key}[{i}][{j}]", item, "a number", None, None, None, None, False)
+                if checked is None:
+                    return None
+                checked_row.append(checked)
+            out.append(tuple(checked_row))
+        return tuple(out)
+
+    def boolean(self, key: str, default: Any = REQUIRED):
+        """A TOML boolean."""
+        present, value = self._get(key, default, "true or false")
+        if not present:
+            return value
+        if not isinstance(value, bool):
+            self.add_issue(key, f"must be true or false, got {_fmt(value)} ({_type_name(value)})")
+            return None
+        return value
+
+    def string(self, key: str, default: Any = REQUIRED, *, choices: Sequence[str] | None = None):
+        """A string, optionally one of ``choices``."""
+        expected = "one of " + ", ".join(repr(c) for c in choices) if choices else "a string"
+        present, value = self._get(key, default, expected)
+        if not present:
+            return value
+        if not isinstance(value, str):
+            self.add_issue(key, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
+            return None
+        if choices is not None and value not in choices:
+            self.add_issue(key, f"must be {expected}, got {value!r}")
+            return None
+        return value
+
+    def table(self, key: str, *, required: bool = False) -> TableReader:
+        """A sub-table (an empty one when absent and not required)."""
+        self._used.add(key)
+        value = self._table.get(key)
+        if value is None:
+            if required:
+                self.add_issue(key, "is required (a table)")
+            return TableReader({}, self.key_path(key), self.issues)
+        if not isinstance(value, dict):
+            self.add_issue(key, f"must be a table, got {_fmt(value)} ({_type_name(value)})")
+            return TableReader({}, self.key_path(key), self.issues)
+        return TableReader(value, self.key_path(key), self.issues)
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        """The value as parsed, marked as used, unchecked (the caller checks it)."""
+        self._used.add(key)
+        return self._table.get(key, default)
+
+    def tables(self, key: str) -> list[TableReader]:
+        """An array of tables (``[[key]]``); empty when absent."""
+        self._used.add(key)
+        value = self._table.get(key)
+        if value is None:
+            return []
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            self.add_issue(key, f"must be an array of tables ([[{key}]]), got {_fmt(value)}")
+            return []
+        return [TableReader(v, f"{self.key_path(key)}[{i}]", self.issues) for i, v in enumerate(value)]
+
+    def finish(self) -> None:
+        """Record every key of the table that no getter asked for."""
+        unknown = [k for k in self._table if k not in self._used]
+        allowed = ", ".join(sorted(self._used)) or "none"
+        for key in unknown:
+            self.add_issue(key, f"is not a known key (allowed here: {allowed})")

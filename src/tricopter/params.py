@@ -1,0 +1,354 @@
+"""Vehicle parameters: immutable, validated, loaded from TOML.
+
+A vehicle file has the form of the shipped presets (``src/tricopter/presets/*.toml``). Every key
+is required (there are no silent defaults in a vehicle), unknown keys are rejected, and every value
+is range-checked; all problems of a file are reported at once in a
+:class:`~tricopter.errors.ParameterError` naming the key path, the value and the allowed range.
+Keys ending in ``_deg`` / ``_degps`` are converted to radians here, and nowhere else.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._schema import TableReader, merge_tables
+from .errors import ParameterError, ValidationIssue
+from .units import deg, rad
+
+__all__ = [
+    "PRESETS",
+    "DragParams",
+    "GeometryParams",
+    "PlantEffects",
+    "RotorParams",
+    "ServoParams",
+    "VehicleParams",
+    "load_vehicle",
+    "preset_table",
+    "vehicle_from_table",
+]
+
+PRESETS: tuple[str, ...] = ("jin2017", "yang2013")
+
+
+@dataclass(frozen=True)
+class GeometryParams:
+    """Rotor positions in B (spec §0): rotor 1 ``(l3, -l2, h)``, 2 ``(l3, l2, h)``, 3 ``(-l1, 0, h)``."""
+
+    l1_tail_m: float
+    l2_lateral_m: float
+    l3_front_m: float
+    rotor_height_m: float
+
+    @cached_property
+    def rotor_positions_B_m(self) -> np.ndarray:
+        """Rotor hub positions in B, shape ``(3, 3)`` (one row per rotor)."""
+        h = self.rotor_height_m
+        p = np.array(
+            [
+                [self.l3_front_m, -self.l2_lateral_m, h],
+                [self.l3_front_m, self.l2_lateral_m, h],
+                [-self.l1_tail_m, 0.0, h],
+            ]
+        )
+        p.setflags(write=False)
+        return p
+
+
+@dataclass(frozen=True)
+class RotorParams:
+    """Rotor thrust ``f = k omega^2`` (N), reaction torque ``c f`` (N m), motor limits and lag."""
+
+    thrust_coeff_Ns2prad2: float
+    reaction_coeff_m: float
+    speed_min_radps: float
+    speed_max_radps: float
+    time_constant_s: float
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Tail tilt servo: angle limit, rate limit and first-order lag."""
+
+    tilt_max_rad: float
+    rate_max_radps: float
+    time_constant_s: float
+
+
+@dataclass(frozen=True)
+class DragParams:
+    """Body drag against the air-relative velocity, per body axis.
+
+    ``F_B = -linear * v_rel_B - quadratic * |v_rel_B| * v_rel_B`` applied at the centre of
+    pressure, so wind also makes a torque when the centre of pressure is off the centre of mass.
+    """
+
+    linear_Nspm: tuple[float, float, float]
+    quadratic_Ns2pm2: tuple[float, float, float]
+    center_of_pressure_B_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class PlantEffects:
+    """Switches for effects of the truth plant that the paper's controller model drops."""
+
+    tail_side_force: bool
+    tail_reaction_pitch: bool
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """A complete, validated tilt-tricopter description (the truth plant's or a nominal one).
+
+    Attributes
+    ----------
+    name : str
+        Preset name or file stem.
+    mass_kg : float
+    gravity_mps2 : float
+    inertia_kgm2 : tuple of tuple of float
+        Inertia about the centre of mass in B, 3x3 symmetric positive definite.
+    geometry, rotor, servo, drag, effects
+        Sub-parameters, see their classes.
+    description : str
+    """
+
+    name: str
+    mass_kg: float
+    gravity_mps2: float
+    inertia_kgm2: tuple[tuple[float, float, float], ...]
+    geometry: GeometryParams
+    rotor: RotorParams
+    servo: ServoParams
+    drag: DragParams
+    effects: PlantEffects
+    description: str = field(default="", compare=False)
+
+    @cached_property
+    def J(self) -> np.ndarray:
+        """Inertia matrix, shape ``(3, 3)``, kg m²."""
+        j = np.array(self.inertia_kgm2, dtype=float)
+        j.setflags(write=False)
+        return j
+
+    @cached_property
+    def J_inv(self) -> np.ndarray:
+        """Inverse inertia matrix, shape ``(3, 3)``."""
+        j = np.linalg.inv(self.J)
+        j.setflags(write=False)
+        return j
+
+    @property
+    def reaction_ratio(self) -> float:
+        """``r = c * b`` in the paper's notation (here with b in SI: N m s²/rad²)."""
+        return self.rotor.reaction_coeff_m * self.rotor.thrust_coeff_Ns2prad2
+
+    def replace(self, **changes: Any) -> VehicleParams:
+        """A copy with some fields replaced by dotted names, re-validated.
+
+        Examples
+        --------
+        >>> p = load_vehicle("jin2017")
+        >>> p.replace(**{"mass_kg": 0.55, "rotor.thrust_coeff_Ns2prad2": 7e-7}).mass_kg
+        0.55
+        """
+        overrides: dict[str, Any] = {}
+        for dotted, value in changes.items():
+            node = overrides
+            *parents, leaf = dotted.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+        return vehicle_from_table(merge_tables(self.to_table(), overrides), source=self.name)
+
+    def to_table(self) -> dict[str, Any]:
+        """The TOML form (``_deg`` keys in degrees), which :func:`vehicle_from_table` reads back."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "mass_kg": self.mass_kg,
+            "gravity_mps2": self.gravity_mps2,
+            "inertia_kgm2": [list(r) for r in self.inertia_kgm2],
+            "geometry": dataclasses.asdict(self.geometry),
+            "rotor": dataclasses.asdict(self.rotor),
+            "servo": {
+                "tilt_max_deg": float(deg(self.servo.tilt_max_rad)),
+                "rate_max_degps": float(deg(self.servo.rate_max_radps)),
+                "time_constant_s": self.servo.time_constant_s,
+            },
+            "drag": {k: list(v) for k, v in dataclasses.asdict(self.drag).items()},
+            "effects": dataclasses.asdict(self.effects),
+        }
+
+
+def _read_vehicle(r: TableReader) -> VehicleParams | None:
+    name = r.string("name")
+    description = r.string("description", "")
+    mass = r.number("mass_kg", gt=0.0)
+    gravity = r.number("gravity_mps2", gt=0.0, le=100.0)
+    inertia = r.matrix("inertia_kgm2", 3, 3)
+    if inertia is not None:
+        j = np.array(inertia)
+        if not np.allclose(j, j.T, rtol=1e-9, atol=1e-12 * np.abs(j).max()):
+            r.add_issue("inertia_kgm2", f"must be symmetric, got {inertia}")
+        else:
+            eig = np.linalg.eigvalsh(j)
+            if eig.min() <= 0.0:
+                r.add_issue("inertia_kgm2", f"must be positive definite, got eigenvalues {eig.tolist()}")
+            elif eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
+                r.add_issue(
+                    "inertia_kgm2",
+                    "principal moments must satisfy the triangle inequality of a rigid body "
+                    f"(J1 + J2 >= J3), got {eig.tolist()}",
+                )
+
+    g = r.table("geometry", required=True)
+    geometry = GeometryParams(
+        l1_tail_m=g.number("l1_tail_m", gt=0.0),
+        l2_lateral_m=g.number("l2_lateral_m", gt=0.0),
+        l3_front_m=g.number("l3_front_m", gt=0.0),
+        rotor_height_m=g.number("rotor_height_m", ge=-10.0, le=10.0),
+    )
+    g.finish()
+
+    t = r.table("rotor", required=True)
+    rotor = RotorParams(
+        thrust_coeff_Ns2prad2=t.number("thrust_coeff_Ns2prad2", gt=0.0),
+        reaction_coeff_m=t.number("reaction_coeff_m", ge=0.0, lt=1.0),
+        speed_min_radps=t.number("speed_min_radps", ge=0.0),
+        speed_max_radps=t.number("speed_max_radps", gt=0.0),
+        time_constant_s=t.number("time_constant_s", gt=0.0),
+    )
+    if rotor.speed_min_radps is not None and rotor.speed_max_radps is not None:
+        if not rotor.speed_min_radps < rotor.speed_max_radps:
+            t.add_issue(
+                "speed_max_radps",
+                f"must be > speed_min_radps = {rotor.speed_min_radps:g}, got {rotor.speed_max_radps:g}",
+            )
+    t.finish()
+
+    s = r.table("servo", required=True)
+    tilt_max = s.number("tilt_max_deg", gt=0.0, lt=90.0)
+    rate_max = s.number("rate_max_degps", gt=0.0)
+    servo = ServoParams(
+        tilt_max_rad=None if tilt_max is None else float(rad(tilt_max)),
+        rate_max_radps=None if rate_max is None else float(rad(rate_max)),
+        time_constant_s=s.number("time_constant_s", gt=0.0),
+    )
+    s.finish()
+
+    d = r.table("drag", required=True)
+    drag = DragParams(
+        linear_Nspm=d.vector("linear_Nspm", 3, ge=0.0),
+        quadratic_Ns2pm2=d.vector("quadratic_Ns2pm2", 3, ge=0.0),
+        center_of_pressure_B_m=d.vector("center_of_pressure_B_m", 3, ge=-10.0, le=10.0),
+    )
+    d.finish()
+
+    e = r.table("effects", required=True)
+    effects = PlantEffects(
+        tail_side_force=e.boolean("tail_side_force"),
+        tail_reaction_pitch=e.boolean("tail_reaction_pitch"),
+    )
+    e.finish()
+    r.finish()
+    if r.issues:
+        return None
+    return VehicleParams(
+        name=name,
+        description=description,
+        mass_kg=mass,
+        gravity_mps2=gravity,
+        inertia_kgm2=inertia,
+        geometry=geometry,
+        rotor=rotor,
+        servo=servo,
+        drag=drag,
+        effects=effects,
+    )
+
+
+def vehicle_from_table(table: dict[str, Any], *, source: str = "", path: str = "") -> VehicleParams:
+    """Validate a parsed vehicle table.
+
+    Parameters
+    ----------
+    table : dict
+        Parsed TOML of the preset form.
+    source : str
+        Where the table came from, for the error message.
+    path : str
+        Key path prefix of the table inside a larger document (e.g. ``"vehicle"``).
+
+    Raises
+    ------
+    ParameterError
+        Listing every problem with its key path.
+    """
+    issues: list[ValidationIssue] = []
+    params = _read_vehicle(TableReader(table, path, issues))
+    if issues or params is None:
+        raise ParameterError(issues, source=source)
+    return params
+
+
+def preset_table(name: str) -> dict[str, Any]:
+    """The parsed TOML table of a shipped preset."""
+    if name not in PRESETS:
+        raise ParameterError(
+            ValidationIssue("vehicle.preset", f"must be one of {', '.join(map(repr, PRESETS))}, got {name!r}")
+        )
+    text = resources.files("tricopter.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file, turning syntax errors into a ScenarioError with the line."""
+    from .errors import ScenarioError
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read file: {exc.strerror}", source=str(path)) from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"is not valid TOML: {exc}", source=str(path)) from exc
+
+
+def load_vehicle(
+    preset_or_path: str | Path,
+    overrides: dict[str, Any] | None = None,
+) -> VehicleParams:
+    """Load a shipped preset by name, or a vehicle TOML file, with optional overrides.
+
+    Parameters
+    ----------
+    preset_or_path : str or Path
+        ``"jin2017"``, ``"yang2013"`` or the path of a vehicle file.
+    overrides : dict, optional
+        Nested table merged over the file before validation, e.g.
+        ``{"rotor": {"thrust_coeff_Ns2prad2": 7e-7}}``.
+
+    Returns
+    -------
+    VehicleParams
+    """
+    if isinstance(preset_or_path, str) and preset_or_path in PRESETS:
+        table, source = preset_table(preset_or_path), preset_or_path
+    else:
+        table, source = read_toml(Path(preset_or_path)), str(preset_or_path)
+    if overrides:
+        table = merge_tables(table, overrides)
+    return vehicle_from_table(table, source=source)
+
+
+__all__.append("read_toml")
