@@ -185,8 +185,10 @@ class TableReader:
         present, value = self._get(key, default, expected)
         if not present:
             return value
-        if not isinstance(value, list) or len(value) != rows or not all(
-            isinstance(r, list) and len(r) == cols for r in value
+        if (
+            not isinstance(value, list)
+            or len(value) != rows
+            or not all(isinstance(r, list) and len(r) == cols for r in value)
         ):
             self.add_issue(key, f"must be {expected}, got {_fmt(value)}")
             return None

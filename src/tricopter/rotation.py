@@ -123,7 +123,7 @@ def euler_from_quat(q: np.ndarray) -> np.ndarray:
 def quat_derivative(q: np.ndarray, w_B_radps: np.ndarray) -> np.ndarray:
     """Time derivative ``q_dot = 0.5 q ⊗ [0, w_B]`` of ``q_WB`` for body rate ``w_B``."""
     w_B = np.asarray(w_B_radps, dtype=float)
-    pure = np.concatenate([np.zeros(w_B.shape[:-1] + (1,)), w_B], axis=-1)
+    pure = np.concatenate([np.zeros((*w_B.shape[:-1], 1)), w_B], axis=-1)
     return 0.5 * quat_multiply(q, pure)
 
 
@@ -224,6 +224,4 @@ def quat_flu_enu_to_frd_ned(q_WB: np.ndarray) -> np.ndarray:
 
 def quat_frd_ned_to_flu_enu(q_ned_frd: np.ndarray) -> np.ndarray:
     """Inverse of :func:`quat_flu_enu_to_frd_ned`."""
-    return quat_multiply(
-        quat_multiply(quat_conjugate(_Q_NED_ENU), q_ned_frd), quat_conjugate(_Q_FLU_FRD)
-    )
+    return quat_multiply(quat_multiply(quat_conjugate(_Q_NED_ENU), q_ned_frd), quat_conjugate(_Q_FLU_FRD))

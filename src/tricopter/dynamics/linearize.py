@@ -208,4 +208,6 @@ def linearize(
     n = EulerLayout.SIZE
     C = np.eye(n)
     D = np.zeros((n, B.shape[1]))
-    return control.StateSpace(A, B, C, D, states=list(EULER_STATE_NAMES), inputs=inputs, outputs=list(EULER_STATE_NAMES))
+    return control.StateSpace(
+        A, B, C, D, states=list(EULER_STATE_NAMES), inputs=inputs, outputs=list(EULER_STATE_NAMES)
+    )

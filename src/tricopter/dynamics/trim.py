@@ -104,7 +104,6 @@ def trim(params: VehicleParams, mount: Mount = Mount.FREE, altitude_m: float = 1
     spec = spec_trim(params)
     scale = 1e-3 * spec.omega_radps.max()  # solve with speeds of order one
     free = mount == Mount.FREE
-    n_unknowns = N_ROTORS + 1 + (1 if free else 0)
 
     def unpack(z: np.ndarray) -> tuple[np.ndarray, float, float]:
         return z[:N_ROTORS] * scale, float(z[N_ROTORS]), float(z[N_ROTORS + 1]) if free else 0.0

@@ -1,0 +1,90 @@
+"""Set points with timed steps, optionally smoothed by a critically damped prefilter.
+
+The reference vector has the layout ``[eta_d (4), eta_d_dot (4), eta_d_ddot (4)]`` with
+``eta = [roll (rad), pitch (rad), yaw (rad), altitude (m)]`` (the paper's ``eta_2``).
+
+With ``smoothing_s = T > 0`` each step of size ``A`` at ``t0`` becomes the response of
+``1/(T s + 1)^2``: ``A (1 - (1 + tau) e^{-tau})`` with ``tau = (t - t0)/T``, whose first and second
+derivatives are given in closed form, so controllers that use ``eta_d_dot`` and ``eta_d_ddot``
+(Jin & Xian eq. 16) see consistent values. With ``T = 0`` steps are instantaneous and the
+derivatives are zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["N_ETA", "REF_ACC", "REF_NAMES", "REF_POS", "REF_RATE", "REF_SIZE", "ReferenceStep", "SetpointSchedule"]
+
+N_ETA = 4
+REF_POS = slice(0, N_ETA)
+REF_RATE = slice(N_ETA, 2 * N_ETA)
+REF_ACC = slice(2 * N_ETA, 3 * N_ETA)
+REF_SIZE = 3 * N_ETA
+REF_NAMES: tuple[str, ...] = (
+    "ref_roll_rad",
+    "ref_pitch_rad",
+    "ref_yaw_rad",
+    "ref_alt_m",
+    "ref_roll_rate_radps",
+    "ref_pitch_rate_radps",
+    "ref_yaw_rate_radps",
+    "ref_alt_rate_mps",
+    "ref_roll_acc_radps2",
+    "ref_pitch_acc_radps2",
+    "ref_yaw_acc_radps2",
+    "ref_alt_acc_mps2",
+)
+
+
+@dataclass(frozen=True)
+class ReferenceStep:
+    """At ``time_s`` the set point of the channels that are not NaN in ``eta`` jumps to them."""
+
+    time_s: float
+    eta: tuple[float, float, float, float]
+
+
+class SetpointSchedule:
+    """Piecewise-constant set point ``eta = [roll, pitch, yaw, altitude]`` with steps.
+
+    Parameters
+    ----------
+    initial : array_like, shape (4,)
+        Set point from t = 0.
+    steps : list of ReferenceStep
+        Changes, in any order; NaN entries keep the channel's previous value.
+    smoothing_s : float
+        Time constant of the critically damped prefilter (0: raw steps).
+    """
+
+    def __init__(self, initial, steps: list[ReferenceStep] = (), smoothing_s: float = 0.0):
+        self.initial = np.asarray(initial, dtype=float)
+        self.smoothing_s = float(smoothing_s)
+        level = self.initial.copy()
+        self._jumps: list[tuple[float, np.ndarray]] = []
+        for step in sorted(steps, key=lambda s: s.time_s):
+            new = np.where(np.isnan(step.eta), level, step.eta)
+            self._jumps.append((float(step.time_s), new - level))
+            level = new
+
+    def __call__(self, t_s: float) -> np.ndarray:
+        """Reference vector ``[eta_d, eta_d_dot, eta_d_ddot]`` at ``t_s``, shape ``(REF_SIZE,)``."""
+        out = np.zeros(REF_SIZE)
+        out[REF_POS] = self.initial
+        T = self.smoothing_s
+        for t0, jump in self._jumps:
+            if t_s < t0:
+                break
+            if T <= 0.0:
+                out[REF_POS] += jump
+                continue
+            tau = (t_s - t0) / T
+            e = math.exp(-tau)
+            out[REF_POS] += jump * (1.0 - (1.0 + tau) * e)
+            out[REF_RATE] += jump * (tau * e / T)
+            out[REF_ACC] += jump * ((1.0 - tau) * e / (T * T))
+        return out

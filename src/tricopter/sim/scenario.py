@@ -1,0 +1,447 @@
+"""Scenario files (TOML): what to fly, with what, against what, and for how long.
+
+See ``docs/scenarios.md`` for every key. :func:`load_scenario` validates the whole file and
+raises one :class:`~tricopter.errors.ScenarioError` listing every problem with its key path, the
+value and the allowed range. :func:`run_scenario` builds the parts and runs :func:`simulate`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from .._schema import TableReader, merge_tables
+from ..analysis.metrics import tracking_metrics
+from ..control.registry import CONTROLLER_KINDS
+from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
+from ..dynamics.plant import Mount
+from ..dynamics.trim import trim
+from ..errors import ParameterError, ScenarioError, ValidationIssue
+from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
+from ..references.setpoint import ReferenceStep, SetpointSchedule
+from ..sensors.suite import SensorConfig, SensorSuite
+from ..state import make_state
+from ..units import rad
+from .results import SimResult
+from .simulator import SimConfig, TerminationLimits, simulate, substeps_for
+
+__all__ = ["Scenario", "build_controller", "load_scenario", "run_scenario", "scenario_from_table"]
+
+_MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
+_DISTURBANCE_TYPES = ("wrench_window", "push", "wind_steady", "wind_gust", "wind_dryden")
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """Initial state: pose, rates, and the actuators at the true trim or given explicitly."""
+
+    position_m: tuple[float, float, float]
+    velocity_mps: tuple[float, float, float]
+    euler_rad: tuple[float, float, float]
+    body_rate_radps: tuple[float, float, float]
+    actuators: str  # "trim" or "explicit"
+    omega_radps: tuple[float, float, float] | None = None
+    tilt_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Build it with :func:`load_scenario` or :func:`scenario_from_table`.
+
+    Attributes
+    ----------
+    vehicle : VehicleParams
+        The TRUE vehicle of the truth plant.
+    controller_model : VehicleParams
+        The controller's nominal vehicle.
+    controller_kind : str
+    controller_config : Any
+        The kind's validated configuration (gains).
+    mount : Mount
+    sim : SimConfig
+    seed : int
+    reference : SetpointSchedule
+    initial : InitialCondition
+    sensors : SensorConfig
+    disturbance_specs : tuple of dict
+        The validated ``[[disturbances]]`` tables (built afresh for every run).
+    limits : TerminationLimits
+    metrics_from_s : float
+    table : dict
+        The file as parsed (recorded in ``summary.json``).
+    source : str
+    """
+
+    vehicle: VehicleParams
+    controller_model: VehicleParams
+    controller_kind: str
+    controller_config: Any
+    mount: Mount
+    sim: SimConfig
+    seed: int
+    reference: SetpointSchedule
+    initial: InitialCondition
+    sensors: SensorConfig
+    disturbance_specs: tuple[dict[str, Any], ...]
+    limits: TerminationLimits
+    metrics_from_s: float
+    table: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+
+# -- reading -------------------------------------------------------------------------------------
+
+
+def _locate_override(path: str, overrides: dict[str, Any]) -> bool:
+    node: Any = overrides
+    for part in path.split("."):
+        part = part.split("[")[0]
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def _read_vehicle_ref(r: TableReader, base_dir: Path, label: str) -> VehicleParams | None:
+    """``preset = "..."`` or ``file = "..."``, plus ``overrides``; issues carry ``r.path``."""
+    preset = r.string("preset", None, choices=PRESETS)
+    file = r.string("file", None)
+    ov = r.table("overrides")
+    overrides = ov._table
+    r.finish()
+    if preset is None and file is None:
+        if not r.has("preset") and not r.has("file"):
+            r.add_issue(None, f"needs one of 'preset' ({', '.join(map(repr, PRESETS))}) or 'file' (a vehicle TOML)")
+        return None
+    if preset is not None and file is not None:
+        r.add_issue("file", f"cannot be given together with preset = {preset!r}")
+        return None
+    try:
+        if preset is not None:
+            table, origin = preset_table(preset), f"preset {preset!r}"
+        else:
+            path = (base_dir / file).resolve()
+            table, origin = read_toml(path), f"file {file!r}"
+    except ScenarioError as exc:
+        r.add_issue("file", f"{file!r}: " + "; ".join(str(i) for i in exc.issues))
+        return None
+    try:
+        return vehicle_from_table(merge_tables(table, overrides), source=label)
+    except ParameterError as exc:
+        for issue in exc.issues:
+            if _locate_override(issue.path, overrides):
+                r.issues.append(ValidationIssue(f"{ov.path}.{issue.path}", issue.message))
+            else:
+                r.issues.append(ValidationIssue(f"{r.path} ({origin}) {issue.path}", issue.message))
+        return None
+
+
+def _read_reference(r: TableReader) -> SetpointSchedule | None:
+    initial = (
+        r.number("roll_deg", 0.0, gt=-90.0, lt=90.0),
+        r.number("pitch_deg", 0.0, gt=-90.0, lt=90.0),
+        r.number("yaw_deg", 0.0, ge=-180.0, le=180.0),
+        r.number("altitude_m"),
+    )
+    smoothing = r.number("smoothing_s", 0.0, ge=0.0)
+    steps = []
+    for s in r.tables("steps"):
+        time_s = s.number("time_s", ge=0.0)
+        eta = (
+            s.number("roll_deg", math.nan, gt=-90.0, lt=90.0),
+            s.number("pitch_deg", math.nan, gt=-90.0, lt=90.0),
+            s.number("yaw_deg", math.nan, ge=-180.0, le=180.0),
+            s.number("altitude_m", math.nan),
+        )
+        if all(isinstance(v, float) and math.isnan(v) for v in eta):
+            s.add_issue(None, "needs at least one of roll_deg, pitch_deg, yaw_deg, altitude_m")
+        s.finish()
+        if time_s is not None and None not in eta:
+            steps.append(ReferenceStep(time_s, (rad(eta[0]), rad(eta[1]), rad(eta[2]), eta[3])))
+    r.finish()
+    if None in initial or smoothing is None:
+        return None
+    return SetpointSchedule((rad(initial[0]), rad(initial[1]), rad(initial[2]), initial[3]), steps, smoothing)
+
+
+def _read_initial(r: TableReader) -> InitialCondition | None:
+    pos = r.vector("position_m", 3, (0.0, 0.0, 0.0))
+    vel = r.vector("velocity_mps", 3, (0.0, 0.0, 0.0))
+    euler = (
+        r.number("roll_deg", 0.0, gt=-180.0, le=180.0),
+        r.number("pitch_deg", 0.0, gt=-90.0, lt=90.0),
+        r.number("yaw_deg", 0.0, gt=-180.0, le=180.0),
+    )
+    rates = r.vector("body_rate_degps", 3, (0.0, 0.0, 0.0))
+    actuators = r.string("actuators", "trim", choices=("trim", "explicit"))
+    omega = tilt = None
+    if actuators == "explicit":
+        omega = r.vector("omega_radps", 3, ge=0.0)
+        tilt_deg = r.number("tilt_deg", gt=-90.0, lt=90.0)
+        tilt = None if tilt_deg is None else float(rad(tilt_deg))
+    r.finish()
+    if None in (pos, vel, rates, actuators) or None in euler or (actuators == "explicit" and None in (omega, tilt)):
+        return None
+    return InitialCondition(
+        position_m=pos,
+        velocity_mps=vel,
+        euler_rad=tuple(float(rad(e)) for e in euler),
+        body_rate_radps=tuple(float(rad(w)) for w in rates),
+        actuators=actuators,
+        omega_radps=omega,
+        tilt_rad=tilt,
+    )
+
+
+_SENSOR_KEYS = {
+    # scenario key: (SensorConfig field, factor to SI)
+    "roll_pitch_white_deg": ("roll_pitch_white_rad", math.pi / 180.0),
+    "roll_pitch_drift_deg": ("roll_pitch_drift_rad", math.pi / 180.0),
+    "yaw_white_deg": ("yaw_white_rad", math.pi / 180.0),
+    "yaw_drift_deg": ("yaw_drift_rad", math.pi / 180.0),
+    "attitude_drift_tau_s": ("attitude_drift_tau_s", 1.0),
+    "gyro_white_degps": ("gyro_white_radps", math.pi / 180.0),
+    "gyro_drift_degps": ("gyro_drift_radps", math.pi / 180.0),
+    "gyro_drift_tau_s": ("gyro_drift_tau_s", 1.0),
+    "altitude_white_m": ("altitude_white_m", 1.0),
+    "vertical_speed_white_mps": ("vertical_speed_white_mps", 1.0),
+    "horizontal_position_white_m": ("horizontal_position_white_m", 1.0),
+    "horizontal_velocity_white_mps": ("horizontal_velocity_white_mps", 1.0),
+}
+
+
+def _read_sensors(r: TableReader) -> SensorConfig | None:
+    defaults = SensorConfig()
+    noiseless = r.boolean("noiseless", False)
+    values: dict[str, float] = {}
+    ok = noiseless is not None
+    for key, (name, factor) in _SENSOR_KEYS.items():
+        default = getattr(defaults, name) / factor
+        if key.endswith("tau_s"):
+            v = r.number(key, default, gt=0.0)
+        else:
+            v = r.number(key, default, ge=0.0)
+        ok &= v is not None
+        if v is not None:
+            values[name] = v * factor
+    r.finish()
+    if not ok:
+        return None
+    if noiseless:
+        values.update({k: 0.0 for k in values if not k.endswith("tau_s")})
+    return SensorConfig(**values)
+
+
+def _read_disturbance(r: TableReader, duration_s: float | None) -> dict[str, Any] | None:
+    kind = r.string("type", choices=_DISTURBANCE_TYPES)
+    start = r.number("start_s", ge=0.0)
+    end = r.number("end_s", gt=0.0)
+    spec: dict[str, Any] = {"type": kind, "start_s": start, "end_s": end}
+    if start is not None and end is not None and not end > start:
+        r.add_issue("end_s", f"must be > start_s = {start:g}, got {end:g}")
+    if kind == "wrench_window":
+        spec["torque_B_Nm"] = r.vector("torque_B_Nm", 3, (0.0, 0.0, 0.0))
+        spec["force_B_N"] = r.vector("force_B_N", 3, (0.0, 0.0, 0.0))
+        spec["ramp_s"] = r.number("ramp_s", 0.0, ge=0.0)
+        spec["gust_fraction"] = r.number("gust_fraction", 0.0, ge=0.0, le=10.0)
+        spec["gust_bandwidth_hz"] = r.number("gust_bandwidth_hz", 1.0, gt=0.0)
+    elif kind == "push":
+        spec["torque_B_Nm"] = r.vector("torque_B_Nm", 3)
+    elif kind == "wind_steady":
+        spec["velocity_W_mps"] = r.vector("velocity_W_mps", 3)
+        spec["ramp_s"] = r.number("ramp_s", 0.0, ge=0.0)
+    elif kind == "wind_gust":
+        spec["velocity_W_mps"] = r.vector("velocity_W_mps", 3)
+    elif kind == "wind_dryden":
+        spec["mean_W_mps"] = r.vector("mean_W_mps", 3, (0.0, 0.0, 0.0))
+        spec["sigma_mps"] = r.vector("sigma_mps", 3, ge=0.0)
+        spec["length_scale_m"] = r.vector("length_scale_m", 3, gt=0.0)
+        spec["airspeed_mps"] = r.number("airspeed_mps", gt=0.0)
+        spec["ramp_s"] = r.number("ramp_s", 0.0, ge=0.0)
+    r.finish()
+    if kind is None or any(v is None for v in spec.values()):
+        return None
+    return spec
+
+
+def build_disturbances(specs: tuple[dict[str, Any], ...]) -> DisturbanceSet:
+    """Fresh disturbance objects from validated specs."""
+    members = []
+    for s in specs:
+        kind = s["type"]
+        if kind == "wrench_window":
+            members.append(
+                WrenchWindow(
+                    s["torque_B_Nm"],
+                    s["force_B_N"],
+                    s["start_s"],
+                    s["end_s"],
+                    s["ramp_s"],
+                    s["gust_fraction"],
+                    s["gust_bandwidth_hz"],
+                )
+            )
+        elif kind == "push":
+            members.append(Push(s["torque_B_Nm"], s["start_s"], s["end_s"]))
+        elif kind == "wind_steady":
+            members.append(SteadyWind(s["velocity_W_mps"], s["start_s"], s["end_s"], s["ramp_s"]))
+        elif kind == "wind_gust":
+            members.append(GustWind(s["velocity_W_mps"], s["start_s"], s["end_s"]))
+        else:
+            members.append(
+                DrydenWind(
+                    s["mean_W_mps"],
+                    s["sigma_mps"],
+                    s["length_scale_m"],
+                    s["airspeed_mps"],
+                    s["start_s"],
+                    s["end_s"],
+                    s["ramp_s"],
+                )
+            )
+    return DisturbanceSet(members)
+
+
+def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", source: str = "") -> Scenario:
+    """Validate a parsed scenario table.
+
+    Parameters
+    ----------
+    table : dict
+        The parsed TOML document.
+    base_dir : path
+        Directory that relative vehicle ``file`` paths are resolved against.
+    source : str
+        Name of the file, for messages.
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem, each with its key path, value and allowed range.
+    """
+    issues: list[ValidationIssue] = []
+    base = Path(base_dir)
+    r = TableReader(table, "", issues)
+    r.string("description", "")
+    duration = r.number("duration_s", gt=0.0, le=1e6)
+    dt = r.number("dt_s", 1e-3, gt=0.0, le=0.1)
+    rate = r.number("control_rate_hz", 500.0, gt=0.0, le=1e5)
+    seed = r.integer("seed", 0, ge=0)
+    mount_name = r.string("mount", "free", choices=tuple(_MOUNTS))
+    if dt is not None and rate is not None:
+        try:
+            substeps_for(dt, rate)
+        except ValueError as exc:
+            r.add_issue("dt_s", f"{exc} (got control_rate_hz = {rate:g})")
+
+    vehicle = _read_vehicle_ref(r.table("vehicle", required=True), base, "vehicle")
+
+    c = r.table("controller", required=True)
+    kind = c.string("kind", choices=tuple(sorted(CONTROLLER_KINDS)))
+    if c.has("model"):
+        model = _read_vehicle_ref(c.table("model"), base, "controller.model")
+    else:
+        # documented default: the vehicle's preset or file WITHOUT the vehicle's overrides
+        v_tab = table.get("vehicle") if isinstance(table.get("vehicle"), dict) else {}
+        base_ref = {k: v for k, v in v_tab.items() if k in ("preset", "file")}
+        model = _read_vehicle_ref(TableReader(base_ref, "controller.model", issues), base, "controller.model")
+    config = None
+    if kind is not None:
+        config = CONTROLLER_KINDS[kind].read(c)
+    c.finish()
+
+    reference = _read_reference(r.table("reference", required=True))
+    initial = _read_initial(r.table("initial"))
+    sensors = _read_sensors(r.table("sensors"))
+    disturbances = [_read_disturbance(d, duration) for d in r.tables("disturbances")]
+
+    t = r.table("termination")
+    max_tilt = t.number("max_tilt_deg", 80.0, gt=0.0, le=180.0)
+    impact = t.number("ground_impact_speed_mps", 1.0, gt=0.0)
+    ground = t.number("ground_z_m", 0.0)
+    t.finish()
+    m = r.table("metrics")
+    from_s = m.number("from_s", 5.0, ge=0.0)
+    m.finish()
+    r.finish()
+
+    if issues:
+        raise ScenarioError(issues, source=source)
+    return Scenario(
+        vehicle=vehicle,
+        controller_model=model,
+        controller_kind=kind,
+        controller_config=config,
+        mount=_MOUNTS[mount_name],
+        sim=SimConfig(duration_s=duration, dt_s=dt, control_rate_hz=rate),
+        seed=seed,
+        reference=reference,
+        initial=initial,
+        sensors=sensors,
+        disturbance_specs=tuple(disturbances),
+        limits=TerminationLimits(max_tilt_rad=float(rad(max_tilt)), ground_impact_speed_mps=impact, ground_z_m=ground),
+        metrics_from_s=from_s,
+        table=copy.deepcopy(table),
+        source=source,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (relative vehicle files resolve from its directory)."""
+    p = Path(path)
+    return scenario_from_table(read_toml(p), base_dir=p.parent, source=str(path))
+
+
+# -- running -------------------------------------------------------------------------------------
+
+
+def build_controller(scenario: Scenario):
+    """The scenario's controller, built from its nominal model only."""
+    kind = CONTROLLER_KINDS[scenario.controller_kind]
+    return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """The initial true state (actuators at the TRUE plant's trim unless given explicitly)."""
+    ic = scenario.initial
+    if ic.actuators == "trim":
+        op = trim(scenario.vehicle, scenario.mount)
+        omega, tilt = op.omega_radps, op.tilt_rad
+    else:
+        omega, tilt = np.asarray(ic.omega_radps), ic.tilt_rad
+    vel = np.array(ic.velocity_mps)
+    if scenario.mount == Mount.TESTBED:
+        vel[:2] = 0.0
+    return make_state(ic.position_m, vel, ic.euler_rad, ic.body_rate_radps, omega, tilt)
+
+
+def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None) -> SimResult:
+    """Run a scenario; ``seed`` overrides the file's seed.
+
+    Returns
+    -------
+    SimResult
+        With ``seed``, ``scenario`` (the parsed file), ``metrics`` and ``version`` filled in.
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    result = simulate(
+        scenario.vehicle,
+        build_controller(scenario),
+        SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
+        build_disturbances(scenario.disturbance_specs),
+        scenario.reference,
+        initial_state(scenario),
+        scenario.sim,
+        np.random.default_rng(seed),
+        mount=scenario.mount,
+        limits=scenario.limits,
+        progress=progress,
+    )
+    metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
+    return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)
