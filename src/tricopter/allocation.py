@@ -13,7 +13,9 @@ Limits and their priority
 :func:`allocate` keeps the attitude torques and gives up collective thrust first: with the torques
 fixed, ``u`` is affine in the collective ``F``, and every actuator limit (speeds, ``|tilt| <=
 tilt_max``, ``omega3 <= omega_max``) becomes an interval of admissible ``F``; the desired ``F`` is
-clamped into it. Only when no ``F`` can deliver the torques is the yaw torque scaled towards zero,
+clamped into it. The collective may be cut as far as needed but raised by at most
+``collective_boost`` (x2 by default) above the demand. Only when no such ``F`` can deliver the
+torques is the yaw torque scaled towards zero,
 and after it the roll and pitch torques together (largest admissible scale, by bisection). The
 element-wise clamping of spec §2.5 (:func:`actuators_from_u`) is the last step in every case and
 the whole rule when ``priority="elementwise"``. The applied ``u`` is recomputed from the clamped
@@ -224,12 +226,12 @@ def _affine_u(tau: np.ndarray, model: MixerModel) -> tuple[np.ndarray, np.ndarra
     return a, c
 
 
-def _force_interval(tau: np.ndarray, model: MixerModel) -> tuple[float, float]:
-    """Collective thrusts (N) for which the torques ``tau`` can be met within all limits."""
+def _force_interval(tau: np.ndarray, model: MixerModel, force_cap: float = math.inf) -> tuple[float, float]:
+    """Collective thrusts (N) up to ``force_cap`` for which the torques ``tau`` can be met within all limits."""
     a, c = _affine_u(tau, model)
     lo_sq, hi_sq = model.speed_min_radps**2, model.speed_max_radps**2
     t = math.tan(model.tilt_max_rad)
-    f_lo, f_hi = -math.inf, math.inf
+    f_lo, f_hi = -math.inf, force_cap
 
     def bound(a_i: float, c_i: float, lo: float, hi: float) -> None:
         # lo <= a_i + c_i F <= hi
@@ -259,15 +261,15 @@ def _force_interval(tau: np.ndarray, model: MixerModel) -> tuple[float, float]:
     return f_lo, f_hi
 
 
-def _largest_feasible_scale(tau_of_scale, model: MixerModel) -> float | None:
+def _largest_feasible_scale(tau_of_scale, model: MixerModel, force_cap: float) -> float | None:
     """Largest ``s`` in [0, 1] with a non-empty force interval for ``tau_of_scale(s)``."""
-    lo_f, hi_f = _force_interval(tau_of_scale(0.0), model)
+    lo_f, hi_f = _force_interval(tau_of_scale(0.0), model, force_cap)
     if lo_f > hi_f:
         return None
     lo, hi = 0.0, 1.0
     for _ in range(_BISECTION_STEPS):
         mid = 0.5 * (lo + hi)
-        f_lo, f_hi = _force_interval(tau_of_scale(mid), model)
+        f_lo, f_hi = _force_interval(tau_of_scale(mid), model, force_cap)
         if f_lo <= f_hi:
             lo = mid
         else:
@@ -279,6 +281,7 @@ def allocate(
     wrench_desired: np.ndarray,
     model: MixerModel,
     priority: Literal["attitude", "elementwise"] = "attitude",
+    collective_boost: float = 2.0,
 ) -> Allocation:
     """Rotor speeds and tilt that best realise ``[tau_roll, tau_pitch, tau_yaw, F]``.
 
@@ -291,6 +294,9 @@ def allocate(
     priority : {"attitude", "elementwise"}
         ``"attitude"`` (default): torques before collective, yaw given up before roll and pitch
         (see the module docstring). ``"elementwise"``: the plain clamping of spec §2.5.
+    collective_boost : float
+        To keep the torques the collective may be cut as far as needed, but raised only up to
+        ``collective_boost`` times the demand (a push must not make the vehicle climb away).
 
     Returns
     -------
@@ -300,17 +306,18 @@ def allocate(
     force = float(wrench_desired[3])
     yaw_scale = rp_scale = 1.0
     if priority == "attitude":
-        f_lo, f_hi = _force_interval(tau, model)
+        cap = max(force, 0.0) * collective_boost
+        f_lo, f_hi = _force_interval(tau, model, cap)
         if f_lo > f_hi:
-            s = _largest_feasible_scale(lambda k: np.array([tau[0], tau[1], k * tau[2]]), model)
+            s = _largest_feasible_scale(lambda k: np.array([tau[0], tau[1], k * tau[2]]), model, cap)
             if s is not None:
                 yaw_scale = s
             else:
                 yaw_scale = 0.0
-                s = _largest_feasible_scale(lambda k: np.array([k * tau[0], k * tau[1], 0.0]), model)
+                s = _largest_feasible_scale(lambda k: np.array([k * tau[0], k * tau[1], 0.0]), model, cap)
                 rp_scale = 0.0 if s is None else s
             tau = np.array([rp_scale * tau[0], rp_scale * tau[1], yaw_scale * tau[2]])
-            f_lo, f_hi = _force_interval(tau, model)
+            f_lo, f_hi = _force_interval(tau, model, cap)
         if f_lo <= f_hi:
             force = min(max(force, f_lo), f_hi)
     elif priority != "elementwise":

@@ -1,0 +1,143 @@
+"""Figures of simulation results (the only module that imports matplotlib)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..references.setpoint import REF_POS
+from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W
+from ..state import EXT_FORCE_B, EXT_TORQUE_B, EXT_WIND_W, I_P_Z, I_TILT, I_V_Z, OMEGA, U_OMEGA, U_TILT
+from ..state import N_ROTORS as _N
+
+__all__ = ["plot_actuators", "plot_altitude", "plot_attitude", "plot_disturbances", "save_figures"]
+
+_TRUE = {"color": "C0", "lw": 1.2, "label": "true"}
+_MEAS = {"color": "0.6", "lw": 0.6, "alpha": 0.8, "label": "measured"}
+_REF = {"color": "k", "lw": 1.0, "ls": "--", "label": "reference"}
+
+
+def _title(fig, result, what: str) -> None:
+    desc = result.scenario.get("description", "") if result.scenario else ""
+    end = "" if result.completed else f"  [stopped: {result.termination} at {result.t_end_s:.3f} s]"
+    fig.suptitle(f"{what}{' — ' + desc if desc else ''}{end}", fontsize=10)
+
+
+def _mark_end(axes, result) -> None:
+    if not result.completed:
+        for ax in axes:
+            ax.axvline(result.t_end_s, color="r", lw=1.0, ls=":")
+
+
+def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
+    """Roll, pitch and yaw (deg): true, measured and reference."""
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7), constrained_layout=True)
+    t = result.t_s
+    true = np.degrees(result.euler_rad)
+    meas = np.degrees(result.measurement[:, MEAS_EULER])
+    ref = np.degrees(result.reference[:, REF_POS][:, :3])
+    for i, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
+        ax.plot(t, meas[:, i], **_MEAS)
+        ax.plot(t, true[:, i], **_TRUE)
+        ax.plot(t, ref[:, i], **_REF)
+        ax.set_ylabel(f"{name} [deg]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time [s]")
+    if xlim:
+        axes[-1].set_xlim(*xlim)
+    _mark_end(axes, result)
+    _title(fig, result, "Attitude")
+    return _finish(fig, path)
+
+
+def plot_altitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
+    """Altitude (m) and vertical speed (m/s): true, measured and reference."""
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 5), constrained_layout=True)
+    t = result.t_s
+    axes[0].plot(t, result.measurement[:, MEAS_P_W][:, 2], **_MEAS)
+    axes[0].plot(t, result.state[:, I_P_Z], **_TRUE)
+    axes[0].plot(t, result.reference[:, REF_POS][:, 3], **_REF)
+    axes[0].set_ylabel("altitude [m]")
+    axes[1].plot(t, result.measurement[:, MEAS_V_W][:, 2], **_MEAS)
+    axes[1].plot(t, result.state[:, I_V_Z], **_TRUE)
+    axes[1].set_ylabel("vertical speed [m/s]")
+    axes[0].legend(loc="lower right", fontsize=8, ncol=3)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    if xlim:
+        axes[-1].set_xlim(*xlim)
+    _mark_end(axes, result)
+    _title(fig, result, "Altitude")
+    return _finish(fig, path)
+
+
+def plot_actuators(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
+    """Rotor speeds (krad/s) and tail tilt (deg): actuator state and command."""
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
+    t = result.t_s
+    for i in range(_N):
+        color = f"C{i}"
+        axes[0].plot(t, result.command[:, U_OMEGA][:, i] / 1e3, color=color, lw=0.5, alpha=0.5)
+        axes[0].plot(t, result.state[:, OMEGA][:, i] / 1e3, color=color, lw=1.2, label=f"rotor {i + 1}")
+    axes[0].set_ylabel("rotor speed [krad/s]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3, title="thin: command", title_fontsize=7)
+    axes[1].plot(t, np.degrees(result.command[:, U_TILT]), color="0.6", lw=0.6, label="command")
+    axes[1].plot(t, np.degrees(result.state[:, I_TILT]), color="C3", lw=1.2, label="servo")
+    axes[1].set_ylabel("tail tilt [deg]")
+    axes[1].legend(loc="upper right", fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    if xlim:
+        axes[-1].set_xlim(*xlim)
+    _mark_end(axes, result)
+    _title(fig, result, "Actuators")
+    return _finish(fig, path)
+
+
+def plot_disturbances(result, path: Path | None = None):
+    """Disturbance torque (mN m), force (N) and wind (m/s) as applied."""
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
+    t = result.t_s
+    for ax, sl, scale, label in (
+        (axes[0], EXT_TORQUE_B, 1e3, "torque in B [mN m]"),
+        (axes[1], EXT_FORCE_B, 1.0, "force in B [N]"),
+        (axes[2], EXT_WIND_W, 1.0, "wind in W [m/s]"),
+    ):
+        for i, axis in enumerate("xyz"):
+            ax.plot(t, result.external[:, sl][:, i] * scale, lw=0.8, label=axis)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time [s]")
+    _title(fig, result, "Disturbances")
+    return _finish(fig, path)
+
+
+def _finish(fig, path: Path | None):
+    if path is None:
+        return fig
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def save_figures(result, out_dir: str | Path) -> list[Path]:
+    """Write the standard figures of a run into ``out_dir``; returns their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [
+        plot_attitude(result, out / "attitude.png"),
+        plot_altitude(result, out / "altitude.png"),
+        plot_actuators(result, out / "actuators.png"),
+    ]
+    if np.any(result.external != 0.0):
+        paths.append(plot_disturbances(result, out / "disturbances.png"))
+    return paths

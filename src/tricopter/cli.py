@@ -1,0 +1,205 @@
+"""The ``tricopter`` command line.
+
+Every user error (bad file, bad value) prints one message per problem to stderr, naming the key,
+the value and the allowed range, and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import TricopterError
+from .units import deg, kradps, rpm
+
+__all__ = ["main"]
+
+EXIT_USAGE = 2
+
+
+def _progress_bar(total_s: float, label: str):
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(total_s, 3), unit="sim s", desc=label, file=sys.stderr, mininterval=0.5, leave=False)
+
+    def update(fraction: float) -> None:
+        bar.n = round(fraction * total_s, 3)
+        bar.refresh()
+        if fraction >= 1.0:
+            bar.close()
+
+    return update
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .analysis.plots import save_figures
+    from .sim.scenario import load_scenario, run_scenario
+
+    scenario = load_scenario(args.file)
+    out = Path(args.out) if args.out else Path("out") / Path(args.file).stem
+    progress = None if args.quiet else _progress_bar(scenario.sim.duration_s, Path(args.file).stem)
+    result = run_scenario(scenario, seed=args.seed, progress=progress)
+    result.save(out)
+    figures = [] if args.no_figures else save_figures(result, out)
+    print(f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s (seed {result.seed})")
+    print(_metrics_table(result.metrics["tracking"], result.metrics["from_s"]))
+    print(
+        f"wrote {out / 'timeseries.parquet'}, {out / 'summary.json'}"
+        + (f" and {len(figures)} figures" if figures else "")
+    )
+    return 0
+
+
+def _metrics_table(tracking: dict, from_s: float) -> str:
+    lines = [f"errors after {from_s:g} s      max|true|   rms true   max|meas|   rms meas"]
+    for ch, st in tracking.items():
+        cells = [st.get(k) for k in ("max_abs", "rms", "max_abs_meas", "rms_meas")]
+        text = "".join(f"{c:11.4f}" if c is not None else f"{'-':>11}" for c in cells)
+        lines.append(f"  {ch:<22}{text}")
+    return "\n".join(lines)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .sim.scenario import load_scenario
+
+    status = 0
+    for file in args.files:
+        try:
+            load_scenario(file)
+        except TricopterError as exc:
+            issues = getattr(exc, "issues", ())
+            for issue in issues:
+                print(f"{file}: {issue}", file=sys.stderr)
+            if not issues:
+                print(f"{file}: {exc}", file=sys.stderr)
+            status = EXIT_USAGE
+        else:
+            print(f"{file}: ok")
+    return status
+
+
+def _load_vehicle_arg(name: str):
+    from .params import load_vehicle
+
+    return load_vehicle(name)
+
+
+def _cmd_trim(args: argparse.Namespace) -> int:
+    from .dynamics.plant import Mount
+    from .dynamics.trim import trim
+
+    params = _load_vehicle_arg(args.vehicle)
+    mount = Mount.TESTBED if args.mount == "testbed" else Mount.FREE
+    op = trim(params, mount)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "omega_radps": op.omega_radps.tolist(),
+                    "tilt_rad": op.tilt_rad,
+                    "roll_rad": op.roll_rad,
+                    "residual_norm": op.residual_norm,
+                    "vehicle": params.name,
+                    "mount": args.mount,
+                    "spec_trim": {"omega_radps": op.spec.omega_radps.tolist(), "tilt_rad": op.spec.tilt_rad},
+                }
+            )
+        )
+        return 0
+    print(f"hover trim of {params.name} ({args.mount} mount)")
+    print(f"{'':10}{'full truth plant':>30}    {'spec §2.8 (no side force)':>30}")
+    for i in range(op.omega_radps.size):
+        full, spec = op.omega_radps[i], op.spec.omega_radps[i]
+        print(
+            f"omega{i + 1:<5}{kradps(full):12.5f} krad/s {rpm(full):8.0f} rpm"
+            f"    {kradps(spec):12.5f} krad/s {rpm(spec):8.0f} rpm"
+        )
+    print(f"{'tilt':10}{deg(op.tilt_rad):15.4f} deg{'':12}    {deg(op.spec.tilt_rad):15.4f} deg")
+    roll_note = "(taken by the rig)" if mount == Mount.TESTBED else "(cancels the tail side force)"
+    print(f"{'roll':10}{deg(op.roll_rad):15.4f} deg {roll_note:<11}    {0.0:15.4f} deg (ignored)")
+    print(f"residual  |xdot| = {op.residual_norm:.2e}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .analysis.plots import save_figures
+    from .sim.results import SUMMARY_FILE, SimResult
+
+    out = Path(args.dir)
+    if not (out / SUMMARY_FILE).is_file():
+        raise TricopterError(f"{out} holds no {SUMMARY_FILE}: not a results directory of 'tricopter run'")
+    result = SimResult.load(out)
+    paths = save_figures(result, Path(args.out) if args.out else out)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``tricopter`` command."""
+    parser = argparse.ArgumentParser(
+        prog="tricopter", description="Simulate and control tilt-rotor tricopters (see README.md)."
+    )
+    parser.add_argument("--version", action="version", version=f"tricopter {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a scenario file and save results and figures")
+    p.add_argument("file", help="scenario TOML file")
+    p.add_argument("--out", help="output directory (default: out/<scenario name>)")
+    p.add_argument("--seed", type=_nonnegative_int, help="override the scenario's seed")
+    p.add_argument("--no-figures", action="store_true", help="write data only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("validate", help="check scenario files; every problem with its key path (exit 2)")
+    p.add_argument("files", nargs="+", metavar="FILE")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("trim", help="hover equilibrium of a vehicle: rotor speeds, tilt, roll")
+    p.add_argument("--vehicle", default="jin2017", help="preset name (jin2017, yang2013) or vehicle TOML file")
+    p.add_argument("--mount", choices=("free", "testbed"), default="free")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_trim)
+
+    p = sub.add_parser("plot", help="redraw the figures of a results directory")
+    p.add_argument("dir", help="directory written by 'tricopter run'")
+    p.add_argument("--out", help="where to write the figures (default: DIR)")
+    p.set_defaults(func=_cmd_plot)
+    return parser
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        with np.errstate(all="ignore"):
+            return int(args.func(args))
+    except TricopterError as exc:
+        issues = getattr(exc, "issues", ())
+        source = getattr(exc, "source", "")
+        if issues:
+            for issue in issues:
+                print(f"error: {source + ': ' if source else ''}{issue}", file=sys.stderr)
+        else:
+            print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
