@@ -127,6 +127,7 @@ class TableReader:
         if key not in self._table:
             if default is REQUIRED:
                 self.add_issue(key, f"is required ({expected})")
+                return False, None
             return False, default
         return True, self._table[key]
 
