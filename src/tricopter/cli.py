@@ -23,6 +23,18 @@ EXIT_USAGE = 2
 
 
 def _progress_bar(total_s: float, label: str):
+    """A tqdm bar on a terminal; plain lines every 10 % otherwise (logs, CI)."""
+    if not sys.stderr.isatty():
+        marks = iter(range(10, 101, 10))
+        nxt = [next(marks)]
+
+        def log(fraction: float) -> None:
+            while nxt[0] is not None and fraction * 100.0 >= nxt[0] - 1e-9:
+                print(f"{label}: {nxt[0]:3d} % of {total_s:g} s simulated", file=sys.stderr, flush=True)
+                nxt[0] = next(marks, None)
+
+        return log
+
     from tqdm import tqdm
 
     bar = tqdm(total=round(total_s, 3), unit="sim s", desc=label, file=sys.stderr, mininterval=0.5, leave=False)
