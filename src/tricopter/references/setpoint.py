@@ -7,7 +7,8 @@ With ``smoothing_s = T > 0`` each step of size ``A`` at ``t0`` becomes the respo
 ``1/(T s + 1)^2``: ``A (1 - (1 + tau) e^{-tau})`` with ``tau = (t - t0)/T``, whose first and second
 derivatives are given in closed form, so controllers that use ``eta_d_dot`` and ``eta_d_ddot``
 (Jin & Xian eq. 16) see consistent values. With ``T = 0`` steps are instantaneous and the
-derivatives are zero.
+derivatives are zero. Yaw set points are not wrapped: a step from 170° to −170° turns the long
+way round (320°); give the turn as steps that go the short way.
 """
 
 from __future__ import annotations
@@ -63,10 +64,18 @@ class SetpointSchedule:
 
     def __init__(self, initial, steps: list[ReferenceStep] = (), smoothing_s: float = 0.0):
         self.initial = np.asarray(initial, dtype=float)
+        if self.initial.shape != (N_ETA,):
+            raise ValueError(
+                f"initial set point must have {N_ETA} entries [roll, pitch, yaw, altitude], got {initial!r}"
+            )
+        if not smoothing_s >= 0.0:
+            raise ValueError(f"smoothing_s must be >= 0, got {smoothing_s!r}")
         self.smoothing_s = float(smoothing_s)
         level = self.initial.copy()
         self._jumps: list[tuple[float, np.ndarray]] = []
         for step in sorted(steps, key=lambda s: s.time_s):
+            if len(step.eta) != N_ETA:
+                raise ValueError(f"a reference step needs {N_ETA} entries (NaN to keep a channel), got {step.eta!r}")
             new = np.where(np.isnan(step.eta), level, step.eta)
             self._jumps.append((float(step.time_s), new - level))
             level = new

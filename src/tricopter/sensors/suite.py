@@ -177,5 +177,6 @@ class SensorSuite:
         y[MEAS_V_W] = x[V_W]
         y += self.white * self._rng_white.standard_normal(MEAS_SIZE)
         # keep the measured yaw in (-pi, pi] like the true one
-        y[I_MEAS_YAW] = math.remainder(y[I_MEAS_YAW], 2.0 * math.pi)
+        yaw = math.remainder(y[I_MEAS_YAW], 2.0 * math.pi)
+        y[I_MEAS_YAW] = yaw + 2.0 * math.pi if yaw <= -math.pi else yaw
         return y
