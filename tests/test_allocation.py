@@ -38,7 +38,9 @@ mixer_s = st.sampled_from(sorted(MIXERS)).map(MIXERS.get)
 def feasible(tau, forces_N, model: MixerModel) -> np.ndarray:
     """Which collective thrusts ``forces_N`` (array) can be realised together with ``tau``."""
     forces_N = np.atleast_1d(np.asarray(forces_N, dtype=float))
-    w = np.vstack([np.broadcast_to(np.asarray(tau, dtype=float)[:, None], (3, forces_N.size)), forces_N / model.mass_kg])
+    w = np.vstack(
+        [np.broadcast_to(np.asarray(tau, dtype=float)[:, None], (3, forces_N.size)), forces_N / model.mass_kg]
+    )
     u = np.linalg.solve(phi_matrix(model), w)
     lo, hi = model.speed_min_radps**2, model.speed_max_radps**2
     w3sq = np.hypot(u[2], u[3])
@@ -165,12 +167,8 @@ def test_allocation_round_trip_inside_the_limits(state, priority):
     np.testing.assert_allclose(a.u_applied, u, rtol=1e-9, atol=1e-9 * np.abs(u).max())
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (minor): _force_interval enforces omega3 >= omega_min as u4 = omega3^2 cos(tilt) >= "
-    "omega_min^2, which rejects feasible states with omega3 near its minimum and a large tilt",
-)
 def test_round_trip_with_slow_tail_rotor_at_large_tilt():
+    """omega3 near its minimum at a large tilt is inside the limits and must round-trip."""
     m = MIXERS["jin2017"]
     omega, tilt = np.array([1500.0, 1500.0, 110.0]), math.radians(35.0)  # inside every limit
     a = allocate(wrench_from_actuators(omega, tilt, m), m)

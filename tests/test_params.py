@@ -204,12 +204,6 @@ def test_missing_table_reports_the_table_and_its_keys():
     assert "geometry.l1_tail_m" in paths and "geometry.rotor_height_m" in paths
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="BUG: TableReader getters return the REQUIRED sentinel (not None) for a missing key, and "
-    "_read_vehicle's `is not None` cross-checks then compare or convert it -> TypeError, not ParameterError",
-)
 @pytest.mark.parametrize(
     ("changes", "deleted", "path"),
     [
@@ -223,8 +217,13 @@ def test_missing_table_reports_the_table_and_its_keys():
     ],
 )
 def test_missing_field_used_in_a_cross_check_is_reported(changes, deleted, path):
+    """Keys that feed a cross-check (symmetry, speed_min < speed_max, deg -> rad) when absent.
+
+    Once raised TypeError: the getters returned the REQUIRED sentinel instead of None.
+    """
     err = rejected(with_changes(changes, deletions=(deleted,) if deleted else ()))
     assert path in [i.path for i in err.issues]
+    assert f"{path} is required" in str(err) or f"{path} must be a table" in str(err)
 
 
 def test_all_errors_of_a_file_are_reported_at_once():

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from tricopter import load_vehicle
 from tricopter.dynamics import Mount, derivatives, resolve_ground, rk4_step, rotor_wrench, trim
-from tricopter.dynamics.plant import NO_EXTERNAL, saturate_command
+from tricopter.dynamics.plant import NO_EXTERNAL, drag_wrench, saturate_command
 from tricopter.rotation import quat_from_axis_angle, quat_multiply, quat_to_rotmat
 from tricopter.state import (
     EXT_FORCE_B,
@@ -83,8 +83,9 @@ def test_free_fall_with_rotors_off(euler, v0, tilt):
     dt, n = 0.01, 100
     x = run(x0, np.zeros(INPUT_SIZE), BARE, dt, n)[-1]
     t = dt * n
-    np.testing.assert_allclose(x[V_W], v0 + [0.0, 0.0, -g * t], atol=1e-12)
-    np.testing.assert_allclose(x[P_W], v0 * t + [0.0, 0.0, -0.5 * g * t * t], atol=1e-12)
+    e_z = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(x[V_W], v0 - g * t * e_z, atol=1e-12)
+    np.testing.assert_allclose(x[P_W], v0 * t - 0.5 * g * t * t * e_z, atol=1e-12)
     np.testing.assert_array_equal(x[W_B], 0.0)
     np.testing.assert_array_equal(x[Q_WB], x0[Q_WB])
     np.testing.assert_array_equal(x[OMEGA], 0.0)
@@ -264,7 +265,7 @@ def test_mirror_symmetry_needs_mirrored_reaction_torques():
     """With c > 0 the tail rotor's reaction torque has no mirror image: yaw does not flip."""
     p = MIRROR.replace(**{"rotor.reaction_coeff_m": 0.01})
     x = make_state(omega_radps=(900.0, 1100.0, 2100.0), tilt_rad=-0.05)
-    u = x[13:17].copy()
+    u = np.array([*x[OMEGA], x[I_TILT]])
     xdot = derivatives(x, u, p)
     xdot_m = derivatives(mirror_state(x), mirror_command(u), p)
     # yaw acceleration: -c f3 cos a does not change sign under the mirror
@@ -299,9 +300,7 @@ def test_disturbance_wrenches_superpose(x, u, w1, w2):
     np.testing.assert_allclose(d[1][W_B] - d[3][W_B], JIN.J_inv @ w1[3:], atol=1e-10)
 
 
-WINDY = YANG.replace(
-    **{"drag.linear_Nspm": [0.3, 0.4, 0.5], "drag.center_of_pressure_B_m": [0.02, -0.01, 0.05]}
-)
+WINDY = YANG.replace(**{"drag.linear_Nspm": [0.3, 0.4, 0.5], "drag.center_of_pressure_B_m": [0.02, -0.01, 0.05]})
 
 
 @settings(max_examples=40, deadline=None)
@@ -319,6 +318,28 @@ def test_wind_acts_as_the_opposite_ground_velocity(x, u, wind):
     if np.linalg.norm(wind) > 0.5:
         d_calm = derivatives(x_still, u, WINDY, NO_EXTERNAL)
         assert np.linalg.norm(d_wind[V_W] - d_calm[V_W]) > 1e-3
+
+
+@settings(max_examples=40, deadline=None)
+@given(v_rel=vec3.map(lambda v: 4.0 * v), euler=euler_s)
+def test_drag_force_and_its_moment_about_the_centre_of_mass(v_rel, euler):
+    """F_B = -lin v - quad |v| v per body axis, applied at the centre of pressure."""
+    lin, quad = np.array([0.3, 0.4, 0.5]), np.array([0.25, 0.25, 0.5])
+    cp = np.array([0.02, -0.01, 0.05])
+    force_expected = -lin * v_rel - quad * np.abs(v_rel) * v_rel
+    force, torque = drag_wrench(v_rel, WINDY)
+    np.testing.assert_allclose(force, force_expected, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(torque, np.cross(cp, force_expected), rtol=1e-12, atol=1e-15)
+    # in the plant: a body at rest with rotors off in a wind w feels v_rel_B = R^T (0 - w)
+    p = WINDY.replace(**{"rotor.speed_min_radps": 0.0})
+    x = make_state(euler_rad=euler)
+    R = quat_to_rotmat(x[Q_WB])
+    wind = -R @ v_rel
+    xdot = derivatives(x, np.zeros(INPUT_SIZE), p, ext_from(np.zeros(6), wind))
+    np.testing.assert_allclose(xdot[W_B], p.J_inv @ np.cross(cp, force_expected), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        xdot[V_W], R @ force_expected / p.mass_kg - [0.0, 0.0, p.gravity_mps2], rtol=1e-10, atol=1e-12
+    )
 
 
 # --- yaw equivariance -------------------------------------------------------------------------------
@@ -444,7 +465,7 @@ def test_ground_keeps_an_underpowered_vehicle_still():
         x, contact = resolve_ground(x, rk4_step(x, u, JIN, dt))
         assert contact.in_contact
         # resting: it only "arrives" with the speed gained within the step
-        assert contact.impact_speed_mps < JIN.gravity_mps2 * dt
+        assert contact.impact_speed_mps == 0.0
     np.testing.assert_array_equal(x[P_W], x0[P_W])
     np.testing.assert_array_equal(x[Q_WB], x0[Q_WB])
     np.testing.assert_array_equal(x[V_W], 0.0)

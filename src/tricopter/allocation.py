@@ -226,8 +226,9 @@ def _affine_u(tau: np.ndarray, model: MixerModel) -> tuple[np.ndarray, np.ndarra
     return a, c
 
 
-def _force_interval(tau: np.ndarray, model: MixerModel, force_cap: float = math.inf) -> tuple[float, float]:
-    """Collective thrusts (N) up to ``force_cap`` for which the torques ``tau`` can be met within all limits."""
+def _force_intervals(tau: np.ndarray, model: MixerModel, force_cap: float = math.inf) -> list[tuple[float, float]]:
+    """Collective thrusts (N) up to ``force_cap`` for which the torques ``tau`` can be met within all
+    limits: a list of at most two disjoint closed intervals (empty when none)."""
     a, c = _affine_u(tau, model)
     lo_sq, hi_sq = model.speed_min_radps**2, model.speed_max_radps**2
     t = math.tan(model.tilt_max_rad)
@@ -245,32 +246,47 @@ def _force_interval(tau: np.ndarray, model: MixerModel, force_cap: float = math.
 
     bound(a[0], c[0], lo_sq, hi_sq)
     bound(a[1], c[1], lo_sq, hi_sq)
-    bound(a[3], c[3], lo_sq, math.inf)
+    # u4 > 0 and |u3| <= tan(tilt_max) u4 (the tilt limit)
+    bound(a[3], c[3], 0.0, math.inf)
     bound(a[2] - t * a[3], c[2] - t * c[3], -math.inf, 0.0)
     bound(-a[2] - t * a[3], -c[2] - t * c[3], -math.inf, 0.0)
-    # omega3^2 = |(u3, u4)| <= hi: a convex quadratic in F
+    # omega3^2 = |(u3, u4)| in [lo, hi]: q(F) = |(u3, u4)|^2 is a convex quadratic in F
     qa = c[2] ** 2 + c[3] ** 2
     qb = 2.0 * (a[2] * c[2] + a[3] * c[3])
-    qc = a[2] ** 2 + a[3] ** 2 - hi_sq**2
-    disc = qb * qb - 4.0 * qa * qc
-    if disc < 0.0:
-        return math.inf, -math.inf
-    root = math.sqrt(disc)
-    f_lo = max(f_lo, (-qb - root) / (2.0 * qa))
-    f_hi = min(f_hi, (-qb + root) / (2.0 * qa))
-    return f_lo, f_hi
+    q0 = a[2] ** 2 + a[3] ** 2
+
+    def roots(radius_sq: float) -> tuple[float, float] | None:
+        disc = qb * qb - 4.0 * qa * (q0 - radius_sq * radius_sq)
+        if disc < 0.0:
+            return None
+        r = math.sqrt(disc)
+        return (-qb - r) / (2.0 * qa), (-qb + r) / (2.0 * qa)
+
+    outer = roots(hi_sq)
+    if outer is None:
+        return []
+    f_lo, f_hi = max(f_lo, outer[0]), min(f_hi, outer[1])
+    if f_lo > f_hi:
+        return []
+    inner = roots(lo_sq)  # omega3 >= omega_min excludes the open interval between these roots
+    if inner is None:
+        return [(f_lo, f_hi)]
+    return [(lo, hi) for lo, hi in ((f_lo, min(f_hi, inner[0])), (max(f_lo, inner[1]), f_hi)) if lo <= hi]
+
+
+def _nearest(force: float, intervals: list[tuple[float, float]]) -> float:
+    """The point of the union of ``intervals`` nearest to ``force``."""
+    return min((min(max(force, lo), hi) for lo, hi in intervals), key=lambda f: abs(f - force))
 
 
 def _largest_feasible_scale(tau_of_scale, model: MixerModel, force_cap: float) -> float | None:
-    """Largest ``s`` in [0, 1] with a non-empty force interval for ``tau_of_scale(s)``."""
-    lo_f, hi_f = _force_interval(tau_of_scale(0.0), model, force_cap)
-    if lo_f > hi_f:
+    """Largest ``s`` in [0, 1] with admissible collectives for ``tau_of_scale(s)`` (bisection)."""
+    if not _force_intervals(tau_of_scale(0.0), model, force_cap):
         return None
     lo, hi = 0.0, 1.0
     for _ in range(_BISECTION_STEPS):
         mid = 0.5 * (lo + hi)
-        f_lo, f_hi = _force_interval(tau_of_scale(mid), model, force_cap)
-        if f_lo <= f_hi:
+        if _force_intervals(tau_of_scale(mid), model, force_cap):
             lo = mid
         else:
             hi = mid
@@ -305,10 +321,14 @@ def allocate(
     tau = np.asarray(wrench_desired[:3], dtype=float)
     force = float(wrench_desired[3])
     yaw_scale = rp_scale = 1.0
+    if not collective_boost >= 1.0:
+        raise ValueError(f"collective_boost must be >= 1, got {collective_boost!r}")
     if priority == "attitude":
-        cap = max(force, 0.0) * collective_boost
-        f_lo, f_hi = _force_interval(tau, model, cap)
-        if f_lo > f_hi:
+        # idle thrust (every rotor at its minimum speed) keeps torques possible for demands <= 0
+        idle = 3.0 * model.thrust_coeff_Ns2prad2 * model.speed_min_radps**2
+        cap = math.inf if math.isinf(collective_boost) else collective_boost * max(force, idle)
+        intervals = _force_intervals(tau, model, cap)
+        if not intervals:
             s = _largest_feasible_scale(lambda k: np.array([tau[0], tau[1], k * tau[2]]), model, cap)
             if s is not None:
                 yaw_scale = s
@@ -317,9 +337,9 @@ def allocate(
                 s = _largest_feasible_scale(lambda k: np.array([k * tau[0], k * tau[1], 0.0]), model, cap)
                 rp_scale = 0.0 if s is None else s
             tau = np.array([rp_scale * tau[0], rp_scale * tau[1], yaw_scale * tau[2]])
-            f_lo, f_hi = _force_interval(tau, model, cap)
-        if f_lo <= f_hi:
-            force = min(max(force, f_lo), f_hi)
+            intervals = _force_intervals(tau, model, cap)
+        if intervals:
+            force = _nearest(force, intervals)
     elif priority != "elementwise":
         raise ValueError(f"priority must be 'attitude' or 'elementwise', got {priority!r}")
     u = phi_inverse(np.array([tau[0], tau[1], tau[2], force / model.mass_kg]), model)

@@ -55,7 +55,8 @@ class GroundContact:
     in_contact : bool
         The vehicle is resting on the ground after the step.
     impact_speed_mps : float
-        Downward speed at which it reached the ground in this step (0 if it did not).
+        Downward speed at which it reached the ground in this step (0 if it did not, or was
+        already resting on it).
     """
 
     in_contact: bool
@@ -81,7 +82,8 @@ def resolve_ground(x_prev: np.ndarray, x_new: np.ndarray, ground_z_m: float = 0.
     """
     if x_new[I_P_Z] >= ground_z_m:
         return x_new, NO_CONTACT
-    impact = max(0.0, -float(x_new[I_V_Z]))
+    # an impact is the arrival from above; a vehicle already resting reports none
+    impact = max(0.0, -float(x_new[I_V_Z])) if x_prev[I_P_Z] > ground_z_m else 0.0
     x = x_new.copy()
     x[P_W] = x_prev[P_W]
     x[I_P_Z] = ground_z_m
