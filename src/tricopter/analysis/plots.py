@@ -46,14 +46,8 @@ def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | 
         ax.plot(t, true[:, i], **_TRUE)
         ax.plot(t, ref[:, i], **_REF)
         ax.set_ylabel(f"{name} [deg]")
-        ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    axes[-1].set_xlabel("time [s]")
-    if xlim:
-        axes[-1].set_xlim(*xlim)
-    _mark_end(axes, result)
-    _title(fig, result, "Attitude")
-    return _finish(fig, path)
+    return _decorate(fig, axes, result, "Attitude", xlim, path)
 
 
 def plot_altitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
@@ -68,14 +62,7 @@ def plot_altitude(result, path: Path | None = None, xlim: tuple[float, float] | 
     axes[1].plot(t, result.state[:, I_V_Z], **_TRUE)
     axes[1].set_ylabel("vertical speed [m/s]")
     axes[0].legend(loc="lower right", fontsize=8, ncol=3)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    if xlim:
-        axes[-1].set_xlim(*xlim)
-    _mark_end(axes, result)
-    _title(fig, result, "Altitude")
-    return _finish(fig, path)
+    return _decorate(fig, axes, result, "Altitude", xlim, path)
 
 
 def plot_actuators(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
@@ -92,14 +79,7 @@ def plot_actuators(result, path: Path | None = None, xlim: tuple[float, float] |
     axes[1].plot(t, np.degrees(result.state[:, I_TILT]), color="C3", lw=1.2, label="servo")
     axes[1].set_ylabel("tail tilt [deg]")
     axes[1].legend(loc="upper right", fontsize=8)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    if xlim:
-        axes[-1].set_xlim(*xlim)
-    _mark_end(axes, result)
-    _title(fig, result, "Actuators")
-    return _finish(fig, path)
+    return _decorate(fig, axes, result, "Actuators", xlim, path)
 
 
 def plot_disturbances(result, path: Path | None = None):
@@ -114,10 +94,19 @@ def plot_disturbances(result, path: Path | None = None):
         for i, axis in enumerate("xyz"):
             ax.plot(t, result.external[:, sl][:, i] * scale, lw=0.8, label=axis)
         ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8, ncol=3)
+    return _decorate(fig, axes, result, "Disturbances", None, path)
+
+
+def _decorate(fig, axes, result, what: str, xlim, path: Path | None):
+    """Grid, time axis, end-of-run marker and title shared by every figure; save or return."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
-    _title(fig, result, "Disturbances")
+    if xlim:
+        axes[-1].set_xlim(*xlim)
+    _mark_end(axes, result)
+    _title(fig, result, what)
     return _finish(fig, path)
 
 

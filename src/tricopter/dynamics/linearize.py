@@ -36,7 +36,9 @@ from ..state import (
     OMEGA,
     P_W,
     Q_WB,
+    STATE_NAMES,
     STATE_SIZE,
+    TILT,
     V_W,
     W_B,
 )
@@ -68,20 +70,16 @@ class EulerLayout:
 
 
 EULER_STATE_NAMES: tuple[str, ...] = (
-    "p_W_x_m",
-    "p_W_y_m",
-    "p_W_z_m",
+    *STATE_NAMES[P_W],
     "roll_rad",
     "pitch_rad",
     "yaw_rad",
-    "v_W_x_mps",
-    "v_W_y_mps",
-    "v_W_z_mps",
+    *STATE_NAMES[V_W],
     "roll_rate_radps",
     "pitch_rate_radps",
     "yaw_rate_radps",
-    *(f"omega{i + 1}_radps" for i in range(N_ROTORS)),
-    "tilt_rad",
+    *STATE_NAMES[OMEGA],
+    *STATE_NAMES[TILT],
 )
 DISTURBANCE_INPUT_NAMES: tuple[str, ...] = (
     "dist_force_B_x_N",
