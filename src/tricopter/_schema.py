@@ -107,6 +107,11 @@ class TableReader:
         self._used: set[str] = set()
 
     # -- helpers ---------------------------------------------------------------------------
+    @property
+    def data(self) -> dict:
+        """The table as parsed (unchecked; for tables validated elsewhere, like overrides)."""
+        return self._table
+
     def key_path(self, key: str | int) -> str:
         if isinstance(key, int):
             return f"{self.path}[{key}]"

@@ -113,7 +113,7 @@ def _read_vehicle_ref(r: TableReader, base_dir: Path, label: str) -> VehiclePara
     preset = r.string("preset", None, choices=PRESETS)
     file = r.string("file", None)
     ov = r.table("overrides")
-    overrides = ov._table
+    overrides = ov.data
     r.finish()
     if preset is None and file is None:
         if not r.has("preset") and not r.has("file"):
@@ -238,7 +238,7 @@ def _read_sensors(r: TableReader) -> SensorConfig | None:
     return SensorConfig(**values)
 
 
-def _read_disturbance(r: TableReader, duration_s: float | None) -> dict[str, Any] | None:
+def _read_disturbance(r: TableReader) -> dict[str, Any] | None:
     kind = r.string("type", choices=_DISTURBANCE_TYPES)
     start = r.number("start_s", ge=0.0)
     end = r.number("end_s", gt=0.0)
@@ -346,6 +346,8 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
     kind = c.string("kind", choices=tuple(sorted(CONTROLLER_KINDS)))
     if c.has("model"):
         model = _read_vehicle_ref(c.table("model"), base, "controller.model")
+    elif vehicle is None:
+        model = None  # the vehicle's own problems are already reported
     else:
         # documented default: the vehicle's preset or file WITHOUT the vehicle's overrides
         v_tab = table.get("vehicle") if isinstance(table.get("vehicle"), dict) else {}
@@ -359,7 +361,7 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
     reference = _read_reference(r.table("reference", required=True))
     initial = _read_initial(r.table("initial"))
     sensors = _read_sensors(r.table("sensors"))
-    disturbances = [_read_disturbance(d, duration) for d in r.tables("disturbances")]
+    disturbances = [_read_disturbance(d) for d in r.tables("disturbances")]
 
     t = r.table("termination")
     max_tilt = t.number("max_tilt_deg", 80.0, gt=0.0, le=180.0)
