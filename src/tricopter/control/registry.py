@@ -6,63 +6,19 @@ built from the controller's NOMINAL vehicle model only: the true vehicle never r
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, get_type_hints
-
 from .._schema import TableReader
-from ..params import VehicleParams
-from .base import Controller
+from .adaptive_st import ADAPTIVE_ST_KIND
 from .cascaded_pid import CascadedPID, CascadedPIDGains
+from .kinds import ControllerKind, read_gains
 
 __all__ = ["CONTROLLER_KINDS", "ControllerKind", "read_gains", "register"]
-
-
-@dataclass(frozen=True)
-class ControllerKind:
-    """How to read and build one kind of controller.
-
-    Attributes
-    ----------
-    name : str
-    read : callable
-        ``read(table_reader) -> config`` (records issues on the reader, returns None if invalid).
-    build : callable
-        ``build(config, model, rate_hz) -> Controller``.
-    """
-
-    name: str
-    read: Callable[[TableReader], Any]
-    build: Callable[[Any, VehicleParams, float], Controller]
-
 
 CONTROLLER_KINDS: dict[str, ControllerKind] = {}
 
 
 def register(kind: ControllerKind) -> None:
-    """Add a controller kind (used by the modules that define controllers)."""
+    """Add a controller kind (a user's own controller, or the shipped ones below)."""
     CONTROLLER_KINDS[kind.name] = kind
-
-
-def read_gains(reader: TableReader, cls: type) -> Any:
-    """Read a frozen gains dataclass from ``reader``: every field optional (the class default),
-    floats and 3-tuples of floats must be >= 0, unknown keys rejected."""
-    hints = get_type_hints(cls)
-    values: dict[str, Any] = {}
-    ok = True
-    for f in dataclasses.fields(cls):
-        hint = hints[f.name]
-        if getattr(hint, "__origin__", None) is tuple:
-            v = reader.vector(f.name, len(hint.__args__), f.default, ge=0.0)
-        elif hint is bool:
-            v = reader.boolean(f.name, f.default)
-        else:
-            v = reader.number(f.name, f.default, ge=0.0)
-        ok &= v is not None
-        values[f.name] = v
-    reader.finish()
-    return cls(**values) if ok else None
 
 
 def _read_cascaded(reader: TableReader) -> CascadedPIDGains | None:
@@ -76,3 +32,4 @@ register(
         build=lambda gains, model, rate_hz: CascadedPID(model, gains, rate_hz),
     )
 )
+register(ADAPTIVE_ST_KIND)

@@ -1,0 +1,52 @@
+"""How a controller kind is described to the scenario loader (no controller imports here)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, get_type_hints
+
+from .._schema import TableReader
+from ..params import VehicleParams
+from .base import Controller
+
+__all__ = ["ControllerKind", "read_gains"]
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """How to read and build one kind of controller.
+
+    Attributes
+    ----------
+    name : str
+    read : callable
+        ``read(table_reader) -> config`` (records issues on the reader, returns None if invalid).
+    build : callable
+        ``build(config, model, rate_hz) -> Controller``.
+    """
+
+    name: str
+    read: Callable[[TableReader], Any]
+    build: Callable[[Any, VehicleParams, float], Controller]
+
+
+def read_gains(reader: TableReader, cls: type) -> Any:
+    """Read a frozen gains dataclass from ``reader``: every field optional (the class default),
+    floats and 3-tuples of floats must be >= 0, unknown keys rejected."""
+    hints = get_type_hints(cls)
+    values: dict[str, Any] = {}
+    ok = True
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        if getattr(hint, "__origin__", None) is tuple:
+            v = reader.vector(f.name, len(hint.__args__), f.default, ge=0.0)
+        elif hint is bool:
+            v = reader.boolean(f.name, f.default)
+        else:
+            v = reader.number(f.name, f.default, ge=0.0)
+        ok &= v is not None
+        values[f.name] = v
+    reader.finish()
+    return cls(**values) if ok else None

@@ -1,0 +1,258 @@
+"""The 200 s test-bed experiment of Jin & Xian (2017), for the adaptive and the H∞ controller.
+
+Both controllers fly ``scenarios/jin2017_experiment.toml`` with the same seed (so the same sensor
+noise and fan gusts). Metrics are taken per phase of the experiment — ``hover`` (5-70 s),
+``wind`` (70-100 s), ``push1`` (120-150 s), ``push2`` (150-200 s) — for the TRUE state
+(``max_abs``, ``rms``) and the MEASURED state (``max_abs_meas``, ``rms_meas``, what the paper's
+plots show). Recovery after a push is the time until the true error enters its band (roll and
+pitch 1°, yaw 3°, altitude 5 cm) and stays there 2 s.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
+from ..params import read_toml
+from ..sim.results import SimResult
+from ..sim.scenario import run_scenario, scenario_from_table
+
+__all__ = [
+    "CONTROLLERS",
+    "PAPER",
+    "PHASES",
+    "PUSH_TIMES_S",
+    "RECOVERY_BANDS",
+    "experiment_metrics",
+    "experiment_table",
+    "metrics_markdown",
+    "run_experiment",
+]
+
+PHASES: dict[str, tuple[float, float]] = {
+    "hover": (5.0, 70.0),
+    "wind": (70.0, 100.0),
+    "push1": (120.0, 150.0),
+    "push2": (150.0, 200.0),
+}
+PUSH_TIMES_S: dict[str, float] = {"push1": 120.0, "push2": 150.0}
+RECOVERY_BANDS: dict[str, float] = {"roll_deg": 1.0, "pitch_deg": 1.0, "yaw_deg": 3.0, "alt_m": 0.05}
+RECOVERY_HOLD_S = 2.0
+CONTROLLERS: tuple[str, ...] = ("adaptive_st", "hinf")
+B_TRUE = 0.82
+R_TRUE = 0.003
+
+# What the paper reports (spec §9), for the table beside our numbers.
+PAPER: dict[str, dict[str, str]] = {
+    "adaptive_st": {
+        "hover": "roll/pitch within ±1°, yaw within ±2°",
+        "wind": "roll/pitch near 2°, yaw within ±3°",
+        "recovery": "back near the set point about 5 s after each push",
+        "estimates": "b_hat settles near 0.82 and r_hat near 0.003 after about 2 s",
+    },
+    "hinf": {
+        "hover": "roll/pitch within ±1.5°, yaw within ±3°",
+        "wind": "roll about 5°, yaw down to −10°",
+        "recovery": "about 10 s to recover",
+        "estimates": "—",
+    },
+}
+
+
+def _default_scenario_path() -> Path:
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / "scenarios" / "jin2017_experiment.toml"
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError("scenarios/jin2017_experiment.toml not found next to the package")
+
+
+def experiment_table(controller: str, scenario_path: Path | None = None) -> dict[str, Any]:
+    """The experiment's scenario table with ``controller`` in the ``[controller]`` section."""
+    table = read_toml(scenario_path or _default_scenario_path())
+    if controller == table["controller"]["kind"]:
+        return table
+    out = copy.deepcopy(table)
+    out["controller"] = {"kind": controller, "model": copy.deepcopy(table["controller"]["model"])}
+    return out
+
+
+def experiment_metrics(result: SimResult) -> dict[str, Any]:
+    """Per-phase errors, push recoveries and (adaptive) estimate metrics of one run."""
+    true_err = tracking_errors(result, "true")
+    meas_err = tracking_errors(result, "meas")
+    t = result.t_s
+    phases: dict[str, Any] = {}
+    for name, (t0, t1) in PHASES.items():
+        per_channel = {}
+        for i, ch in enumerate(CHANNELS):
+            st = error_stats(t, true_err[:, i], t0, t1)
+            meas = error_stats(t, meas_err[:, i], t0, t1)
+            per_channel[ch] = {
+                "max_abs": st["max_abs"],
+                "rms": st["rms"],
+                "mean": st["mean"],
+                "max_abs_meas": meas["max_abs"],
+                "rms_meas": meas["rms"],
+            }
+        phases[name] = per_channel
+    recovery = {
+        push: {
+            ch: recovery_time(t, true_err[:, i], t_push, RECOVERY_BANDS[ch], RECOVERY_HOLD_S)
+            for i, ch in enumerate(CHANNELS)
+        }
+        for push, t_push in PUSH_TIMES_S.items()
+    }
+    out: dict[str, Any] = {
+        "termination_reason": result.termination,
+        "t_end_s": result.t_end_s,
+        "phases": phases,
+        "recovery_s": recovery,
+    }
+    names = result.signal_names
+    if "b_hat_N_per_kradps2" in names:
+        b_hat = result.signals[:, names.index("b_hat_N_per_kradps2")]
+        r_hat = result.signals[:, names.index("r_hat_Nm_per_kradps2")]
+        k60 = int(np.searchsorted(t, 60.0))
+        k20 = int(np.searchsorted(t, 20.0))
+        out["b_hat_60s"] = float(b_hat[min(k60, b_hat.size - 1)])
+        out["r_hat_60s"] = float(r_hat[min(k60, r_hat.size - 1)])
+        out["b_hat_20s"] = float(b_hat[min(k20, b_hat.size - 1)])
+        final = b_hat[-1]
+        outside = np.flatnonzero(np.abs(b_hat - final) > 0.05 * abs(final))
+        out["b_hat_settle_s"] = float(t[outside[-1] + 1]) if outside.size else 0.0
+        out["b_hat_final"] = float(final)
+        out["r_hat_final"] = float(r_hat[-1])
+        out["b_true"] = B_TRUE
+        out["r_true"] = R_TRUE
+    return out
+
+
+def _run_one(args: tuple[str, dict[str, Any], str, int, bool]) -> SimResult:
+    controller, table, base_dir, seed, show_progress = args
+    scenario = scenario_from_table(table, base_dir=base_dir, source=f"jin2017_experiment ({controller})")
+    marks = iter(range(10, 101, 10))
+    state = {"next": next(marks)}
+
+    def progress(fraction: float) -> None:
+        while state["next"] is not None and fraction * 100.0 >= state["next"] - 1e-9:
+            print(f"  {controller:<12} {state['next']:3d} %", file=sys.stderr, flush=True)
+            state["next"] = next(marks, None)
+
+    return run_scenario(scenario, seed=seed, progress=progress if show_progress else None)
+
+
+def run_experiment(
+    seed: int | None = None,
+    *,
+    controllers: tuple[str, ...] = CONTROLLERS,
+    scenario_path: Path | None = None,
+    workers: int = 2,
+    show_progress: bool = True,
+    duration_s: float | None = None,
+) -> tuple[dict[str, SimResult], dict[str, Any]]:
+    """Fly the experiment with each controller on the same seed, in parallel processes.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Overrides the scenario's seed (the same for every controller).
+    controllers : tuple of str
+    scenario_path : Path, optional
+        Default: ``scenarios/jin2017_experiment.toml``.
+    workers : int
+        Processes (1 runs in this process).
+    show_progress : bool
+    duration_s : float, optional
+        Shorten the experiment (for quick looks and tests).
+
+    Returns
+    -------
+    results : dict of SimResult
+    metrics : dict
+        The ``metrics.json`` content.
+    """
+    path = scenario_path or _default_scenario_path()
+    jobs = []
+    for c in controllers:
+        table = experiment_table(c, path)
+        if duration_s is not None:
+            table["duration_s"] = float(duration_s)
+        s = table.get("seed", 0) if seed is None else int(seed)
+        jobs.append((c, table, str(path.parent), s, show_progress))
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            runs = list(pool.map(_run_one, jobs))
+    else:
+        runs = [_run_one(j) for j in jobs]
+    results = dict(zip(controllers, runs, strict=True))
+    metrics = {c: experiment_metrics(r) for c, r in results.items()}
+    metrics["seed"] = jobs[0][3]
+    return results, metrics
+
+
+def _fmt(x: Any, digits: int = 2) -> str:
+    if x is None:
+        return "never"
+    return f"{x:.{digits}f}"
+
+
+def metrics_markdown(metrics: dict[str, Any]) -> str:
+    """``metrics.md``: the phase tables of each controller beside the paper's reported numbers."""
+    lines = [
+        "# Jin & Xian (2017) experiment, reproduced",
+        "",
+        f"Seed {metrics.get('seed')}. Errors against the reference: true state (measured state in brackets,",
+        "what the paper's plots show). Angles in degrees, altitude in metres.",
+        "",
+    ]
+    for c in CONTROLLERS:
+        if c not in metrics:
+            continue
+        m = metrics[c]
+        lines += [f"## {c}", "", f"Run: {m['termination_reason']} at {m['t_end_s']:.1f} s.", ""]
+        lines += ["| phase | channel | max abs | rms | paper |", "|---|---|---|---|---|"]
+        for phase, chans in m["phases"].items():
+            paper = PAPER[c].get(phase, "") if phase in ("hover", "wind") else ""
+            for ch, st in chans.items():
+                lines.append(
+                    f"| {phase} | {ch} | {_fmt(st['max_abs'], 3)} ({_fmt(st['max_abs_meas'], 3)}) "
+                    f"| {_fmt(st['rms'], 3)} ({_fmt(st['rms_meas'], 3)}) | {paper if ch == 'roll_deg' else ''} |"
+                )
+        lines += ["", "Recovery after the pushes (s; band roll/pitch 1°, yaw 3°, altitude 5 cm, held 2 s):", ""]
+        lines += ["| push | roll | pitch | yaw | altitude | paper |", "|---|---|---|---|---|---|"]
+        for push, rec in m["recovery_s"].items():
+            cells = " | ".join(_fmt(rec[ch]) for ch in CHANNELS)
+            lines.append(f"| {push} | {cells} | {PAPER[c]['recovery']} |")
+        if "b_hat_60s" in m:
+            lines += [
+                "",
+                f"Estimates: b_hat(20 s) = {m['b_hat_20s']:.4f}, b_hat(60 s) = {m['b_hat_60s']:.4f} "
+                f"(true {m['b_true']}), settles (within 5 % of its final {m['b_hat_final']:.4f}) at "
+                f"{m['b_hat_settle_s']:.2f} s; r_hat(60 s) = {m['r_hat_60s']:.5f} (true {m['r_true']}), "
+                f"final {m['r_hat_final']:.5f}. Paper: {PAPER[c]['estimates']}.",
+            ]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(results: dict[str, SimResult], metrics: dict[str, Any], out_dir: Path) -> list[Path]:
+    """metrics.json, metrics.md, each run's timeseries/summary, and the figures."""
+    from ..analysis.experiment_plots import experiment_figures
+    from ..sim.results import _jsonable
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n")
+    (out / "metrics.md").write_text(metrics_markdown(metrics))
+    for c, r in results.items():
+        r.save(out / c)
+    return [out / "metrics.json", out / "metrics.md", *experiment_figures(results, out)]
