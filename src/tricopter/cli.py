@@ -152,6 +152,51 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    from .experiments import jin2017
+
+    out = Path(args.out)
+    controllers = tuple(args.controllers) if args.controllers else jin2017.CONTROLLERS
+    print(f"reproducing Jin & Xian (2017): {', '.join(controllers)} on the 200 s test-bed experiment", file=sys.stderr)
+    t0 = time.perf_counter()
+    results, metrics = jin2017.run_experiment(
+        args.seed,
+        controllers=controllers,
+        scenario_path=Path(args.scenario) if args.scenario else None,
+        workers=args.workers,
+        show_progress=not args.quiet,
+        duration_s=args.duration,
+    )
+    wall = time.perf_counter() - t0
+    metrics["wall_time_s"] = wall
+    paths = jin2017.write_outputs(results, metrics, out)
+    print(jin2017.metrics_markdown(metrics))
+    print(f"wall time {wall:.1f} s; wrote {len(paths)} files under {out}")
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from .control.hinf import HinfConfig, design_hinf, design_to_dict, format_design
+
+    params = _load_vehicle_arg(args.vehicle)
+    design = design_hinf(params, HinfConfig(), args.rate_hz)
+    if args.json:
+        print(json.dumps(design_to_dict(design), indent=2))
+    else:
+        print(format_design(design))
+    return 0
+
+
+def _cmd_check_gains(args: argparse.Namespace) -> int:
+    from .control.gain_check import check_gains, format_gain_check
+
+    result = check_gains(_load_vehicle_arg(args.vehicle))
+    print(json.dumps(result, indent=2) if args.json else format_gain_check(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tricopter`` command."""
     parser = argparse.ArgumentParser(
@@ -178,6 +223,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_trim)
 
+    p = sub.add_parser("reproduce", help="reproduce a paper's experiment (metrics.json, metrics.md, figures)")
+    p.add_argument("paper", choices=("jin2017",), help="which paper")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=_nonnegative_int, help="override the experiment's seed (same for every controller)")
+    p.add_argument("--controllers", nargs="+", choices=("adaptive_st", "hinf"), help="default: both")
+    p.add_argument("--scenario", help="another experiment scenario file (default scenarios/jin2017_experiment.toml)")
+    p.add_argument("--duration", type=_positive_float, help="shorten the experiment (s)")
+    p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("design", help="rebuild a controller design from code and report it")
+    p.add_argument("what", choices=("hinf",), help="which design")
+    p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
+    p.add_argument("--rate-hz", type=_positive_float, default=500.0, help="control rate for discretisation")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_design)
+
+    p = sub.add_parser("check-gains", help="gain conditions of the adaptive super-twisting controller")
+    p.add_argument("--controller", choices=("adaptive_st",), default="adaptive_st")
+    p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_check_gains)
+
     p = sub.add_parser("plot", help="redraw the figures of a results directory")
     p.add_argument("dir", help="directory written by 'tricopter run'")
     p.add_argument("--out", help="where to write the figures (default: DIR)")
@@ -192,6 +261,23 @@ def _nonnegative_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = _nonnegative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
     return value
 
 

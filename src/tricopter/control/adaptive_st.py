@@ -177,8 +177,7 @@ class AdaptiveSuperTwisting:
         self.v = np.zeros(N_ETA)
         self.b_hat = float(self.gains.b_hat0)
         self.r_hat = float(self.gains.r_hat0)
-        self.s = np.zeros(N_ETA)
-        self._saturated = False
+        self._log = np.concatenate([np.zeros(2 * N_ETA), [self.b_hat, self.r_hat, 0.0]])
 
     def update(self, t_s: float, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         g, m = self.gains, self.model
@@ -246,6 +245,9 @@ class AdaptiveSuperTwisting:
         mu = float(big_l @ grad)
         nu = float(big_r @ grad)
 
+        # the values that produced this sample's command, for the log and V
+        self._log = np.concatenate([s, self.v, [self.b_hat, self.r_hat, float(saturated)]])
+
         # step 6: updates
         dt = self.dt_s
         if not (g.freeze_on_saturation and saturated):
@@ -255,8 +257,6 @@ class AdaptiveSuperTwisting:
                 r_rate = smooth_projection(r_rate, self.r_hat, g.r_min, g.r_max, g.epsilon * (g.r_max - g.r_min))
             self.r_hat += dt * r_rate
         self.v = self.v + dt * (-k3 * sg - k4 * s)
-        self.s = s
-        self._saturated = saturated
 
         u = np.empty(INPUT_SIZE)
         u[U_OMEGA] = omega
@@ -264,16 +264,18 @@ class AdaptiveSuperTwisting:
         return u
 
     def signals(self) -> np.ndarray:
-        return np.concatenate([self.s, self.v, [self.b_hat, self.r_hat, float(self._saturated)]])
+        """``s_k``, ``v_k``, ``b_hat_k``, ``r_hat_k`` (the values that made this sample's command)."""
+        return self._log.copy()
 
     def lyapunov(self, b_true: float, r_true: float) -> float:
-        """``V`` of spec §4.1 at the current ``s``, ``v`` and estimates, for known true b, r (krad units)."""
+        """``V`` of spec §4.1 at the last sample's ``s_k``, ``v_k`` and estimates, for given true
+        ``b``, ``r`` in krad units (only a test or an analysis knows them)."""
         g = self.gains
-        v0 = lyapunov_v0(self.s, self.v, self.k1, self.k2, self.k3, self.k4)
+        n = len(self.k1)
+        s, v, b_hat, r_hat = self._log[:n], self._log[n : 2 * n], self._log[2 * n], self._log[2 * n + 1]
+        v0 = lyapunov_v0(s, v, self.k1, self.k2, self.k3, self.k4)
         return float(
-            self.weights @ v0
-            + 0.5 * g.gamma1 * (b_true - self.b_hat) ** 2
-            + 0.5 * g.gamma2 * (r_true - self.r_hat) ** 2
+            self.weights @ v0 + 0.5 * g.gamma1 * (b_true - b_hat) ** 2 + 0.5 * g.gamma2 * (r_true - r_hat) ** 2
         )
 
 

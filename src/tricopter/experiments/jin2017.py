@@ -121,11 +121,13 @@ def experiment_metrics(result: SimResult) -> dict[str, Any]:
     if "b_hat_N_per_kradps2" in names:
         b_hat = result.signals[:, names.index("b_hat_N_per_kradps2")]
         r_hat = result.signals[:, names.index("r_hat_Nm_per_kradps2")]
-        k60 = int(np.searchsorted(t, 60.0))
-        k20 = int(np.searchsorted(t, 20.0))
-        out["b_hat_60s"] = float(b_hat[min(k60, b_hat.size - 1)])
-        out["r_hat_60s"] = float(r_hat[min(k60, r_hat.size - 1)])
-        out["b_hat_20s"] = float(b_hat[min(k20, b_hat.size - 1)])
+
+        def at(series: np.ndarray, t_s: float) -> float | None:
+            return float(series[int(np.searchsorted(t, t_s))]) if t[-1] >= t_s else None
+
+        out["b_hat_20s"] = at(b_hat, 20.0)
+        out["b_hat_60s"] = at(b_hat, 60.0)
+        out["r_hat_60s"] = at(r_hat, 60.0)
         final = b_hat[-1]
         outside = np.flatnonzero(np.abs(b_hat - final) > 0.05 * abs(final))
         out["b_hat_settle_s"] = float(t[outside[-1] + 1]) if outside.size else 0.0
@@ -201,7 +203,7 @@ def run_experiment(
 
 def _fmt(x: Any, digits: int = 2) -> str:
     if x is None:
-        return "never"
+        return "-"
     return f"{x:.{digits}f}"
 
 
@@ -230,14 +232,14 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
         lines += ["", "Recovery after the pushes (s; band roll/pitch 1°, yaw 3°, altitude 5 cm, held 2 s):", ""]
         lines += ["| push | roll | pitch | yaw | altitude | paper |", "|---|---|---|---|---|---|"]
         for push, rec in m["recovery_s"].items():
-            cells = " | ".join(_fmt(rec[ch]) for ch in CHANNELS)
+            cells = " | ".join("never" if rec[ch] is None else _fmt(rec[ch]) for ch in CHANNELS)
             lines.append(f"| {push} | {cells} | {PAPER[c]['recovery']} |")
         if "b_hat_60s" in m:
             lines += [
                 "",
-                f"Estimates: b_hat(20 s) = {m['b_hat_20s']:.4f}, b_hat(60 s) = {m['b_hat_60s']:.4f} "
+                f"Estimates: b_hat(20 s) = {_fmt(m['b_hat_20s'], 4)}, b_hat(60 s) = {_fmt(m['b_hat_60s'], 4)} "
                 f"(true {m['b_true']}), settles (within 5 % of its final {m['b_hat_final']:.4f}) at "
-                f"{m['b_hat_settle_s']:.2f} s; r_hat(60 s) = {m['r_hat_60s']:.5f} (true {m['r_true']}), "
+                f"{m['b_hat_settle_s']:.2f} s; r_hat(60 s) = {_fmt(m['r_hat_60s'], 5)} (true {m['r_true']}), "
                 f"final {m['r_hat_final']:.5f}. Paper: {PAPER[c]['estimates']}.",
             ]
         lines.append("")

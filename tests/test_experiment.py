@@ -1,0 +1,81 @@
+"""The Jin & Xian experiment: metrics code on synthetic signals, and the reproduction itself."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tricopter.analysis.metrics import error_stats, recovery_time
+from tricopter.experiments.jin2017 import PHASES, experiment_metrics, metrics_markdown
+from tricopter.references.setpoint import REF_SIZE
+from tricopter.rotation import quat_from_euler
+from tricopter.sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_SIZE
+from tricopter.sim.results import SimResult
+from tricopter.state import EXT_SIZE, I_P_Z, INPUT_SIZE, Q_WB, STATE_SIZE
+
+
+def test_error_stats_known_answers():
+    t = np.arange(0.0, 10.0, 0.001)
+    err = 2.0 * np.sin(2 * math.pi * t)
+    st = error_stats(t, err, 1.0, 9.0)
+    assert st["max_abs"] == pytest.approx(2.0, rel=1e-5)
+    assert st["rms"] == pytest.approx(math.sqrt(2.0), rel=1e-4)
+    assert st["mean"] == pytest.approx(0.0, abs=1e-9)
+    assert error_stats(t, err, 20.0, 30.0)["max_abs"] is None
+
+
+def test_recovery_time_known_answers():
+    t = np.arange(0.0, 30.0, 0.002)
+    tau = 1.5
+    err = np.where(t >= 10.0, 10.0 * np.exp(-(t - 10.0) / tau), 0.0)
+    # enters the 1-deg band after tau ln 10 and stays
+    assert recovery_time(t, err, 10.0, 1.0, 2.0) == pytest.approx(tau * math.log(10.0), abs=0.003)
+    # a later excursion inside the hold window restarts the clock
+    bumped = err + np.where((t > 15.0) & (t < 15.2), 3.0, 0.0)
+    assert recovery_time(t, bumped, 10.0, 1.0, 2.0) == pytest.approx(5.2, abs=0.003)
+    # never: the error stays out of the band
+    assert recovery_time(t, np.full_like(t, 5.0), 10.0, 1.0, 2.0) is None
+    # the hold must fit in the record
+    assert recovery_time(t, err, 10.0, 1.0, 25.0) is None
+
+
+def _synthetic(t, roll_deg, alt_err_m, b_hat):
+    n = t.size
+    state = np.zeros((n, STATE_SIZE))
+    state[:, Q_WB] = quat_from_euler(np.stack([np.radians(roll_deg), 0 * t, 0 * t], axis=-1))
+    state[:, I_P_Z] = 1.0 + alt_err_m
+    meas = np.zeros((n, MEAS_SIZE))
+    meas[:, MEAS_EULER][:, 0] = np.radians(roll_deg) + 0.01  # a constant measurement bias
+    meas[:, MEAS_P_W] = state[:, :3]
+    ref = np.zeros((n, REF_SIZE))
+    ref[:, 3] = 1.0
+    names = ("b_hat_N_per_kradps2", "r_hat_Nm_per_kradps2")
+    signals = np.stack([b_hat, np.full(n, 0.003)], axis=-1)
+    z = np.zeros((n, INPUT_SIZE))
+    return SimResult(t, state, meas, ref, z, z, np.zeros((n, EXT_SIZE)), signals, names, "completed", float(t[-1]))
+
+
+def test_experiment_metrics_on_synthetic_signals():
+    t = np.arange(0.0, 200.0, 0.01)
+    roll = np.where((t >= 70) & (t < 100), 1.5 * np.sin(t), 0.5 * np.sin(t))
+    roll = roll + np.where(t >= 120.0, 12.0 * np.exp(-(t - 120.0) / 0.8), 0.0)
+    alt = np.where(t < 5.0, -0.3, 0.02 * np.cos(t))
+    b_hat = 0.82 - 0.22 * np.exp(-t / 3.0)
+    m = experiment_metrics(_synthetic(t, roll, alt, b_hat))
+    assert set(m["phases"]) == set(PHASES)
+    assert m["phases"]["hover"]["roll_deg"]["max_abs"] == pytest.approx(0.5, rel=1e-3)
+    assert m["phases"]["hover"]["roll_deg"]["max_abs_meas"] == pytest.approx(0.5 + math.degrees(0.01), rel=1e-3)
+    assert m["phases"]["wind"]["roll_deg"]["max_abs"] == pytest.approx(1.5, rel=1e-3)
+    assert m["phases"]["hover"]["alt_m"]["rms"] == pytest.approx(0.02 / math.sqrt(2), rel=0.02)
+    # roll enters the 1 deg band when 12 exp(-t/0.8) + 0.5 sin(t) stays below 1
+    rec = m["recovery_s"]["push1"]["roll_deg"]
+    assert 0.8 * math.log(12.0 / 1.5) < rec < 0.8 * math.log(12.0 / 0.5) + 1.0
+    assert m["recovery_s"]["push1"]["pitch_deg"] == 0.0
+    assert m["b_hat_60s"] == pytest.approx(0.82, abs=1e-6)
+    # b_hat within 5 % of 0.82 from t = 3 ln(0.22 / 0.041)
+    assert m["b_hat_settle_s"] == pytest.approx(3.0 * math.log(0.22 / (0.05 * 0.82)), abs=0.02)
+    json.dumps(m)
+    assert "| hover | roll_deg |" in metrics_markdown({"adaptive_st": m, "seed": 1})
