@@ -153,6 +153,29 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.paper == "yang2013":
+        return _reproduce_yang(args)
+    return _reproduce_jin(args)
+
+
+def _reproduce_yang(args: argparse.Namespace) -> int:
+    from .experiments import yang2013
+
+    metrics = yang2013.run_reproduction(Path(args.out))
+    print((Path(args.out) / "metrics.md").read_text())
+    print(f"wrote metrics.json, metrics.md and {len(metrics.get('figures', []))} figures under {args.out}")
+    return 0
+
+
+def _cmd_linearize(args: argparse.Namespace) -> int:
+    from .experiments import yang2013
+
+    report = yang2013.linearize_report(_load_vehicle_arg(args.vehicle), args.drag)
+    print(json.dumps(report, indent=2) if args.json else yang2013.format_linearize_report(report))
+    return 0
+
+
+def _reproduce_jin(args: argparse.Namespace) -> int:
     import time
 
     from .experiments import jin2017
@@ -224,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_trim)
 
     p = sub.add_parser("reproduce", help="reproduce a paper's experiment (metrics.json, metrics.md, figures)")
-    p.add_argument("paper", choices=("jin2017",), help="which paper")
+    p.add_argument("paper", choices=("jin2017", "yang2013"), help="which paper")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=_nonnegative_int, help="override the experiment's seed (same for every controller)")
     p.add_argument("--controllers", nargs="+", choices=("adaptive_st", "hinf"), help="default: both")
@@ -233,6 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("linearize", help="hover linear models (12- and 10-state) and per-channel transfer functions")
+    p.add_argument("--vehicle", default="yang2013", help="preset name or vehicle TOML file")
+    p.add_argument("--drag", type=_nonnegative_float, help="linear drag K (N s/m) on every body axis")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_linearize)
 
     p = sub.add_parser("design", help="rebuild a controller design from code and report it")
     p.add_argument("what", choices=("hinf",), help="which design")
@@ -271,6 +300,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
     return value
 
 

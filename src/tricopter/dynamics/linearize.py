@@ -91,13 +91,19 @@ DISTURBANCE_INPUT_NAMES: tuple[str, ...] = (
 )
 
 
-def numerical_jacobian(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
-    """Central-difference Jacobian ``df/dx`` at ``x0``, step ``rel_step * max(1, |x_i|)``."""
+def numerical_jacobian(
+    f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, rel_step: float | np.ndarray = 1e-6
+) -> np.ndarray:
+    """Central-difference Jacobian ``df/dx`` at ``x0``, step ``rel_step * max(1, |x_i|)``.
+
+    ``rel_step`` may be an array with one step per variable.
+    """
     x0 = np.asarray(x0, dtype=float)
     f0 = np.asarray(f(x0))
     jac = np.empty((f0.size, x0.size))
+    steps = np.broadcast_to(np.asarray(rel_step, dtype=float), x0.shape)
     for i in range(x0.size):
-        h = rel_step * max(1.0, abs(x0[i]))
+        h = steps[i] * max(1.0, abs(x0[i]))
         xp, xm = x0.copy(), x0.copy()
         xp[i] += h
         xm[i] -= h
@@ -190,7 +196,15 @@ def linearize(
     u0 = np.asarray(u_op, dtype=float)
     ext0 = np.zeros(EXT_SIZE)
 
-    A = numerical_jacobian(lambda z: euler_derivatives(z, u0, params, ext0, mount), z0)
+    def f(z: np.ndarray) -> np.ndarray:
+        return euler_derivatives(z, u0, params, ext0, mount)
+
+    A = numerical_jacobian(f, z0)
+    # The quadratic drag |v| v has a zero slope at v = 0, but a central difference of step h reads
+    # q h there. The combination 2 D(h) - D(2h) is exact for |v| v at 0 (and beyond |v| > 2h) and
+    # still second order for the smooth terms, so the velocity columns use it.
+    vel = np.arange(EulerLayout.SIZE)[EulerLayout.V_W]
+    A[:, vel] = 2.0 * A[:, vel] - numerical_jacobian(f, z0, 2e-6)[:, vel]
     B = numerical_jacobian(lambda u: euler_derivatives(z0, u, params, ext0, mount), u0)
     inputs = list(INPUT_NAMES)
     if disturbance_inputs:

@@ -196,9 +196,45 @@ def run_experiment(
     else:
         runs = [_run_one(j) for j in jobs]
     results = dict(zip(controllers, runs, strict=True))
-    metrics = {c: experiment_metrics(r) for c, r in results.items()}
+    metrics: dict[str, Any] = {c: experiment_metrics(r) for c, r in results.items()}
+    if "adaptive_st" in metrics and results["adaptive_st"].t_end_s >= PHASES["push2"][1] - 1e-9:
+        metrics["adaptive_st"]["acceptance"] = acceptance(metrics["adaptive_st"])
     metrics["seed"] = jobs[0][3]
     return results, metrics
+
+
+def acceptance(m: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The issue's targets for ``adaptive_st``, each ``{"value", "bound", "pass"}``.
+
+    Hover (measured): roll, pitch <= 1 deg, yaw <= 2 deg; hover (true): roll, pitch <= 1 deg,
+    yaw <= 3 deg, altitude RMS <= 5 cm; wind (true): roll, pitch <= 2 deg, yaw <= 3 deg; recovery
+    after each push <= 5 s in roll, pitch and yaw; b_hat within 2 % of 0.82 by 20 s; r_hat within
+    25 % of 0.003 at 60 s.
+    """
+    hover, wind = m["phases"]["hover"], m["phases"]["wind"]
+    checks: dict[str, tuple[float | None, float]] = {
+        "hover_meas_roll_deg": (hover["roll_deg"]["max_abs_meas"], 1.0),
+        "hover_meas_pitch_deg": (hover["pitch_deg"]["max_abs_meas"], 1.0),
+        "hover_meas_yaw_deg": (hover["yaw_deg"]["max_abs_meas"], 2.0),
+        "hover_true_roll_deg": (hover["roll_deg"]["max_abs"], 1.0),
+        "hover_true_pitch_deg": (hover["pitch_deg"]["max_abs"], 1.0),
+        "hover_true_yaw_deg": (hover["yaw_deg"]["max_abs"], 3.0),
+        "hover_alt_rms_m": (hover["alt_m"]["rms"], 0.05),
+        "wind_true_roll_deg": (wind["roll_deg"]["max_abs"], 2.0),
+        "wind_true_pitch_deg": (wind["pitch_deg"]["max_abs"], 2.0),
+        "wind_true_yaw_deg": (wind["yaw_deg"]["max_abs"], 3.0),
+    }
+    for push, rec in m["recovery_s"].items():
+        for ch in ("roll_deg", "pitch_deg", "yaw_deg"):
+            checks[f"recovery_{push}_{ch}_s"] = (rec[ch], 5.0)
+    b20 = m.get("b_hat_20s")
+    r60 = m.get("r_hat_60s")
+    checks["b_hat_20s_rel_err"] = (None if b20 is None else abs(b20 - B_TRUE) / B_TRUE, 0.02)
+    checks["r_hat_60s_rel_err"] = (None if r60 is None else abs(r60 - R_TRUE) / R_TRUE, 0.25)
+    return {
+        name: {"value": value, "bound": bound, "pass": value is not None and value <= bound}
+        for name, (value, bound) in checks.items()
+    }
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -241,6 +277,12 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
                 f"(true {m['b_true']}), settles (within 5 % of its final {m['b_hat_final']:.4f}) at "
                 f"{m['b_hat_settle_s']:.2f} s; r_hat(60 s) = {_fmt(m['r_hat_60s'], 5)} (true {m['r_true']}), "
                 f"final {m['r_hat_final']:.5f}. Paper: {PAPER[c]['estimates']}.",
+            ]
+        if "acceptance" in m:
+            failed = [k for k, v in m["acceptance"].items() if not v["pass"]]
+            lines += ["", f"Targets of the issue: {len(m['acceptance']) - len(failed)} of {len(m['acceptance'])} met."]
+            lines += [
+                f"- NOT met: {k} = {m['acceptance'][k]['value']} (bound {m['acceptance'][k]['bound']})" for k in failed
             ]
         lines.append("")
     return "\n".join(lines)
