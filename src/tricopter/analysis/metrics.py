@@ -103,3 +103,61 @@ def tracking_metrics(result, from_s: float = 5.0) -> dict[str, dict[str, float |
         stats.update({f"{k}_meas": v for k, v in meas.items()})
         out[ch] = stats
     return out
+
+
+def step_metrics(result, jumps, band: float = 0.02, offset_window_s: float = 1.0) -> list[dict]:
+    """Settling time, overshoot and steady offset of every reference step.
+
+    Parameters
+    ----------
+    result : SimResult
+    jumps : list of (float, numpy.ndarray)
+        ``(time_s, change of eta)`` of the set-point schedule.
+    band : float
+        Settling band as a fraction of the step size (2 %).
+    offset_window_s : float
+        The steady offset is the mean error over this long a window before the next step (or the end).
+
+    Returns
+    -------
+    list of dict
+        One per (step, channel that moved): ``channel``, ``time_s``, ``size``, ``settling_s``
+        (None if it never settles before the next step), ``overshoot_pct``, ``steady_offset``
+        (in the channel's unit: deg or m).
+    """
+    err = -tracking_errors(result, "true")  # reference minus output, deg / m
+    t = result.t_s
+    times = [tj for tj, _ in jumps] + [float(t[-1])]
+    out = []
+    for k, (t0, jump) in enumerate(jumps):
+        t1 = next((tn for tn in times[k + 1 :] if tn > t0), float(t[-1]))
+        window = (t >= t0) & (t < t1)
+        if not window.any():
+            continue
+        for i, ch in enumerate(CHANNELS):
+            size = float(jump[i])
+            if size == 0.0 or not np.isfinite(size):
+                continue
+            size_u = math.degrees(size) if i < 3 else size
+            e = err[window, i]
+            tw = t[window]
+            outside = np.flatnonzero(np.abs(e) > band * abs(size_u))
+            if outside.size == 0:
+                settling = 0.0
+            elif outside[-1] + 1 < tw.size and tw[-1] - tw[outside[-1] + 1] >= offset_window_s:
+                settling = float(tw[outside[-1] + 1] - t0)
+            else:
+                settling = None
+            overshoot = float(max(0.0, -np.min(e * np.sign(size_u))) / abs(size_u) * 100.0)
+            tail = tw >= t1 - offset_window_s
+            out.append(
+                {
+                    "channel": ch,
+                    "time_s": float(t0),
+                    "size": size_u,
+                    "settling_s": settling,
+                    "overshoot_pct": overshoot,
+                    "steady_offset": float(np.mean(e[tail])) if tail.any() else None,
+                }
+            )
+    return out

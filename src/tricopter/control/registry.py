@@ -10,6 +10,8 @@ from .._schema import TableReader
 from .adaptive_st import ADAPTIVE_ST_KIND
 from .cascaded_pid import CascadedPID, CascadedPIDGains
 from .kinds import ControllerKind, read_gains
+from .lqg import LQG_KIND
+from .pid import PID_KIND
 
 __all__ = ["CONTROLLER_KINDS", "ControllerKind", "read_gains", "register"]
 
@@ -33,3 +35,5 @@ register(
     )
 )
 register(ADAPTIVE_ST_KIND)
+register(PID_KIND)
+register(LQG_KIND)

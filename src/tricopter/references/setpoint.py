@@ -80,6 +80,11 @@ class SetpointSchedule:
             self._jumps.append((float(step.time_s), new - level))
             level = new
 
+    @property
+    def jumps(self) -> list[tuple[float, np.ndarray]]:
+        """The steps as ``(time_s, change of eta)``, in time order."""
+        return [(t, j.copy()) for t, j in self._jumps]
+
     def __call__(self, t_s: float) -> np.ndarray:
         """Reference vector ``[eta_d, eta_d_dot, eta_d_ddot]`` at ``t_s``, shape ``(REF_SIZE,)``."""
         out = np.zeros(REF_SIZE)

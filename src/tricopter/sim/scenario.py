@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import __version__
 from .._schema import TableReader, merge_tables
-from ..analysis.metrics import tracking_metrics
+from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS
 from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
 from ..dynamics.plant import Mount
@@ -446,4 +446,6 @@ def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None) 
         progress=progress,
     )
     metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
+    if scenario.reference.jumps:
+        metrics["steps"] = step_metrics(result, scenario.reference.jumps)
     return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)

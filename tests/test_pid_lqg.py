@@ -1,0 +1,85 @@
+"""Per-channel PID and LQG on the nonlinear tilt tricopter (Yang et al. designs carried over)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tricopter.control.lqg import LQGController, LQGGains, design_channels
+from tricopter.params import load_vehicle, read_toml
+from tricopter.references.setpoint import SetpointSchedule
+from tricopter.sim.scenario import run_scenario, scenario_from_table
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def _run(kind: str, noiseless: bool = True, **changes):
+    t = read_toml(SCENARIOS / f"yang2013_steps_{kind}.toml")
+    if noiseless:
+        t["sensors"] = {"noiseless": True}
+    for key, value in changes.items():
+        if key == "gains":
+            t["controller"].setdefault("gains", {}).update(value)
+        else:
+            t[key] = value
+    return run_scenario(scenario_from_table(t, base_dir=SCENARIOS))
+
+
+@pytest.fixture(scope="module", params=["pid", "lqg"])
+def steps(request):
+    return request.param, _run(request.param)
+
+
+def test_steps_settle_without_offset_under_b_c_mismatch(steps):
+    """The controller's b is 15 % low and c 50 % high; every step settles (2 % band, noiseless
+    sensors so the offset is the controller's own) and leaves no steady offset."""
+    kind, r = steps
+    s = scenario_from_table(read_toml(SCENARIOS / f"yang2013_steps_{kind}.toml"), base_dir=SCENARIOS)
+    assert s.controller_model.rotor.thrust_coeff_Ns2prad2 == pytest.approx(
+        0.848 * s.vehicle.rotor.thrust_coeff_Ns2prad2, rel=1e-3
+    )
+    assert r.termination == "completed"
+    metrics = r.metrics["steps"]
+    assert {m["channel"] for m in metrics} == {"roll_deg", "pitch_deg", "yaw_deg", "alt_m"}
+    for m in metrics:
+        assert m["settling_s"] is not None and m["settling_s"] < 9.0, m
+        assert abs(m["steady_offset"]) < 0.02 * abs(m["size"]), m
+        assert m["overshoot_pct"] < 30.0, m
+
+
+def test_pid_anti_windup_keeps_a_long_climb_overshoot_small():
+    climb = {"duration_s": 30.0, "reference": {"altitude_m": 2.0, "steps": [{"time_s": 1.0, "altitude_m": 32.0}]}}
+    with_aw = _run("pid", **climb)
+    without = _run("pid", gains={"anti_windup": False}, **climb)
+    # the climb saturates the collective for seconds
+    assert with_aw.signals[:, -1].mean() > 0.05
+    assert with_aw.metrics["steps"][0]["overshoot_pct"] < 20.0
+    assert without.metrics["steps"][0]["overshoot_pct"] > 40.0
+    lqg = _run("lqg", **climb)
+    assert lqg.metrics["steps"][0]["overshoot_pct"] < 20.0
+
+
+def test_lqg_is_designed_from_the_vehicles_linearization():
+    for name in ("jin2017", "yang2013"):
+        p = load_vehicle(name)
+        design = design_channels(p, LQGGains(), 500.0)
+        np.testing.assert_allclose([d.b for d in design[:3]], 1.0 / np.diag(p.J), rtol=1e-5)
+        assert design[3].b == pytest.approx(1.0 / p.mass_kg, rel=1e-5)
+        assert design[0].lag_s == pytest.approx(p.rotor.time_constant_s, rel=1e-5)
+        assert design[2].lag_s == pytest.approx(p.servo.time_constant_s, rel=1e-5)
+        for d in design:
+            assert np.all(np.abs(d.closed_loop_poles) < 1.0)
+
+
+def test_lqg_observer_takes_the_applied_effort():
+    p = load_vehicle("yang2013")
+    ctrl = LQGController(p, LQGGains(), 500.0)
+    y = np.zeros(12)
+    y[8] = 2.0
+    ref = SetpointSchedule((0.0, 0.0, 0.0, 40.0))(0.0)  # a huge climb demand saturates the collective
+    ctrl.update(0.0, y, ref)
+    assert ctrl.signals()[-1] == 1.0
+    demanded_alt = ctrl.signals()[3]
+    assert ctrl.u_prev[3] < 0.9 * demanded_alt
