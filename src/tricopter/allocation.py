@@ -293,6 +293,20 @@ def _largest_feasible_scale(tau_of_scale, model: MixerModel, force_cap: float) -
     return lo
 
 
+def _feasible(u: np.ndarray, model: MixerModel) -> bool:
+    """Whether ``u`` is inside every actuator limit (then allocation is the plain inverse)."""
+    lo, hi = model.speed_min_radps**2, model.speed_max_radps**2
+    u1, u2, u3, u4 = float(u[0]), float(u[1]), float(u[2]), float(u[3])
+    w3sq = math.hypot(u3, u4)
+    return (
+        lo <= u1 <= hi
+        and lo <= u2 <= hi
+        and u4 > 0.0
+        and abs(u3) <= math.tan(model.tilt_max_rad) * u4
+        and lo <= w3sq <= hi
+    )
+
+
 def allocate(
     wrench_desired: np.ndarray,
     model: MixerModel,
@@ -323,6 +337,10 @@ def allocate(
     yaw_scale = rp_scale = 1.0
     if not collective_boost >= 1.0:
         raise ValueError(f"collective_boost must be >= 1, got {collective_boost!r}")
+    if priority == "attitude" and _feasible(
+        phi_inverse(np.array([tau[0], tau[1], tau[2], force / model.mass_kg]), model), model
+    ):
+        priority = "elementwise"  # nothing to give up: the plain inverse is inside every limit
     if priority == "attitude":
         # idle thrust (every rotor at its minimum speed) keeps torques possible for demands <= 0
         idle = 3.0 * model.thrust_coeff_Ns2prad2 * model.speed_min_radps**2
