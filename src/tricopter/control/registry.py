@@ -9,6 +9,7 @@ from __future__ import annotations
 from .._schema import TableReader
 from .adaptive_st import ADAPTIVE_ST_KIND
 from .cascaded_pid import CascadedPID, CascadedPIDGains
+from .hinf import HINF_KIND
 from .kinds import ControllerKind, read_gains
 from .lqg import LQG_KIND
 from .pid import PID_KIND
@@ -37,3 +38,4 @@ register(
 register(ADAPTIVE_ST_KIND)
 register(PID_KIND)
 register(LQG_KIND)
+register(HINF_KIND)
