@@ -18,7 +18,8 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/tricopter run scenarios/hover_pid.toml --out $(OUT)/hover_pid
-	$(BIN)/tricopter run scenarios/free_flight_steps.toml --out $(OUT)/free_flight_steps
+	$(BIN)/tricopter reproduce jin2017 --out $(OUT)/jin2017
+	$(BIN)/tricopter reproduce yang2013 --out $(OUT)/yang2013
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -79,3 +79,45 @@ def test_experiment_metrics_on_synthetic_signals():
     assert m["b_hat_settle_s"] == pytest.approx(3.0 * math.log(0.22 / (0.05 * 0.82)), abs=0.02)
     json.dumps(m)
     assert "| hover | roll_deg |" in metrics_markdown({"adaptive_st": m, "seed": 1})
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory):
+    from tricopter.experiments.jin2017 import run_experiment, write_outputs
+
+    results, metrics = run_experiment(show_progress=False)
+    out = tmp_path_factory.mktemp("jin2017")
+    paths = write_outputs(results, metrics, out)
+    return results, metrics, out, paths
+
+
+def test_reproduction_meets_the_issue_targets(reproduction):
+    """The 200 s experiment with the default seed: every target of the issue for adaptive_st
+    (hover, wind, push recovery, b_hat by 20 s, r_hat at 60 s) and a completed H∞ run."""
+    _, metrics, _, _ = reproduction
+    failed = {k: v for k, v in metrics["adaptive_st"]["acceptance"].items() if not v["pass"]}
+    assert not failed
+    assert metrics["hinf"]["termination_reason"] == "completed"
+    # the H∞ baseline is a real design: it holds the hover about as well as the adaptive controller
+    hover = metrics["hinf"]["phases"]["hover"]
+    assert hover["roll_deg"]["max_abs"] < 1.5 and hover["pitch_deg"]["max_abs"] < 1.5
+    for push in ("push1", "push2"):
+        for ch in ("roll_deg", "pitch_deg", "yaw_deg"):
+            assert metrics["hinf"]["recovery_s"][push][ch] is not None
+
+
+def test_reproduction_files(reproduction):
+    _, metrics, out, paths = reproduction
+    data = json.loads((out / "metrics.json").read_text())
+    assert set(data) >= {"adaptive_st", "hinf"}
+    for c in ("adaptive_st", "hinf"):
+        assert set(data[c]["phases"]) == {"hover", "wind", "push1", "push2"}
+        for ch in ("roll_deg", "pitch_deg", "yaw_deg", "alt_m"):
+            assert set(data[c]["phases"]["hover"][ch]) >= {"max_abs", "rms", "max_abs_meas", "rms_meas"}
+        assert set(data[c]["recovery_s"]) == {"push1", "push2"}
+    for key in ("b_hat_60s", "r_hat_60s", "b_hat_settle_s"):
+        assert isinstance(data["adaptive_st"][key], float)
+    md = (out / "metrics.md").read_text()
+    assert "## adaptive_st" in md and "## hinf" in md and "paper" in md
+    pngs = [p for p in paths if p.suffix == ".png"]
+    assert len(pngs) >= 7 and all(p.stat().st_size > 10_000 for p in pngs)
