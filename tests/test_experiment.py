@@ -107,7 +107,7 @@ def test_reproduction_meets_the_issue_targets(reproduction):
 
 
 def test_reproduction_files(reproduction):
-    _, metrics, out, paths = reproduction
+    _, _, out, paths = reproduction
     data = json.loads((out / "metrics.json").read_text())
     assert set(data) >= {"adaptive_st", "hinf"}
     for c in ("adaptive_st", "hinf"):
