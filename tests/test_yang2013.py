@@ -250,3 +250,14 @@ def test_metrics_json_schema(reproduction):
     for ch in PID_CHANNELS:
         assert (out / f"pid_step_{ch}.png").stat().st_size > 0
         assert (out / f"lqg_{ch}.png").stat().st_size > 0
+
+
+def test_notes_one_dof_redesign_compensator_is_at_wc_2_656_not_2_98():
+    """A correction to yang2013-notes §4: its 1-DOF K(s) = 213.3(s+1.341)/(s²+13.15s+86.41) is the
+    redesign at wc = 2.656 rad/s (which makes the 1-DOF loop settle in 2 s), not at the stated 2.98."""
+    b = Y.channel_gains(YANG)["phi"]
+    notes = Y.ZpkForm.from_lti(control.tf([213.3, 213.3 * 1.341], [1.0, 13.15, 86.41]))
+    at_2656 = Y.ZpkForm.from_lti(Y._redesign_at(b, 2, 2.656, 2.5).compensator)
+    at_298 = Y.ZpkForm.from_lti(Y._redesign_at(b, 2, 2.98, 2.5).compensator)
+    assert Y.compensator_errors(at_2656, notes)["max_pct"] < 0.5
+    assert Y.compensator_errors(at_298, notes)["max_pct"] > 10.0
