@@ -236,3 +236,9 @@ def test_help(command, capsys):
         main([command, "--help"])
     assert info.value.code == 0
     assert "usage: tricopter " + command in capsys.readouterr().out
+
+
+def test_bench_help():
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "--help"])
+    assert info.value.code == 0

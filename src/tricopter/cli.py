@@ -221,6 +221,23 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    result = run_bench(quick=args.quick)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"backend: {result['backend']}")
+    for c, v in result["single_steps_per_s"].items():
+        print(f"  single vehicle, {c:<13} {v:12,.0f} control steps/s")
+    print(f"  compiled plant only       {result['compiled_plant_only_steps_per_s']:12,.0f} control steps/s")
+    print(f"  compile {result['compile_s']:.2f} s, cached start {result['cached_start_s']:.2f} s")
+    for m in result["missing"]:
+        print(f"  not yet measurable: {m}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tricopter`` command."""
     parser = argparse.ArgumentParser(
@@ -276,6 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_check_gains)
+
+    p = sub.add_parser("bench", help="measure simulation speed (steps/s, compile and start times)")
+    p.add_argument("--quick", action="store_true", help="short runs")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("plot", help="redraw the figures of a results directory")
     p.add_argument("dir", help="directory written by 'tricopter run'")
