@@ -208,6 +208,6 @@ def test_scenario_gain_keys_are_validated():
         scenario_from_table(t, base_dir=SCENARIOS)
     text = str(info.value)
     assert "controller.gains.gain_reading must be one of 'torque', 'literal', got 'newton'" in text
-    assert "controller.gains.gamma1 must be >= 0, got -1.0" in text
+    assert "controller.gains.gamma1 must be > 0, got -1.0" in text
     assert "controller.gains.k1 must be an array of 4 numbers" in text
     assert "controller.gains.colour is not a known key" in text

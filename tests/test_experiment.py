@@ -121,3 +121,54 @@ def test_reproduction_files(reproduction):
     assert "## adaptive_st" in md and "## hinf" in md and "paper" in md
     pngs = [p for p in paths if p.suffix == ".png"]
     assert len(pngs) >= 7 and all(p.stat().st_size > 10_000 for p in pngs)
+
+
+def _alt_result(t, alt, ref_alt):
+    n = t.size
+    state = np.zeros((n, STATE_SIZE))
+    state[:, Q_WB] = [1.0, 0.0, 0.0, 0.0]
+    state[:, I_P_Z] = alt
+    ref = np.zeros((n, REF_SIZE))
+    ref[:, 3] = ref_alt
+    meas = np.zeros((n, MEAS_SIZE))
+    z = np.zeros((n, INPUT_SIZE))
+    return SimResult(t, state, meas, ref, z, z, np.zeros((n, EXT_SIZE)), np.zeros((n, 0)), (), "completed", t[-1])
+
+
+def test_step_metrics_known_answers():
+    from scipy import signal
+
+    from tricopter.analysis.metrics import step_metrics
+    from tricopter.references.setpoint import ReferenceStep, SetpointSchedule
+
+    t = np.arange(0.0, 20.0, 0.001)
+    nan = math.nan
+    # an output that follows a smoothed reference exactly: no overshoot, and it settles when the
+    # smoothed reference itself is within 2 % of the FINAL set point: 1 - (1 + x) e^-x = 0.98
+    T = 0.3
+    sched = SetpointSchedule((0.0, 0.0, 0.0, 1.0), [ReferenceStep(2.0, (nan, nan, nan, 3.0))], smoothing_s=T)
+    ref = np.array([sched(tt)[3] for tt in t])
+    (m,) = step_metrics(_alt_result(t, ref, ref), sched)
+    x98 = 5.8339  # root of 1 - (1 + x) exp(-x) = 0.98
+    assert m["overshoot_pct"] == pytest.approx(0.0, abs=1e-9)
+    assert m["settling_s"] == pytest.approx(x98 * T, abs=2e-3)
+    assert m["steady_offset"] == pytest.approx(0.0, abs=1e-9)
+    # a second-order response (zeta 0.5, wn 2) to a raw 2 m step: overshoot exp(-pi zeta/sqrt(1-zeta^2))
+    sched = SetpointSchedule((0.0, 0.0, 0.0, 1.0), [ReferenceStep(2.0, (nan, nan, nan, 3.0))])
+    ref = np.array([sched(tt)[3] for tt in t])
+    after = t >= 2.0
+    sys2 = signal.TransferFunction([4.0], [1.0, 2.0, 4.0])
+    _, y = signal.step(sys2, T=t[after] - 2.0)
+    alt = np.ones_like(t)
+    alt[after] += 2.0 * y
+    (m,) = step_metrics(_alt_result(t, alt, ref), sched)
+    assert m["overshoot_pct"] == pytest.approx(100.0 * math.exp(-math.pi * 0.5 / math.sqrt(0.75)), abs=0.05)
+    import control
+
+    expected = control.step_info(control.tf([4.0], [1.0, 2.0, 4.0]), T=t[after] - 2.0, SettlingTimeThreshold=0.02)
+    assert m["settling_s"] == pytest.approx(expected["SettlingTime"], abs=0.01)
+    # the same response 0.1 m short of the set point: that offset, and never inside the 2 % band
+    alt[after] -= 0.1 * (1.0 - np.exp(-(t[after] - 2.0)))
+    (m,) = step_metrics(_alt_result(t, alt, ref), sched)
+    assert m["steady_offset"] == pytest.approx(0.1, abs=1e-4)
+    assert m["settling_s"] is None

@@ -185,3 +185,21 @@ def test_cli_run_bad_file_exit_2(tmp_path, capsys):
     bad.write_text(MINIMAL.replace("duration_s = 1.0", "duration_s = -1.0"))
     assert main(["run", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "duration_s must be in (0, 1e+06], got -1.0" in capsys.readouterr().err
+
+
+def test_duration_and_gains_and_trim_checks():
+    t = _table()
+    t["duration_s"] = 0.003  # 1.5 periods at 500 Hz
+    assert any(i.startswith("duration_s must be a whole number (>= 1) of control periods") for i in _issues(t))
+    t["duration_s"] = 0.001  # half a period
+    assert any(i.startswith("duration_s must be a whole number") for i in _issues(t))
+    t = _table(extra="[controller.gains]\nsettling_s = [0.0, 2.0, 2.0, 2.0]")
+    t["controller"]["kind"] = "pid"
+    assert any(i.startswith("controller.gains.settling_s[0] must be > 0, got 0.0") for i in _issues(t))
+    t = _table()
+    t["vehicle"]["overrides"] = {"rotor": {"speed_max_radps": 500.0}}
+    assert any("cannot hover: rotor 3 needs" in i for i in _issues(t))
+    t = _table(extra="[initial]\nposition_m = [0.0, 0.0, -0.5]")
+    assert any(i.startswith("initial.position_m height must be >= termination.ground_z_m") for i in _issues(t))
+    t = _table(extra="[sensors]\nnoiseless = true\nyaw_drift_deg = 1.0")
+    assert any(i.startswith("sensors.yaw_drift_deg cannot be given together with noiseless") for i in _issues(t))

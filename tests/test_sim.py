@@ -13,6 +13,7 @@ import pytest
 from tricopter.analysis.metrics import tracking_errors
 from tricopter.cli import main
 from tricopter.dynamics.trim import trim
+from tricopter.params import read_toml
 from tricopter.references.setpoint import REF_POS
 from tricopter.sensors.suite import MEAS_EULER
 from tricopter.sim import SimResult, load_scenario, run_scenario
@@ -242,3 +243,18 @@ def test_bench_help():
     with pytest.raises(SystemExit) as info:
         main(["bench", "--help"])
     assert info.value.code == 0
+
+
+def test_without_random_channels_the_seed_changes_nothing():
+    """Noiseless sensors and deterministic disturbances: another seed gives the identical run."""
+    table = read_toml(ROOT / "scenarios" / "wind_testbed_pid.toml")
+    table["duration_s"] = 1.0
+    table["sensors"] = {"noiseless": True}
+    table["disturbances"] = [
+        {"type": "push", "start_s": 0.2, "end_s": 0.3, "torque_B_Nm": [0.1, 0.0, 0.0]},
+        {"type": "wind_gust", "start_s": 0.1, "end_s": 0.9, "velocity_W_mps": [1.0, 0.0, 0.0]},
+    ]
+    s = scenario_from_table(table, base_dir=ROOT / "scenarios")
+    a, b = run_scenario(s, seed=1), run_scenario(s, seed=99)
+    for field in ("state", "measurement", "command", "external", "signals"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))

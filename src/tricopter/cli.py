@@ -144,8 +144,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from .sim.results import SUMMARY_FILE, SimResult
 
     out = Path(args.dir)
-    if not (out / SUMMARY_FILE).is_file():
-        raise TricopterError(f"{out} holds no {SUMMARY_FILE}: not a results directory of 'tricopter run'")
+    from .sim.results import TIMESERIES_FILE
+
+    for name in (SUMMARY_FILE, TIMESERIES_FILE):
+        if not (out / name).is_file():
+            raise TricopterError(f"{out} holds no {name}: not a results directory of 'tricopter run'")
     result = SimResult.load(out)
     paths = save_figures(result, Path(args.out) if args.out else out)
     for p in paths:
@@ -194,8 +197,9 @@ def _reproduce_jin(args: argparse.Namespace) -> int:
         duration_s=args.duration,
     )
     wall = time.perf_counter() - t0
-    metrics["wall_time_s"] = wall
     paths = jin2017.write_outputs(results, metrics, out)
+    # timing is not a result: it goes beside metrics.json, which stays identical for the same seed
+    (out / "timing.json").write_text(json.dumps({"wall_time_s": wall, "workers": args.workers}) + "\n")
     print(jin2017.metrics_markdown(metrics))
     print(f"wall time {wall:.1f} s; wrote {len(paths)} files under {out}")
     return 0

@@ -105,59 +105,70 @@ def tracking_metrics(result, from_s: float = 5.0) -> dict[str, dict[str, float |
     return out
 
 
-def step_metrics(result, jumps, band: float = 0.02, offset_window_s: float = 1.0) -> list[dict]:
-    """Settling time, overshoot and steady offset of every reference step.
+def step_metrics(result, schedule, band: float = 0.02, hold_s: float = 1.0) -> list[dict]:
+    """Settling time, overshoot and steady offset of every set-point step, per channel.
+
+    Each step is judged against its FINAL set point (the level after the jump, also when the
+    schedule smooths the reference), over the window until the next step of the same channel (or
+    the end of the run).
 
     Parameters
     ----------
     result : SimResult
-    jumps : list of (float, numpy.ndarray)
-        ``(time_s, change of eta)`` of the set-point schedule.
+    schedule : SetpointSchedule
+        The run's set points (``initial`` and ``jumps``).
     band : float
         Settling band as a fraction of the step size (2 %).
-    offset_window_s : float
-        The steady offset is the mean error over this long a window before the next step (or the end).
+    hold_s : float
+        The output must stay in the band this long (within the window) to count as settled, and
+        the steady offset is the mean error over the last ``hold_s`` of the window.
 
     Returns
     -------
     list of dict
         One per (step, channel that moved): ``channel``, ``time_s``, ``size``, ``settling_s``
-        (None if it never settles before the next step), ``overshoot_pct``, ``steady_offset``
-        (in the channel's unit: deg or m).
+        (None if it does not settle within the window), ``overshoot_pct``, ``steady_offset``
+        (set point minus output, in deg or m; None if the window is shorter than ``hold_s``).
     """
-    err = -tracking_errors(result, "true")  # reference minus output, deg / m
+    output = tracking_errors(result, "true") + _reference_units(result)  # output in deg / m
     t = result.t_s
-    times = [tj for tj, _ in jumps] + [float(t[-1])]
+    jumps = schedule.jumps
+    level = np.asarray(schedule.initial, dtype=float).copy()
     out = []
     for k, (t0, jump) in enumerate(jumps):
-        t1 = next((tn for tn in times[k + 1 :] if tn > t0), float(t[-1]))
-        window = (t >= t0) & (t < t1)
-        if not window.any():
-            continue
+        level = level + np.where(np.isfinite(jump), jump, 0.0)
         for i, ch in enumerate(CHANNELS):
             size = float(jump[i])
             if size == 0.0 or not np.isfinite(size):
                 continue
-            size_u = math.degrees(size) if i < 3 else size
-            e = err[window, i]
+            t1 = next((tn for tn, jn in jumps[k + 1 :] if jn[i] != 0.0), float(t[-1]) + 1e-9)
+            window = (t >= t0) & (t < t1)
+            if not window.any():
+                continue
+            scale = math.degrees(1.0) if i < 3 else 1.0
+            target, size_u = level[i] * scale, size * scale
+            e = target - output[window, i]
             tw = t[window]
-            outside = np.flatnonzero(np.abs(e) > band * abs(size_u))
-            if outside.size == 0:
-                settling = 0.0
-            elif outside[-1] + 1 < tw.size and tw[-1] - tw[outside[-1] + 1] >= offset_window_s:
-                settling = float(tw[outside[-1] + 1] - t0)
-            else:
-                settling = None
-            overshoot = float(max(0.0, -np.min(e * np.sign(size_u))) / abs(size_u) * 100.0)
-            tail = tw >= t1 - offset_window_s
+            inside = np.abs(e) <= band * abs(size_u)
+            outside = np.flatnonzero(~inside)
+            first_in = 0 if outside.size == 0 else outside[-1] + 1
+            settled = first_in < tw.size and tw[-1] - tw[first_in] >= hold_s
+            tail = tw >= tw[-1] - hold_s
             out.append(
                 {
                     "channel": ch,
                     "time_s": float(t0),
                     "size": size_u,
-                    "settling_s": settling,
-                    "overshoot_pct": overshoot,
-                    "steady_offset": float(np.mean(e[tail])) if tail.any() else None,
+                    "settling_s": float(tw[first_in] - t0) if settled else None,
+                    "overshoot_pct": float(max(0.0, np.max(-e * np.sign(size_u))) / abs(size_u) * 100.0),
+                    "steady_offset": float(np.mean(e[tail])) if tw[-1] - tw[0] >= hold_s else None,
                 }
             )
     return out
+
+
+def _reference_units(result) -> np.ndarray:
+    """The position reference in the units of :func:`tracking_errors` (deg, deg, deg, m)."""
+    ref = result.reference[:, REF_POS].copy()
+    ref[:, :3] = np.degrees(ref[:, :3])
+    return ref

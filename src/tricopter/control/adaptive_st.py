@@ -32,7 +32,7 @@ freezing the adaptation while a limit is active, and a dead-zone on ``|s_i|``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -45,7 +45,7 @@ from ..rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matr
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
 from ..state import INPUT_SIZE, U_OMEGA, U_TILT
 from ..units import RADPS_PER_KRADPS
-from .kinds import ControllerKind, read_gains
+from .kinds import POSITIVE, ControllerKind, read_gains
 
 __all__ = ["ADAPTIVE_ST_KIND", "AdaptiveSTGains", "AdaptiveSuperTwisting", "lyapunov_v0", "smooth_projection"]
 
@@ -239,7 +239,7 @@ class AdaptiveSuperTwisting:
         )
         big_l = np.empty(N_ETA)
         big_l[:3] = psi_inv @ (J_inv @ tau_b)
-        big_l[3] = math.cos(phi) * math.cos(theta) * (u1 + u2 + u4) / m.mass_kg
+        big_l[3] = cc * (u1 + u2 + u4) / m.mass_kg  # the same (floored) q4 that made w[3]
         big_r = np.zeros(N_ETA)
         big_r[:3] = psi_inv @ (J_inv @ np.array([0.0, 0.0, u1 - u2 - u4]))
         mu = float(big_l @ grad)
@@ -300,6 +300,11 @@ def _read(reader: TableReader) -> AdaptiveSTGains | None:
         issues.append("b_lower - epsilon must be > 0 (the projection keeps b_hat >= b_lower - epsilon)")
     if not result.b_lower < result.b_upper:
         issues.append(f"b_upper must be > b_lower = {result.b_lower:g}, got {result.b_upper:g}")
+    if not result.b_lower - result.epsilon <= result.b_hat0 <= result.b_upper + result.epsilon:
+        issues.append(
+            f"b_hat0 must be in [b_lower - epsilon, b_upper + epsilon] = "
+            f"[{result.b_lower - result.epsilon:g}, {result.b_upper + result.epsilon:g}], got {result.b_hat0:g}"
+        )
     if not result.r_min < result.r_max:
         issues.append(f"r_max must be > r_min = {result.r_min:g}, got {result.r_max:g}")
     if result.sigma <= 0.0 and result.gradient == "regularized":
@@ -311,17 +316,17 @@ def _read(reader: TableReader) -> AdaptiveSTGains | None:
 
 @dataclass(frozen=True)
 class _NumericGains:
-    k1: tuple[float, float, float, float] = AdaptiveSTGains.k1
-    k2: tuple[float, float, float, float] = AdaptiveSTGains.k2
-    k3: tuple[float, float, float, float] = AdaptiveSTGains.k3
-    k4: tuple[float, float, float, float] = AdaptiveSTGains.k4
-    lambda_: tuple[float, float, float, float] = AdaptiveSTGains.lambda_
-    gamma1: float = AdaptiveSTGains.gamma1
-    gamma2: float = AdaptiveSTGains.gamma2
-    b_lower: float = AdaptiveSTGains.b_lower
-    b_upper: float = AdaptiveSTGains.b_upper
-    epsilon: float = AdaptiveSTGains.epsilon
-    b_hat0: float = AdaptiveSTGains.b_hat0
+    k1: tuple[float, float, float, float] = field(default=AdaptiveSTGains.k1, metadata=POSITIVE)
+    k2: tuple[float, float, float, float] = field(default=AdaptiveSTGains.k2, metadata=POSITIVE)
+    k3: tuple[float, float, float, float] = field(default=AdaptiveSTGains.k3, metadata=POSITIVE)
+    k4: tuple[float, float, float, float] = field(default=AdaptiveSTGains.k4, metadata=POSITIVE)
+    lambda_: tuple[float, float, float, float] = field(default=AdaptiveSTGains.lambda_, metadata=POSITIVE)
+    gamma1: float = field(default=AdaptiveSTGains.gamma1, metadata=POSITIVE)
+    gamma2: float = field(default=AdaptiveSTGains.gamma2, metadata=POSITIVE)
+    b_lower: float = field(default=AdaptiveSTGains.b_lower, metadata=POSITIVE)
+    b_upper: float = field(default=AdaptiveSTGains.b_upper, metadata=POSITIVE)
+    epsilon: float = field(default=AdaptiveSTGains.epsilon, metadata=POSITIVE)
+    b_hat0: float = field(default=AdaptiveSTGains.b_hat0, metadata=POSITIVE)
     r_hat0: float = AdaptiveSTGains.r_hat0
     sigma: float = AdaptiveSTGains.sigma
     project_r: bool = False

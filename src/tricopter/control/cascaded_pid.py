@@ -27,6 +27,7 @@ from ..references.setpoint import REF_ACC, REF_POS, REF_RATE
 from ..rotation import euler_rate_matrix
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
 from ..state import INPUT_SIZE, U_OMEGA, U_TILT
+from .channels import altitude_limit_only
 from .pid_element import PIDElement
 
 __all__ = ["CascadedPID", "CascadedPIDGains"]
@@ -129,7 +130,8 @@ class CascadedPID:
         for i, pid in enumerate(self.rate_pids):
             pid.commit(acc_applied[i] if alloc.saturated else None)
         a_z_applied = alloc.wrench_applied[3] * tilt_comp / m - grav - eta_d_ddot[3]
-        self.altitude_pid.commit(a_z_applied if alloc.saturated else None)
+        a_z_demand = a_z - eta_d_ddot[3]
+        self.altitude_pid.commit(altitude_limit_only(a_z_applied, a_z_demand) if alloc.saturated else None)
 
         self._signals[:] = [*tau, thrust, *w_des, float(alloc.saturated)]
         u = np.empty(INPUT_SIZE)

@@ -24,6 +24,13 @@ I_ALT = 3
 _MIN_TILT_COMPENSATION = 0.5
 
 
+def altitude_limit_only(applied: float, demanded: float) -> float:
+    """The collective effort to back-calculate an integrator with: the mixer's value where it CUT
+    the demand, the demand itself where it RAISED it (by up to ``collective_boost``, to keep the
+    torques) — a raise is not a limit of the altitude channel, so it must not wind its integrator."""
+    return min(applied, demanded)
+
+
 @dataclass(frozen=True)
 class ChannelErrors:
     """Errors ``eta_d - eta`` and their rates per channel, plus the reference acceleration.

@@ -11,7 +11,10 @@ from .._schema import TableReader
 from ..params import VehicleParams
 from .base import Controller
 
-__all__ = ["ControllerKind", "read_gains"]
+__all__ = ["POSITIVE", "ControllerKind", "read_gains"]
+
+POSITIVE = {"positive": True}
+"""Field metadata: the gain must be > 0 (see :func:`read_gains`)."""
 
 
 @dataclass(frozen=True)
@@ -34,18 +37,20 @@ class ControllerKind:
 
 def read_gains(reader: TableReader, cls: type) -> Any:
     """Read a frozen gains dataclass from ``reader``: every field optional (the class default),
-    floats and 3-tuples of floats must be >= 0, unknown keys rejected."""
+    unknown keys rejected. Numbers and tuples of numbers must be ``>= 0``, or ``> 0`` where the
+    field's metadata says ``{"positive": True}``."""
     hints = get_type_hints(cls)
     values: dict[str, Any] = {}
     ok = True
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
+        bounds = {"gt": 0.0} if f.metadata.get("positive") else {"ge": 0.0}
         if getattr(hint, "__origin__", None) is tuple:
-            v = reader.vector(f.name, len(hint.__args__), f.default, ge=0.0)
+            v = reader.vector(f.name, len(hint.__args__), f.default, **bounds)
         elif hint is bool:
             v = reader.boolean(f.name, f.default)
         else:
-            v = reader.number(f.name, f.default, ge=0.0)
+            v = reader.number(f.name, f.default, **bounds)
         ok &= v is not None
         values[f.name] = v
     reader.finish()

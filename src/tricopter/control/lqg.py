@@ -16,7 +16,7 @@ discretised (zero-order hold) at the control rate and augmented with the integra
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
@@ -29,7 +29,7 @@ from ..params import VehicleParams
 from ..references.setpoint import N_ETA
 from ..state import N_ROTORS
 from .channels import ChannelMixer, channel_errors
-from .kinds import ControllerKind, read_gains
+from .kinds import POSITIVE, ControllerKind, read_gains
 
 __all__ = ["LQG_KIND", "ChannelDesign", "LQGController", "LQGGains", "design_channels"]
 
@@ -56,12 +56,12 @@ class LQGGains:
         Measurement noise of the rate (rad/s, m/s).
     """
 
-    y_max: tuple[float, float, float, float] = (0.02, 0.02, 0.03, 0.05)
-    integral_time_s: tuple[float, float, float, float] = (0.5, 0.5, 0.5, 0.7)
-    acc_max: tuple[float, float, float, float] = (6.0, 6.0, 6.0, 2.0)
+    y_max: tuple[float, float, float, float] = field(default=(0.02, 0.02, 0.03, 0.05), metadata=POSITIVE)
+    integral_time_s: tuple[float, float, float, float] = field(default=(0.5, 0.5, 0.5, 0.7), metadata=POSITIVE)
+    acc_max: tuple[float, float, float, float] = field(default=(6.0, 6.0, 6.0, 2.0), metadata=POSITIVE)
     process_acc_std: tuple[float, float, float, float] = (10.0, 10.0, 10.0, 3.0)
-    meas_std: tuple[float, float, float, float] = (0.004, 0.004, 0.012, 0.005)
-    meas_rate_std: tuple[float, float, float, float] = (0.005, 0.005, 0.005, 0.01)
+    meas_std: tuple[float, float, float, float] = field(default=(0.004, 0.004, 0.012, 0.005), metadata=POSITIVE)
+    meas_rate_std: tuple[float, float, float, float] = field(default=(0.005, 0.005, 0.005, 0.01), metadata=POSITIVE)
 
 
 @dataclass(frozen=True)
@@ -175,13 +175,7 @@ class LQGController:
 
 
 def _read(reader: TableReader) -> LQGGains | None:
-    gains = read_gains(reader.table("gains"), LQGGains)
-    if gains is not None and any(
-        not v > 0.0 for f in ("y_max", "integral_time_s", "acc_max") for v in getattr(gains, f)
-    ):
-        reader.add_issue("gains", "y_max, integral_time_s and acc_max must all be > 0")
-        return None
-    return gains
+    return read_gains(reader.table("gains"), LQGGains)
 
 
 LQG_KIND = ControllerKind(

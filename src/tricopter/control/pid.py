@@ -10,7 +10,7 @@ the ideal loop on ``1/s²`` at ``(s + w/2)(s² + 1.8 w s + w²)`` for the reques
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,8 +18,8 @@ from .._schema import TableReader
 from ..allocation import MixerModel
 from ..params import VehicleParams
 from ..references.setpoint import N_ETA
-from .channels import ChannelMixer, channel_errors
-from .kinds import ControllerKind, read_gains
+from .channels import I_ALT, ChannelMixer, altitude_limit_only, channel_errors
+from .kinds import POSITIVE, ControllerKind, read_gains
 from .pid_element import PIDElement
 
 __all__ = ["PID_KIND", "ChannelPID", "ChannelPIDGains"]
@@ -39,8 +39,8 @@ class ChannelPIDGains:
         Back-calculation on (the default); off to see the windup.
     """
 
-    settling_s: tuple[float, float, float, float] = (2.0, 2.0, 2.0, 2.0)
-    derivative_filter_ratio: float = 10.0
+    settling_s: tuple[float, float, float, float] = field(default=(2.0, 2.0, 2.0, 2.0), metadata=POSITIVE)
+    derivative_filter_ratio: float = field(default=10.0, metadata=POSITIVE)
     anti_windup: bool = True
 
 
@@ -79,7 +79,9 @@ class ChannelPID:
         e = channel_errors(y, ref)
         acc = np.array([pid.update(e.error[i], measured_rate=-e.error_rate[i]) for i, pid in enumerate(self.pids)])
         acc += e.ref_acc
-        u, applied, saturated = self.mix.command(acc * self.scale, e)
+        effort = acc * self.scale
+        u, applied, saturated = self.mix.command(effort, e)
+        applied[I_ALT] = altitude_limit_only(applied[I_ALT], effort[I_ALT])
         for i, pid in enumerate(self.pids):
             pid.commit(applied[i] / self.scale[i] - e.ref_acc[i] if saturated and self.gains.anti_windup else None)
         self._signals[:N_ETA] = acc

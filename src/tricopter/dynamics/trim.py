@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
+from ..errors import ParameterError, ValidationIssue
 from ..params import VehicleParams
 from ..state import I_V_Z, INPUT_SIZE, N_ROTORS, U_OMEGA, U_TILT, W_B, make_state
 from .plant import Mount, derivatives
@@ -84,6 +85,33 @@ def _command(omega: np.ndarray, tilt: float) -> np.ndarray:
     return u
 
 
+def _check_trim(params: VehicleParams, omega: np.ndarray, tilt: float, residual: float) -> None:
+    """Raise ParameterError when the vehicle cannot hover within its actuator limits."""
+    r, sv = params.rotor, params.servo
+    problems = []
+    for i, w in enumerate(omega):
+        if not r.speed_min_radps <= w <= r.speed_max_radps:
+            problems.append(
+                ValidationIssue(
+                    "rotor.speed_max_radps" if w > r.speed_max_radps else "rotor.speed_min_radps",
+                    f"cannot hover: rotor {i + 1} needs {w:.1f} rad/s, outside "
+                    f"[{r.speed_min_radps:g}, {r.speed_max_radps:g}]",
+                )
+            )
+    if abs(tilt) > sv.tilt_max_rad:
+        problems.append(
+            ValidationIssue(
+                "servo.tilt_max_deg",
+                f"cannot hover: the tail needs {np.degrees(tilt):.2f} deg of tilt, beyond the limit",
+            )
+        )
+    # the residual is the test (the solver's own flag also fails when xtol is merely unreachable)
+    if not problems and residual > 1e-6:
+        problems.append(ValidationIssue("", f"hover trim did not converge (residual {residual:.3g})"))
+    if problems:
+        raise ParameterError(problems, source=f"vehicle {params.name!r}")
+
+
 def trim(params: VehicleParams, mount: Mount = Mount.FREE, altitude_m: float = 1.0) -> TrimResult:
     """Solve the hover equilibrium of the full truth plant.
 
@@ -123,6 +151,7 @@ def trim(params: VehicleParams, mount: Mount = Mount.FREE, altitude_m: float = 1
     state = _state(omega, tilt, roll, altitude_m)
     command = _command(omega, tilt)
     res = float(np.linalg.norm(derivatives(state, command, params, mount=mount)))
+    _check_trim(params, omega, tilt, res)
     return TrimResult(
         omega_radps=omega,
         tilt_rad=tilt,

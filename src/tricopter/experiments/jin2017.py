@@ -46,7 +46,7 @@ PUSH_TIMES_S: dict[str, float] = {"push1": 120.0, "push2": 150.0}
 RECOVERY_BANDS: dict[str, float] = {"roll_deg": 1.0, "pitch_deg": 1.0, "yaw_deg": 3.0, "alt_m": 0.05}
 RECOVERY_HOLD_S = 2.0
 CONTROLLERS: tuple[str, ...] = ("adaptive_st", "hinf")
-B_TRUE = 0.82
+B_TRUE = 0.82  # the jin2017 preset's b and r = c b in N/(krad/s)^2; runs take them from the scenario
 R_TRUE = 0.003
 
 # What the paper reports (spec §9), for the table beside our numbers.
@@ -81,12 +81,18 @@ def experiment_table(controller: str, scenario_path: Path | None = None) -> dict
     if controller == table["controller"]["kind"]:
         return table
     out = copy.deepcopy(table)
-    out["controller"] = {"kind": controller, "model": copy.deepcopy(table["controller"]["model"])}
+    ctrl = table.get("controller", {})
+    out["controller"] = {"kind": controller}
+    if isinstance(ctrl, dict) and "model" in ctrl:
+        out["controller"]["model"] = copy.deepcopy(ctrl["model"])
     return out
 
 
-def experiment_metrics(result: SimResult) -> dict[str, Any]:
-    """Per-phase errors, push recoveries and (adaptive) estimate metrics of one run."""
+def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float = R_TRUE) -> dict[str, Any]:
+    """Per-phase errors, push recoveries and (adaptive) estimate metrics of one run.
+
+    ``b_true`` (N/(krad/s)²) and ``r_true`` (N m/(krad/s)²) are the plant's, for the estimates.
+    """
     true_err = tracking_errors(result, "true")
     meas_err = tracking_errors(result, "meas")
     t = result.t_s
@@ -133,8 +139,8 @@ def experiment_metrics(result: SimResult) -> dict[str, Any]:
         out["b_hat_settle_s"] = float(t[outside[-1] + 1]) if outside.size else 0.0
         out["b_hat_final"] = float(final)
         out["r_hat_final"] = float(r_hat[-1])
-        out["b_true"] = B_TRUE
-        out["r_true"] = R_TRUE
+        out["b_true"] = b_true
+        out["r_true"] = r_true
     return out
 
 
@@ -196,7 +202,11 @@ def run_experiment(
     else:
         runs = [_run_one(j) for j in jobs]
     results = dict(zip(controllers, runs, strict=True))
-    metrics: dict[str, Any] = {c: experiment_metrics(r) for c, r in results.items()}
+    truth = scenario_from_table(jobs[0][1], base_dir=jobs[0][2]).vehicle
+    krad2 = 1e6  # N s^2/rad^2 -> N/(krad/s)^2
+    b_true = truth.rotor.thrust_coeff_Ns2prad2 * krad2
+    r_true = truth.reaction_ratio * krad2
+    metrics: dict[str, Any] = {c: experiment_metrics(r, b_true, r_true) for c, r in results.items()}
     if "adaptive_st" in metrics and results["adaptive_st"].t_end_s >= PHASES["push2"][1] - 1e-9:
         metrics["adaptive_st"]["acceptance"] = acceptance(metrics["adaptive_st"])
     metrics["seed"] = jobs[0][3]
@@ -229,8 +239,9 @@ def acceptance(m: dict[str, Any]) -> dict[str, dict[str, Any]]:
             checks[f"recovery_{push}_{ch}_s"] = (rec[ch], 5.0)
     b20 = m.get("b_hat_20s")
     r60 = m.get("r_hat_60s")
-    checks["b_hat_20s_rel_err"] = (None if b20 is None else abs(b20 - B_TRUE) / B_TRUE, 0.02)
-    checks["r_hat_60s_rel_err"] = (None if r60 is None else abs(r60 - R_TRUE) / R_TRUE, 0.25)
+    b_true, r_true = m.get("b_true", B_TRUE), m.get("r_true", R_TRUE)
+    checks["b_hat_20s_rel_err"] = (None if b20 is None else abs(b20 - b_true) / b_true, 0.02)
+    checks["r_hat_60s_rel_err"] = (None if r60 is None else abs(r60 - r_true) / r_true, 0.25)
     return {
         name: {"value": value, "bound": bound, "pass": value is not None and value <= bound}
         for name, (value, bound) in checks.items()

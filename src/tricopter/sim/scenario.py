@@ -219,6 +219,10 @@ _SENSOR_KEYS = {
 def _read_sensors(r: TableReader) -> SensorConfig | None:
     defaults = SensorConfig()
     noiseless = r.boolean("noiseless", False)
+    if noiseless:
+        given = [k for k in _SENSOR_KEYS if r.has(k) and not k.endswith("tau_s")]
+        for key in given:
+            r.add_issue(key, "cannot be given together with noiseless = true")
     values: dict[str, float] = {}
     ok = noiseless is not None
     for key, (name, factor) in _SENSOR_KEYS.items():
@@ -339,6 +343,14 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
             substeps_for(dt, rate)
         except ValueError as exc:
             r.add_issue("dt_s", f"{exc} (got control_rate_hz = {rate:g})")
+    if duration is not None and rate is not None:
+        periods = duration * rate
+        if round(periods) < 1 or abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
+            r.add_issue(
+                "duration_s",
+                f"must be a whole number (>= 1) of control periods 1/control_rate_hz = {1.0 / rate:g} s, "
+                f"got {duration:g} ({periods:g} periods)",
+            )
 
     vehicle = _read_vehicle_ref(r.table("vehicle", required=True), base, "vehicle")
 
@@ -369,9 +381,36 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
     ground = t.number("ground_z_m", 0.0)
     t.finish()
     m = r.table("metrics")
-    from_s = m.number("from_s", 5.0, ge=0.0)
+    # documented default: 5 s, or 0 for runs of 5 s or less
+    default_from = 5.0 if duration is None or duration > 5.0 else 0.0
+    from_s = m.number("from_s", default_from, ge=0.0)
+    if from_s is not None and duration is not None and not from_s < duration:
+        m.add_issue("from_s", f"must be < duration_s = {duration:g}, got {from_s:g}")
     m.finish()
     r.finish()
+    if initial is not None and ground is not None and initial.position_m[2] < ground:
+        issues.append(
+            ValidationIssue(
+                "initial.position_m",
+                f"height must be >= termination.ground_z_m = {ground:g}, got {initial.position_m[2]:g}",
+            )
+        )
+    if initial is not None and vehicle is not None and mount_name is not None and initial.actuators == "trim":
+        try:
+            trim(vehicle, _MOUNTS[mount_name])
+        except ParameterError as exc:
+            issues.extend(
+                ValidationIssue(f"vehicle ({i.path})" if i.path else "vehicle", i.message) for i in exc.issues
+            )
+    if initial is not None and vehicle is not None and initial.actuators == "explicit":
+        lo, hi = vehicle.rotor.speed_min_radps, vehicle.rotor.speed_max_radps
+        if not all(lo <= w <= hi for w in initial.omega_radps):
+            message = f"must be in [{lo:g}, {hi:g}], got {list(initial.omega_radps)}"
+            issues.append(ValidationIssue("initial.omega_radps", message))
+        tmax = math.degrees(vehicle.servo.tilt_max_rad)
+        if abs(math.degrees(initial.tilt_rad)) > tmax:
+            message = f"must be in [-{tmax:g}, {tmax:g}], got {math.degrees(initial.tilt_rad):g}"
+            issues.append(ValidationIssue("initial.tilt_deg", message))
 
     if issues:
         raise ScenarioError(issues, source=source)
@@ -447,5 +486,5 @@ def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None) 
     )
     metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
     if scenario.reference.jumps:
-        metrics["steps"] = step_metrics(result, scenario.reference.jumps)
+        metrics["steps"] = step_metrics(result, scenario.reference)
     return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)

@@ -138,6 +138,8 @@ def simulate(
         raise ValueError(f"controller rate {controller.rate_hz:g} Hz != control_rate_hz {config.control_rate_hz:g} Hz")
     t_ctrl = 1.0 / config.control_rate_hz
     n_ctrl = round(config.duration_s * config.control_rate_hz)
+    if n_ctrl < 1:
+        raise ValueError(f"duration_s = {config.duration_s:g} is shorter than one control period")
     n_rows = n_ctrl + 1
     n_sig = len(controller.signal_names)
 
@@ -173,6 +175,7 @@ def simulate(
             e_log[row] = ext
             row += 1
             if not np.all(np.isfinite(u)):
+                # the sample with the bad command is logged; the record ends at that instant
                 reason, t_end = Termination.NONFINITE_COMMAND, t
                 break
             for j in range(n_sub):
@@ -197,11 +200,14 @@ def simulate(
             if progress is not None and (k + 1) % report_every == 0:
                 progress((k + 1) / n_ctrl)
 
-    # final row: the state at the end (or at termination), with the last command held
-    t_log[row], x_log[row] = t_end, x
-    y_log[row], r_log[row] = y_log[row - 1], r_log[row - 1]
-    u_log[row], ua_log[row], s_log[row], e_log[row] = u_log[row - 1], ua_log[row - 1], s_log[row - 1], e_log[row - 1]
-    row += 1
+    if reason is not Termination.NONFINITE_COMMAND:
+        # final row: the state at the end (or at termination) with its measurement and
+        # reference; the controller is not called again, so its command and signals are held
+        t_log[row], x_log[row] = t_end, x
+        y_log[row], r_log[row] = sensors.measure(x), reference(t_end)
+        u_log[row], ua_log[row], s_log[row] = u_log[row - 1], ua_log[row - 1], s_log[row - 1]
+        e_log[row] = disturbances.sample(t_end) if reason is Termination.COMPLETED else e_log[row - 1]
+        row += 1
     if progress is not None:
         progress(1.0)
     return SimResult(
