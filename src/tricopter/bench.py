@@ -22,7 +22,7 @@ _CONTROLLERS = ("adaptive_st", "hinf", "pid", "lqg", "cascaded_pid")
 def _single_readable(controller: str, duration_s: float) -> float:
     """Control steps per second of the readable backend on the jin2017 experiment (the controller's
     design, e.g. the H∞ synthesis, is done before the clock starts)."""
-    from .experiments.jin2017 import _default_scenario_path, experiment_table
+    from .experiments.jin2017 import _default_scenario_path, experiment_table, shorten
     from .sensors.suite import SensorSuite
     from .sim.scenario import build_controller, build_disturbances, initial_state, scenario_from_table
     from .sim.simulator import simulate
@@ -30,7 +30,7 @@ def _single_readable(controller: str, duration_s: float) -> float:
     table = experiment_table("adaptive_st")
     if controller != "adaptive_st":
         table["controller"] = {"kind": controller, "model": table["controller"]["model"]}
-    table["duration_s"] = duration_s
+    shorten(table, duration_s)
     s = scenario_from_table(table, base_dir=_default_scenario_path().parent)
     ctrl = build_controller(s)
     t0 = time.perf_counter()

@@ -26,15 +26,9 @@ EXIT_USAGE = 2
 def _progress_bar(total_s: float, label: str):
     """A tqdm bar on a terminal; plain lines every 10 % otherwise (logs, CI)."""
     if not sys.stderr.isatty():
-        marks = iter(range(10, 101, 10))
-        nxt = [next(marks)]
+        from .sim.progress import percent_lines
 
-        def log(fraction: float) -> None:
-            while nxt[0] is not None and fraction * 100.0 >= nxt[0] - 1e-9:
-                print(f"{label}: {nxt[0]:3d} % of {total_s:g} s simulated", file=sys.stderr, flush=True)
-                nxt[0] = next(marks, None)
-
-        return log
+        return percent_lines(f"{label} ({total_s:g} s simulated)")
 
     from tqdm import tqdm
 

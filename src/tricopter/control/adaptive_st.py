@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 
 from .._schema import TableReader
-from ..allocation import MixerModel, actuators_from_u, allocate, phi_inverse
+from ..allocation import MixerModel, actuators_from_u, allocate, phi_b_matrix, phi_inverse, phi_r_matrix
 from ..params import VehicleParams
 from ..references.setpoint import N_ETA, REF_ACC, REF_POS, REF_RATE
 from ..rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv
@@ -170,6 +170,8 @@ class AdaptiveSuperTwisting:
         self.k4 = np.asarray(gains.k4) * scale
         self.lam = np.asarray(gains.lambda_, dtype=float)
         self.mixer = MixerModel.from_vehicle(model, 0.0, 0.0)
+        self._phi_b = phi_b_matrix(self.mixer)
+        self._phi_r = phi_r_matrix()
         self.reset(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -232,16 +234,15 @@ class AdaptiveSuperTwisting:
             grad = self.weights * n / (2.0 * np.maximum(sq, g.sigma))
         if g.dead_zone > 0.0:
             grad = np.where(np.abs(s) < g.dead_zone, 0.0, grad)
-        geo = m.geometry
-        u1, u2, u3, u4 = ua
-        tau_b = np.array(
-            [geo.l2_lateral_m * (u2 - u1), geo.l1_tail_m * u4 - geo.l3_front_m * (u1 + u2), -geo.l1_tail_m * u3]
-        )
+        # regressors L = q Phi_b u^a and R = q Phi_r u^a with q = blkdiag(Psi^-1 J^-1, q4)
+        phi_b_u = self._phi_b @ ua
+        phi_r_u = self._phi_r @ ua
         big_l = np.empty(N_ETA)
-        big_l[:3] = psi_inv @ (J_inv @ tau_b)
-        big_l[3] = cc * (u1 + u2 + u4) / m.mass_kg  # the same (floored) q4 that made w[3]
-        big_r = np.zeros(N_ETA)
-        big_r[:3] = psi_inv @ (J_inv @ np.array([0.0, 0.0, u1 - u2 - u4]))
+        big_l[:3] = psi_inv @ (J_inv @ phi_b_u[:3])
+        big_l[3] = cc * phi_b_u[3]  # the same (floored) q4 that made w[3]
+        big_r = np.empty(N_ETA)
+        big_r[:3] = psi_inv @ (J_inv @ phi_r_u[:3])
+        big_r[3] = cc * phi_r_u[3]
         mu = float(big_l @ grad)
         nu = float(big_r @ grad)
 

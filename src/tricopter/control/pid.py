@@ -34,7 +34,9 @@ class ChannelPIDGains:
     settling_s : tuple of 4 float
         Target 2 % settling time per channel (roll, pitch, yaw, altitude) of the ideal loop.
     derivative_filter_ratio : float
-        ``N`` of the derivative filter ``Tf = kd / (N kp)`` (used on the error when no rate).
+        ``N`` of the derivative filter ``Tf = kd / (N kp)`` of the design; the controller flies
+        the derivative on the measured rate (gyro, vertical speed) instead, which needs no filter
+        and has the same closed-loop poles (it only moves the zeros: less overshoot on steps).
     anti_windup : bool
         Back-calculation on (the default); off to see the windup.
     """

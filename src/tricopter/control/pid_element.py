@@ -24,7 +24,8 @@ class PIDElement:
         Time constant of the derivative filter (s); 0 uses the raw difference.
     tracking_time_s : float, optional
         Anti-windup time constant ``T_t``. Default: ``sqrt(Ti Td)`` with ``Ti = kp/ki`` and
-        ``Td = kd/kp`` when both exist, else ``Ti``; infinite (no tracking) when ``ki = 0``.
+        ``Td = kd/kp`` when both exist, else ``Ti``; infinite (no tracking) when ``ki = 0`` or
+        ``kp = 0`` (pass ``tracking_time_s`` explicitly for a pure-I loop).
     """
 
     def __init__(

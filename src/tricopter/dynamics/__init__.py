@@ -2,14 +2,13 @@
 
 from .integrate import GroundContact, resolve_ground, rk4_step
 from .linearize import linearize, numerical_jacobian
-from .plant import Mount, actuator_derivatives, derivatives, rotor_wrench
+from .plant import Mount, derivatives, rotor_wrench
 from .trim import TrimResult, trim
 
 __all__ = [
     "GroundContact",
     "Mount",
     "TrimResult",
-    "actuator_derivatives",
     "derivatives",
     "linearize",
     "numerical_jacobian",

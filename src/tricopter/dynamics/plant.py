@@ -39,7 +39,6 @@ from ..state import (
     P_W_XY,
     Q_WB,
     STATE_SIZE,
-    U_OMEGA,
     U_TILT,
     V_W,
     V_W_XY,
@@ -49,7 +48,6 @@ from ..state import (
 __all__ = [
     "NO_EXTERNAL",
     "Mount",
-    "actuator_derivatives",
     "derivatives",
     "drag_wrench",
     "rotor_wrench",
@@ -141,18 +139,6 @@ def saturate_command(u: np.ndarray, params: VehicleParams) -> np.ndarray:
     tmax = params.servo.tilt_max_rad
     out[U_TILT] = min(max(u[U_TILT], -tmax), tmax)
     return out
-
-
-def actuator_derivatives(x: np.ndarray, u: np.ndarray, params: VehicleParams) -> tuple[np.ndarray, float]:
-    """Rates of the motor speeds and tilt: first-order lags to the saturated command.
-
-    The servo's rate is further limited to ``params.servo.rate_max_radps``.
-    """
-    u_sat = saturate_command(u, params)
-    omega_dot = (u_sat[U_OMEGA] - x[OMEGA]) / params.rotor.time_constant_s
-    rate_max = params.servo.rate_max_radps
-    tilt_dot = min(max((u_sat[U_TILT] - x[I_TILT]) / params.servo.time_constant_s, -rate_max), rate_max)
-    return omega_dot, tilt_dot
 
 
 def derivatives(

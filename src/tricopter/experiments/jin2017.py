@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import json
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ import numpy as np
 
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
 from ..params import read_toml
+from ..sim.progress import percent_lines
 from ..sim.results import SimResult
 from ..sim.scenario import run_scenario, scenario_from_table
 
@@ -30,10 +30,12 @@ __all__ = [
     "PHASES",
     "PUSH_TIMES_S",
     "RECOVERY_BANDS",
+    "acceptance",
     "experiment_metrics",
     "experiment_table",
     "metrics_markdown",
     "run_experiment",
+    "shorten",
 ]
 
 PHASES: dict[str, tuple[float, float]] = {
@@ -86,6 +88,15 @@ def experiment_table(controller: str, scenario_path: Path | None = None) -> dict
     if isinstance(ctrl, dict) and "model" in ctrl:
         out["controller"]["model"] = copy.deepcopy(ctrl["model"])
     return out
+
+
+def shorten(table: dict[str, Any], duration_s: float) -> dict[str, Any]:
+    """Shorten an experiment table in place (metrics then start at 0 if the run ends before them)."""
+    table["duration_s"] = float(duration_s)
+    metrics = table.setdefault("metrics", {})
+    if metrics.get("from_s", 5.0) >= duration_s:
+        metrics["from_s"] = 0.0
+    return table
 
 
 def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float = R_TRUE) -> dict[str, Any]:
@@ -147,14 +158,7 @@ def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float 
 def _run_one(args: tuple[str, dict[str, Any], str, int, bool]) -> SimResult:
     controller, table, base_dir, seed, show_progress = args
     scenario = scenario_from_table(table, base_dir=base_dir, source=f"jin2017_experiment ({controller})")
-    marks = iter(range(10, 101, 10))
-    state = {"next": next(marks)}
-
-    def progress(fraction: float) -> None:
-        while state["next"] is not None and fraction * 100.0 >= state["next"] - 1e-9:
-            print(f"  {controller:<12} {state['next']:3d} %", file=sys.stderr, flush=True)
-            state["next"] = next(marks, None)
-
+    progress = percent_lines(f"  {controller:<12}")
     return run_scenario(scenario, seed=seed, progress=progress if show_progress else None)
 
 
@@ -193,7 +197,7 @@ def run_experiment(
     for c in controllers:
         table = experiment_table(c, path)
         if duration_s is not None:
-            table["duration_s"] = float(duration_s)
+            shorten(table, duration_s)
         s = table.get("seed", 0) if seed is None else int(seed)
         jobs.append((c, table, str(path.parent), s, show_progress))
     if workers > 1 and len(jobs) > 1:
