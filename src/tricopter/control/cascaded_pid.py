@@ -21,18 +21,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..allocation import MixerModel, allocate
+from ..allocation import MixerModel
 from ..params import VehicleParams
-from ..references.setpoint import REF_ACC, REF_POS, REF_RATE
+from ..references.setpoint import REF_RATE
 from ..rotation import euler_rate_matrix
-from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
-from ..state import INPUT_SIZE, U_OMEGA, U_TILT
-from .channels import altitude_limit_only
+from .channels import I_ALT, MIN_TILT_COMPENSATION, ChannelMixer, altitude_limit_only, channel_errors
 from .pid_element import PIDElement
 
 __all__ = ["CascadedPID", "CascadedPIDGains"]
-
-_MIN_TILT_COMPENSATION = 0.5  # cos(roll) cos(pitch) floor: at most a 2x collective boost
 
 
 @dataclass(frozen=True)
@@ -88,7 +84,7 @@ class CascadedPID:
         self.gains = gains
         self.rate_hz = float(rate_hz)
         dt = 1.0 / self.rate_hz
-        self.mixer = MixerModel.from_vehicle(model)
+        self.mix = ChannelMixer(model, MixerModel.from_vehicle(model))
         self.rate_pids = [
             PIDElement(
                 gains.rate_kp_per_s[i], gains.rate_ki_per_s2[i], gains.rate_kd[i], dt, gains.rate_derivative_filter_s
@@ -106,37 +102,26 @@ class CascadedPID:
 
     def update(self, t_s: float, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
         g = self.gains
-        euler = y[MEAS_EULER]
-        w = y[MEAS_W_B]
-        eta_d, eta_d_dot, eta_d_ddot = ref[REF_POS], ref[REF_RATE], ref[REF_ACC]
-
-        err = eta_d[:3] - euler
-        err[2] = math.remainder(err[2], 2.0 * math.pi)
-        w_des = euler_rate_matrix(euler) @ (np.asarray(g.attitude_kp_per_s) * err + eta_d_dot[:3])
+        e = channel_errors(y, ref)
+        euler, w = e.euler_rad, e.w_B_radps
+        w_des = euler_rate_matrix(euler) @ (np.asarray(g.attitude_kp_per_s) * e.error[:3] + ref[REF_RATE][:3])
         acc = np.array([pid.update(w_des[i] - w[i]) for i, pid in enumerate(self.rate_pids)])
-        J = self.model.J
-        gyro = np.cross(w, J @ w)
-        tau = J @ acc + gyro
-
-        h, vz = y[MEAS_P_W][2], y[MEAS_V_W][2]
-        a_z = self.altitude_pid.update(eta_d[3] - h, measured_rate=vz - eta_d_dot[3]) + eta_d_ddot[3]
-        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), _MIN_TILT_COMPENSATION)
-        m, grav = self.model.mass_kg, self.model.gravity_mps2
-        thrust = m * (grav + a_z) / tilt_comp
-
-        alloc = allocate(np.array([tau[0], tau[1], tau[2], thrust]), self.mixer)
-        # back-calculation: the accelerations the mixer could realise
-        acc_applied = self.model.J_inv @ (alloc.wrench_applied[:3] - gyro)
+        # altitude: D on the measured vertical speed, reference acceleration fed forward
+        a_z = self.altitude_pid.update(e.error[I_ALT], measured_rate=-e.error_rate[I_ALT]) + e.ref_acc[I_ALT]
+        m = self.model.mass_kg
+        effort = np.array([*(self.model.J @ acc), m * a_z])
+        u, applied, saturated = self.mix.command(effort, e)
+        # back-calculation with what the mixer could realise (a raised collective is no limit)
+        acc_applied = self.model.J_inv @ applied[:3]
         for i, pid in enumerate(self.rate_pids):
-            pid.commit(acc_applied[i] if alloc.saturated else None)
-        a_z_applied = alloc.wrench_applied[3] * tilt_comp / m - grav - eta_d_ddot[3]
-        a_z_demand = a_z - eta_d_ddot[3]
-        self.altitude_pid.commit(altitude_limit_only(a_z_applied, a_z_demand) if alloc.saturated else None)
+            pid.commit(acc_applied[i] if saturated else None)
+        a_z_applied = altitude_limit_only(applied[I_ALT], effort[I_ALT]) / m - e.ref_acc[I_ALT]
+        self.altitude_pid.commit(a_z_applied if saturated else None)
 
-        self._signals[:] = [*tau, thrust, *w_des, float(alloc.saturated)]
-        u = np.empty(INPUT_SIZE)
-        u[U_OMEGA] = alloc.omega_radps
-        u[U_TILT] = alloc.tilt_rad
+        gyro = np.cross(w, self.model.J @ w)
+        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), MIN_TILT_COMPENSATION)
+        thrust = (m * self.model.gravity_mps2 + effort[I_ALT]) / tilt_comp
+        self._signals[:] = [*(effort[:3] + gyro), thrust, *w_des, float(saturated)]
         return u
 
     def signals(self) -> np.ndarray:

@@ -21,7 +21,8 @@ __all__ = ["ChannelErrors", "ChannelMixer", "channel_errors"]
 
 I_YAW = 2
 I_ALT = 3
-_MIN_TILT_COMPENSATION = 0.5
+MIN_TILT_COMPENSATION = 0.5
+"""Floor of ``cos(roll) cos(pitch)`` in the collective's tilt compensation (at most x2)."""
 
 
 def altitude_limit_only(applied: float, demanded: float) -> float:
@@ -89,7 +90,7 @@ class ChannelMixer:
         w = errors.w_B_radps
         gyro = np.cross(w, J @ w)
         euler = errors.euler_rad
-        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), _MIN_TILT_COMPENSATION)
+        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), MIN_TILT_COMPENSATION)
         weight = m.mass_kg * m.gravity_mps2
         wrench = np.array([*(effort[:3] + gyro), (weight + effort[I_ALT]) / tilt_comp])
         alloc = allocate(wrench, self.mixer)
