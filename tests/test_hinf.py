@@ -29,9 +29,8 @@ from tricopter.control.hinf import (
 from tricopter.errors import ParameterError
 from tricopter.params import load_vehicle
 from tricopter.references.setpoint import REF_SIZE
-from tricopter.sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_SIZE, MEAS_V_W, MEAS_W_B, SensorSuite
-from tricopter.sim.scenario import build_disturbances, initial_state, scenario_from_table
-from tricopter.sim.simulator import simulate
+from tricopter.sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_SIZE, MEAS_V_W, MEAS_W_B
+from tricopter.sim.scenario import run_scenario, scenario_from_table
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 500.0
@@ -311,18 +310,7 @@ def test_hover_on_the_testbed(jin):
     s = scenario_from_table(table, base_dir=ROOT / "scenarios")
     ctrl = HinfController(s.controller_model, HinfConfig(), s.sim.control_rate_hz)
     assert ctrl.design.gain_mismatch == pytest.approx(TRUE_OVER_PRIOR_B)
-    r = simulate(
-        s.vehicle,
-        ctrl,
-        SensorSuite(s.sensors, 1.0 / s.sim.control_rate_hz),
-        build_disturbances(s.disturbance_specs),
-        s.reference,
-        initial_state(s),
-        s.sim,
-        np.random.default_rng(0),
-        mount=s.mount,
-        limits=s.limits,
-    )
+    r = run_scenario(s, seed=0, controller=ctrl)
     assert r.termination == "completed"
     err = tracking_errors(r, "true")
     assert err[0, :3] == pytest.approx([5.0, -4.0, 8.0], abs=1e-6)

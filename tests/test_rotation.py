@@ -8,6 +8,7 @@ every derivative.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -245,3 +246,15 @@ def test_identity_attitude_in_ned_faces_east_level():
 def test_quat_normalize():
     q = quat_normalize(np.array([[2.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0]]))
     np.testing.assert_allclose(q, [[1, 0, 0, 0], [0.5, 0.5, 0.5, 0.5]], atol=1e-15)
+
+
+def test_wrap_angle_range_and_identity():
+    from tricopter.rotation import wrap_angle
+
+    a = np.linspace(-20.0, 20.0, 4001)
+    w = wrap_angle(a)
+    assert np.all((w > -np.pi) & (w <= np.pi))
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+    np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
+    assert wrap_angle(-np.pi) == pytest.approx(np.pi)
+    assert isinstance(wrap_angle(0.5), float)

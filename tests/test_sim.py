@@ -126,6 +126,7 @@ def _simulate_with(controller, x0, scenario):
     from tricopter.sim.scenario import build_disturbances
     from tricopter.sim.simulator import simulate
 
+    # an arbitrary start state (run_scenario starts from the scenario's [initial])
     return simulate(
         scenario.vehicle,
         controller,

@@ -23,9 +23,7 @@ def _single_readable(controller: str, duration_s: float) -> float:
     """Control steps per second of the readable backend on the jin2017 experiment (the controller's
     design, e.g. the H∞ synthesis, is done before the clock starts)."""
     from .experiments.jin2017 import _default_scenario_path, experiment_table, shorten
-    from .sensors.suite import SensorSuite
-    from .sim.scenario import build_controller, build_disturbances, initial_state, scenario_from_table
-    from .sim.simulator import simulate
+    from .sim.scenario import build_controller, run_scenario, scenario_from_table
 
     table = experiment_table("adaptive_st")
     if controller != "adaptive_st":
@@ -34,18 +32,7 @@ def _single_readable(controller: str, duration_s: float) -> float:
     s = scenario_from_table(table, base_dir=_default_scenario_path().parent)
     ctrl = build_controller(s)
     t0 = time.perf_counter()
-    simulate(
-        s.vehicle,
-        ctrl,
-        SensorSuite(s.sensors, 1.0 / s.sim.control_rate_hz),
-        build_disturbances(s.disturbance_specs),
-        s.reference,
-        initial_state(s),
-        s.sim,
-        np.random.default_rng(s.seed),
-        mount=s.mount,
-        limits=s.limits,
-    )
+    run_scenario(s, controller=ctrl)
     return duration_s * s.sim.control_rate_hz / (time.perf_counter() - t0)
 
 

@@ -39,6 +39,12 @@ __all__ = [
 ]
 
 
+def wrap_angle(angle_rad):
+    """Angle(s) wrapped into ``(-pi, pi]`` (floats or arrays)."""
+    wrapped = np.pi - np.remainder(np.pi - np.asarray(angle_rad, dtype=float), 2.0 * np.pi)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Return ``q`` scaled to unit norm, shape ``(..., 4)``."""
     q = np.asarray(q, dtype=float)

@@ -12,16 +12,13 @@ import math
 import numpy as np
 
 from ..references.setpoint import REF_POS
+from ..rotation import wrap_angle
 from ..sensors.suite import MEAS_EULER, MEAS_P_W
 from ..state import I_P_Z
 
 __all__ = ["CHANNELS", "error_stats", "recovery_time", "tracking_errors", "tracking_metrics"]
 
 CHANNELS: tuple[str, ...] = ("roll_deg", "pitch_deg", "yaw_deg", "alt_m")
-
-
-def _wrap(angle_rad: np.ndarray) -> np.ndarray:
-    return np.remainder(angle_rad + math.pi, 2.0 * math.pi) - math.pi
 
 
 def tracking_errors(result, source: str = "true") -> np.ndarray:
@@ -42,7 +39,7 @@ def tracking_errors(result, source: str = "true") -> np.ndarray:
         raise ValueError(f"source must be 'true' or 'meas', got {source!r}")
     ref = result.reference[:, REF_POS]
     err = np.empty((result.t_s.size, len(CHANNELS)))
-    err[:, :3] = np.degrees(_wrap(euler - ref[:, :3]))
+    err[:, :3] = np.degrees(wrap_angle(euler - ref[:, :3]))
     err[:, 3] = alt - ref[:, 3]
     return err
 

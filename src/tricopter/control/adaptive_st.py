@@ -41,7 +41,7 @@ from .._schema import TableReader
 from ..allocation import MixerModel, actuators_from_u, allocate, phi_b_matrix, phi_inverse, phi_r_matrix
 from ..params import VehicleParams
 from ..references.setpoint import N_ETA, REF_ACC, REF_POS, REF_RATE
-from ..rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv
+from ..rotation import euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, wrap_angle
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
 from ..state import INPUT_SIZE, U_OMEGA, U_TILT
 from ..units import RADPS_PER_KRADPS
@@ -193,7 +193,7 @@ class AdaptiveSuperTwisting:
         # step 2: e, e_dot, s, Pi
         e = np.empty(N_ETA)
         e[:3] = euler - ref[REF_POS][:3]
-        e[2] = math.remainder(e[2], 2.0 * math.pi)
+        e[2] = wrap_angle(e[2])
         e[3] = y[MEAS_P_W][2] - ref[REF_POS][3]
         e_dot = np.empty(N_ETA)
         e_dot[:3] = euler_rate - ref[REF_RATE][:3]

@@ -13,7 +13,7 @@ import numpy as np
 from ..allocation import MixerModel, allocate
 from ..params import VehicleParams
 from ..references.setpoint import N_ETA, REF_ACC, REF_POS, REF_RATE
-from ..rotation import euler_rate_matrix_inv
+from ..rotation import euler_rate_matrix_inv, wrap_angle
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
 from ..state import INPUT_SIZE, U_OMEGA, U_TILT
 
@@ -57,7 +57,7 @@ def channel_errors(y: np.ndarray, ref: np.ndarray) -> ChannelErrors:
     w_B = y[MEAS_W_B]
     err = np.empty(N_ETA)
     err[:3] = ref[REF_POS][:3] - euler
-    err[I_YAW] = math.remainder(err[I_YAW], 2.0 * math.pi)
+    err[I_YAW] = wrap_angle(err[I_YAW])
     err[I_ALT] = ref[REF_POS][I_ALT] - y[MEAS_P_W][2]
     rate = np.empty(N_ETA)
     rate[:3] = ref[REF_RATE][:3] - euler_rate_matrix_inv(euler) @ w_B

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rotation import euler_from_quat
+from ..rotation import euler_from_quat, wrap_angle
 from ..state import P_W, Q_WB, V_W, W_B
 from ..units import rad
 
@@ -177,6 +177,5 @@ class SensorSuite:
         y[MEAS_V_W] = x[V_W]
         y += self.white * self._rng_white.standard_normal(MEAS_SIZE)
         # keep the measured yaw in (-pi, pi] like the true one
-        yaw = math.remainder(y[I_MEAS_YAW], 2.0 * math.pi)
-        y[I_MEAS_YAW] = yaw + 2.0 * math.pi if yaw <= -math.pi else yaw
+        y[I_MEAS_YAW] = wrap_angle(y[I_MEAS_YAW])
         return y

@@ -462,8 +462,12 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     return make_state(ic.position_m, vel, ic.euler_rad, ic.body_rate_radps, omega, tilt)
 
 
-def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None) -> SimResult:
+def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None, controller=None) -> SimResult:
     """Run a scenario; ``seed`` overrides the file's seed.
+
+    ``controller`` replaces the scenario's own (any object of the Controller protocol, e.g. one
+    built beforehand so that its design time is not counted, or a test's); by default it is
+    built from the scenario's nominal model.
 
     Returns
     -------
@@ -473,7 +477,7 @@ def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None) 
     seed = scenario.seed if seed is None else int(seed)
     result = simulate(
         scenario.vehicle,
-        build_controller(scenario),
+        build_controller(scenario) if controller is None else controller,
         SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
         build_disturbances(scenario.disturbance_specs),
         scenario.reference,

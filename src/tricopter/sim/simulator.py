@@ -87,6 +87,7 @@ def substeps_for(dt_s: float, control_rate_hz: float) -> int:
 
 
 def _tilt_exceeded(q: np.ndarray, max_tilt_rad: float) -> bool:
+    # scalar form of euler_from_quat: this runs after every plant step
     w, x, y, z = q
     sin_pitch = 2.0 * (w * y - z * x)
     pitch = math.asin(max(-1.0, min(1.0, sin_pitch)))
