@@ -1,101 +1,250 @@
-"""``tricopter bench``: measured speed of what exists (issue 5 is in progress).
+"""``tricopter bench``: measured speed of the simulator (never asserted in a test).
 
-Everything is timed here, never asserted in a test. Keys follow the issue's ``--json`` schema;
-a figure that the package cannot produce yet is ``null`` and listed under ``"missing"``.
+One step is one 2 ms control period of the jin2017 experiment (``scenarios/jin2017_experiment.toml``):
+sensors with noise, the controller's update, the disturbances, and the truth plant (actuator lags
+and limits) integrated by RK4 over 2 ms in two 1 ms steps, plus the online metrics.
+
+Keys of ``--json`` (issue 5): ``single_steps_per_s`` (controller -> compiled steps/s),
+``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of :func:`~tricopter.fast.simulate_batch`
+with sampled vehicles, including each vehicle's setup), ``monte_carlo_1000x200s_wall_s``,
+``peak_memory_mb_n10000``, ``compile_s``, ``cached_start_s``, and ``flop_per_step_estimate`` /
+``fraction_of_peak``. ``--quick`` shortens every measurement (and extrapolates the Monte Carlo
+from 40 runs, saying so).
 """
 
 from __future__ import annotations
 
-import resource
+import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["run_bench"]
+__all__ = ["FLOP_PER_STEP", "run_bench"]
 
 _CONTROLLERS = ("adaptive_st", "hinf", "pid", "lqg", "cascaded_pid")
 
+FLOP_PER_STEP: dict[str, int] = {
+    # counted from the kernels' source; a transcendental (sin, cos, atan2, asin, sqrt, exp, pow)
+    # is counted as 20 FLOP, a normal draw (ziggurat) as 10
+    "plant derivative x 8 (two RK4 steps, 4 stages each)": 8 * 200,
+    "RK4 stage and combination arithmetic x 2": 2 * 220,
+    "controller update (adaptive_st incl. Phi^-1, actuator inverse, adaptation)": 450,
+    "sensors: Euler angles, 2 Gauss-Markov drifts, 12 white noises (18 normal draws)": 320,
+    "disturbances, reference, saturation, termination checks": 80,
+    "online metrics (4 windows x 4 channels, 2 events)": 150,
+}
+"""An estimate of floating-point operations per control step (about 3000)."""
 
-def _single_readable(controller: str, duration_s: float) -> float:
-    """Control steps per second of the readable backend on the jin2017 experiment (the controller's
-    design, e.g. the H∞ synthesis, is done before the clock starts)."""
+
+def _experiment_scenario(controller: str, duration_s: float | None = None):
     from .experiments.jin2017 import _default_scenario_path, experiment_table, shorten
-    from .sim.scenario import build_controller, run_scenario, scenario_from_table
+    from .sim.scenario import scenario_from_table
 
-    table = experiment_table("adaptive_st")
-    if controller != "adaptive_st":
-        table["controller"] = {"kind": controller, "model": table["controller"]["model"]}
-    shorten(table, duration_s)
-    s = scenario_from_table(table, base_dir=_default_scenario_path().parent)
+    table = {**experiment_table(controller), "backend": "numba"}
+    if duration_s is not None:
+        shorten(table, duration_s)
+    return scenario_from_table(table, base_dir=_default_scenario_path().parent)
+
+
+def _packed(scenario, controller, seed: int = 1):
+    from .fast.run import pack_run
+    from .sensors.suite import SensorSuite
+    from .sim.scenario import build_disturbances, initial_state
+
+    return pack_run(
+        scenario.vehicle,
+        controller,
+        SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
+        build_disturbances(scenario.disturbance_specs),
+        scenario.reference,
+        initial_state(scenario),
+        scenario.sim,
+        np.random.default_rng(seed),
+        mount=scenario.mount,
+        limits=scenario.limits,
+    )
+
+
+def _single_fast(controller: str, duration_s: float, repeats: int = 2) -> float:
+    """Best compiled steps/s of one vehicle over the experiment (no trajectory kept)."""
+    from .fast.sim import log_width
+    from .sim.scenario import build_controller
+
+    s = _experiment_scenario(controller, duration_s)
+    ctrl = build_controller(s)
+    best = 0.0
+    for _ in range(repeats + 1):  # the first call loads the compiled code
+        run = _packed(s, ctrl)
+        log = np.empty((1, log_width(run.sig.size)))
+        t0 = time.perf_counter()
+        run.advance(0, run.n_ctrl, 0, log, 0)
+        best = max(best, run.n_ctrl / (time.perf_counter() - t0))
+    return best
+
+
+def _single_python(controller: str, duration_s: float) -> float:
+    from .sim.scenario import build_controller, run_scenario
+
+    s = _experiment_scenario(controller, duration_s)
     ctrl = build_controller(s)
     t0 = time.perf_counter()
-    run_scenario(s, controller=ctrl)
+    run_scenario(s, controller=ctrl, backend="python")
     return duration_s * s.sim.control_rate_hz / (time.perf_counter() - t0)
 
 
-def _compiled_plant_steps(n: int) -> tuple[float, float]:
-    """(control periods per second of the compiled plant alone: 2 RK4 substeps, first-call seconds)."""
+def _robustness_uncertain():
+    from .sweep import load_sweep
+
+    path = Path(__file__).resolve().parents[2] / "sweeps" / "jin2017_robustness.toml"
+    if path.is_file():
+        return load_sweep(path).uncertain
+    from .fast.batch import Uncertain
+
+    return (Uncertain("thrust_coeff", "uniform", low=0.7, high=1.3), Uncertain("mass", "uniform", low=0.8, high=1.2))
+
+
+def _batched(n: int, duration_s: float, workers: int | None = None) -> dict[str, float]:
+    """Vehicle-steps/s of a batch of ``n`` sampled vehicles flying ``duration_s`` each."""
+    from .fast.batch import sample_runs, simulate_batch
+
+    s = _experiment_scenario("adaptive_st", duration_s)
+    runs = sample_runs(_robustness_uncertain(), 1, range(n))
     t0 = time.perf_counter()
-    import numba as nb
+    out = simulate_batch(s, runs, workers=workers)
+    wall = time.perf_counter() - t0
+    steps = float(np.sum(np.round(out.rows["t_end_s"].to_numpy() * s.sim.control_rate_hz)))
+    return {"vehicle_steps_per_s": steps / wall, "wall_s": wall, "steps": steps}
 
-    from .dynamics import trim
-    from .fast import pack_vehicle, rk4_step_fast
-    from .params import load_vehicle
 
-    p = load_vehicle("jin2017")
-    op = trim(p)
-    x, u, pv = op.state.copy(), op.command.copy(), pack_vehicle(p)
-    ext, out, work = np.zeros(9), np.empty(x.size), np.empty((5, x.size))
-    rk4_step_fast(x, u, pv, ext, 1e-3, 0, out, work)
-    first = time.perf_counter() - t0
+def _monte_carlo(n_runs: int) -> float:
+    """Wall seconds of ``n_runs`` full 200 s experiments (adaptive_st, sampled vehicles)."""
+    return _batched(n_runs, 200.0)["wall_s"]
 
-    @nb.njit
-    def loop(x, u, pv, ext, n, out, work):
-        for _ in range(n):
-            for _ in range(2):
-                rk4_step_fast(x, u, pv, ext, 1e-3, 0, out, work)
-                x[:] = out
 
-    loop(x, u, pv, ext, 1, out, work)
+def _child(code: str, env: dict[str, str]) -> tuple[float, str]:
     t0 = time.perf_counter()
-    loop(x, u, pv, ext, n, out, work)
-    return n / (time.perf_counter() - t0), first
+    proc = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env)
+    return time.perf_counter() - t0, proc.stdout.strip()
 
 
-def _cached_start_s() -> float:
-    """Seconds for a fresh process to import the compiled plant and take one step (cache warm)."""
+_FIRST_RUN = (
+    "from tricopter.bench import _experiment_scenario;from tricopter.sim.scenario import run_scenario;"
+    "run_scenario(_experiment_scenario('{kind}', 0.01))"
+)
+
+
+def _compile_and_cached_start() -> tuple[float, float]:
+    """(seconds for a process with an empty cache to compile and run, the same with the cache)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "TRICOPTER_CACHE_DIR": cache}
+        env.pop("NUMBA_CACHE_DIR", None)
+        code = _FIRST_RUN.format(kind="adaptive_st")
+        cold, _ = _child(code, env)
+        warm, _ = _child(code, env)
+    return cold, warm
+
+
+def _peak_memory_mb(n: int, duration_s: float) -> float:
     code = (
-        "import numpy as np;from tricopter.fast import rk4_step_fast, pack_vehicle;"
-        "from tricopter.params import load_vehicle;p=load_vehicle('jin2017');x=np.zeros(17);x[6]=1;"
-        "rk4_step_fast(x,np.zeros(4),pack_vehicle(p),np.zeros(9),1e-3,0,np.empty(17),np.empty((5,17)))"
+        "import resource;from tricopter.bench import _batched;"
+        f"_batched({n}, {duration_s});"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
     )
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True)
-    return time.perf_counter() - t0
+    _, out = _child(code, dict(os.environ))
+    return float(out.splitlines()[-1])
+
+
+def _machine_peak_gflops() -> dict[str, Any]:
+    cores = os.cpu_count() or 1
+    mhz, flags = None, ""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+        for line in text.splitlines():
+            if line.startswith("cpu MHz") and mhz is None:
+                mhz = float(line.split(":")[1])
+            if line.startswith("flags") and not flags:
+                flags = line
+    except OSError:
+        pass
+    per_cycle = 32 if " avx512f" in flags else 16 if " fma" in flags else 8  # double precision, FMA counted as 2
+    ghz = (mhz or 2500.0) / 1000.0
+    return {"cores": cores, "ghz": ghz, "dp_flop_per_cycle_per_core": per_cycle, "peak_gflops": cores * ghz * per_cycle}
 
 
 def run_bench(quick: bool = False) -> dict[str, Any]:
     """Measure and return the benchmark figures (see the module docstring)."""
-    duration = 2.0 if quick else 10.0
-    single = {c: _single_readable(c, duration) for c in _CONTROLLERS}
-    plant_rate, compile_s = _compiled_plant_steps(100_000 if quick else 1_000_000)
-    cached = _cached_start_s()
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    import numba
+
+    single_s = 20.0 if quick else 200.0
+    single = {c: _single_fast(c, single_s) for c in _CONTROLLERS}
+    python = {c: _single_python(c, 1.0 if quick else 4.0) for c in ("adaptive_st", "hinf")}
+    sizes = {1: 200.0, 100: 20.0, 1000: 2.0, 10000: 1.0}
+    if quick:
+        sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
+    batched = {str(n): _batched(n, d) for n, d in sizes.items()}
+    mc_runs = 40 if quick else 1000
+    mc = _monte_carlo(mc_runs) * (1000 / mc_runs)
+    peak_mb = _peak_memory_mb(10000, 0.1 if quick else 1.0)
+    compile_s, cached_s = _compile_and_cached_start()
+    machine = _machine_peak_gflops()
+    flop = sum(FLOP_PER_STEP.values())
+    best_batched = max(b["vehicle_steps_per_s"] for b in batched.values())
     return {
-        "backend": "readable (numba closed loop not yet built)",
+        "scenario": "scenarios/jin2017_experiment.toml (500 Hz control, RK4 2 x 1 ms, test-bed noise)",
+        "quick": quick,
+        "numba": numba.__version__,
         "single_steps_per_s": single,
-        "compiled_plant_only_steps_per_s": plant_rate,
-        "batched_vehicle_steps_per_s": {"1": None, "100": None, "1000": None, "10000": None},
-        "monte_carlo_1000x200s_wall_s": None,
-        "peak_memory_mb_n10000": None,
-        "peak_memory_mb_this_process": peak_mb,
+        "single_steps_per_s_python_backend": python,
+        "batched_vehicle_steps_per_s": {n: b["vehicle_steps_per_s"] for n, b in batched.items()},
+        "batched_detail": batched,
+        "monte_carlo_1000x200s_wall_s": mc,
+        "monte_carlo_measured_runs": mc_runs,
+        "peak_memory_mb_n10000": peak_mb,
         "compile_s": compile_s,
-        "cached_start_s": cached,
-        "missing": [
-            "compiled controllers, sensors and disturbances (single_steps_per_s is the readable backend)",
-            "batched engine (batched_vehicle_steps_per_s, monte_carlo_1000x200s_wall_s, peak_memory_mb_n10000)",
-        ],
+        "cached_start_s": cached_s,
+        "flop_per_step_estimate": flop,
+        "flop_breakdown": FLOP_PER_STEP,
+        "machine": machine,
+        "fraction_of_peak": best_batched * flop / (machine["peak_gflops"] * 1e9),
+        "targets": {
+            "single_adaptive_st_steps_per_s": 1_000_000,
+            "batched_vehicle_steps_per_s": 5_000_000,
+            "monte_carlo_1000x200s_wall_s": 30.0,
+            "peak_memory_mb_n10000": 1024.0,
+            "cached_start_s": 2.0,
+        },
     }
+
+
+def format_bench(result: dict[str, Any]) -> str:
+    """The human-readable report of :func:`run_bench`."""
+    lines = [f"tricopter bench ({'quick' if result['quick'] else 'full'}; {result['scenario']})"]
+    lines.append("single vehicle, compiled backend:")
+    for c, v in result["single_steps_per_s"].items():
+        lines.append(f"  {c:<13} {v:12,.0f} steps/s")
+    for c, v in result["single_steps_per_s_python_backend"].items():
+        lines.append(f"  {c:<13} {v:12,.0f} steps/s (readable python backend)")
+    lines.append("batched (adaptive_st, sampled vehicles, all cores, setup included):")
+    for n, v in result["batched_vehicle_steps_per_s"].items():
+        lines.append(f"  N = {n:>5}     {v:12,.0f} vehicle-steps/s")
+    extra = "" if result["monte_carlo_measured_runs"] == 1000 else f" (from {result['monte_carlo_measured_runs']} runs)"
+    lines.append(f"Monte Carlo 1000 x 200 s: {result['monte_carlo_1000x200s_wall_s']:.1f} s{extra}")
+    lines.append(f"peak memory at N = 10000: {result['peak_memory_mb_n10000']:.0f} MB")
+    lines.append(f"first run with empty cache {result['compile_s']:.1f} s; cached start {result['cached_start_s']:.2f} s")
+    m = result["machine"]
+    lines.append(
+        f"~{result['flop_per_step_estimate']} FLOP/step: {100 * result['fraction_of_peak']:.2f} % of the "
+        f"{m['peak_gflops']:.0f} GFLOP/s peak ({m['cores']} cores x {m['ghz']:.2f} GHz x "
+        f"{m['dp_flop_per_cycle_per_core']})"
+    )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(json.dumps(run_bench(quick="--quick" in sys.argv), indent=2))

@@ -50,14 +50,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.file)
     out = Path(args.out) if args.out else Path("out") / Path(args.file).stem
     progress = None if args.quiet else _progress_bar(scenario.sim.duration_s, Path(args.file).stem)
-    result = run_scenario(scenario, seed=args.seed, progress=progress)
+    result = run_scenario(scenario, seed=args.seed, progress=progress, backend=args.backend)
     result.save(out)
     figures = [] if args.no_figures else save_figures(result, out)
-    print(f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s (seed {result.seed})")
+    print(
+        f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s "
+        f"(seed {result.seed}, {result.backend} backend)"
+    )
     print(_metrics_table(result.metrics["tracking"], result.metrics["from_s"]))
     print(
         f"wrote {out / 'timeseries.parquet'}, {out / 'summary.json'}"
         + (f" and {len(figures)} figures" if figures else "")
+    )
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .sweep import load_sweep, run_sweep
+
+    spec = load_sweep(args.file)
+    if args.n_runs is not None:
+        spec = dataclasses.replace(spec, n_runs=args.n_runs, table={**spec.table, "n_runs": args.n_runs})
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise TricopterError(f"--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    out = Path(args.out)
+    summary = run_sweep(
+        spec, out, scheduler=args.scheduler, workers=args.workers, restart=args.restart, show_progress=not args.quiet
+    )
+    for kind, per in summary["controllers"].items():
+        terms = ", ".join(f"{k} {v}" for k, v in per["terminations"].items())
+        print(f"{kind:<14} {per['runs']:6d} runs  success {100 * per['success_rate']:5.1f} %  ({terms})")
+    print(
+        f"wrote {out / 'runs.parquet'}, {out / 'summary.json'}, {out / 'summary.md'} and figures"
+        f" in {summary['wall_s_this_session']:.1f} s"
     )
     return 0
 
@@ -220,19 +247,10 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
+    from .bench import format_bench, run_bench
 
     result = run_bench(quick=args.quick)
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return 0
-    print(f"backend: {result['backend']}")
-    for c, v in result["single_steps_per_s"].items():
-        print(f"  single vehicle, {c:<13} {v:12,.0f} control steps/s")
-    print(f"  compiled plant only       {result['compiled_plant_only_steps_per_s']:12,.0f} control steps/s")
-    print(f"  compile {result['compile_s']:.2f} s, cached start {result['cached_start_s']:.2f} s")
-    for m in result["missing"]:
-        print(f"  not yet measurable: {m}")
+    print(json.dumps(result, indent=2) if args.json else format_bench(result))
     return 0
 
 
@@ -250,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonnegative_int, help="override the scenario's seed")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--backend", choices=("python", "numba"), help="override the scenario's backend (readable or compiled loop)"
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("validate", help="check scenario files; every problem with its key path (exit 2)")
@@ -296,6 +317,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="short runs")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("sweep", help="Monte Carlo over uncertain factors (runs.parquet, summary, figures)")
+    p.add_argument("file", help="sweep TOML file (see docs/sweeps.md)")
+    p.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes there)")
+    p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: this machine)")
+    p.add_argument("--workers", type=_positive_int, help="threads on this machine (default: all cores)")
+    p.add_argument("--n-runs", type=_positive_int, help="override the file's n_runs")
+    p.add_argument("--restart", action="store_true", help="discard finished chunks in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("plot", help="redraw the figures of a results directory")
     p.add_argument("dir", help="directory written by 'tricopter run'")

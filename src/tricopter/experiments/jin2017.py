@@ -10,7 +10,6 @@ pitch 1°, yaw 3°, altitude 5 cm) and stays there 2 s.
 
 from __future__ import annotations
 
-import copy
 import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -22,7 +21,7 @@ from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_er
 from ..params import read_toml
 from ..sim.progress import percent_lines
 from ..sim.results import SimResult
-from ..sim.scenario import run_scenario, scenario_from_table
+from ..sim.scenario import run_scenario, scenario_from_table, with_controller
 
 __all__ = [
     "CONTROLLERS",
@@ -79,15 +78,7 @@ def _default_scenario_path() -> Path:
 
 def experiment_table(controller: str, scenario_path: Path | None = None) -> dict[str, Any]:
     """The experiment's scenario table with ``controller`` in the ``[controller]`` section."""
-    table = read_toml(scenario_path or _default_scenario_path())
-    if controller == table["controller"]["kind"]:
-        return table
-    out = copy.deepcopy(table)
-    ctrl = table.get("controller", {})
-    out["controller"] = {"kind": controller}
-    if isinstance(ctrl, dict) and "model" in ctrl:
-        out["controller"]["model"] = copy.deepcopy(ctrl["model"])
-    return out
+    return with_controller(read_toml(scenario_path or _default_scenario_path()), controller)
 
 
 def shorten(table: dict[str, Any], duration_s: float) -> dict[str, Any]:

@@ -31,9 +31,18 @@ from ..units import rad
 from .results import SimResult
 from .simulator import SimConfig, TerminationLimits, simulate, substeps_for
 
-__all__ = ["Scenario", "build_controller", "load_scenario", "run_scenario", "scenario_from_table"]
+__all__ = [
+    "BACKENDS",
+    "Scenario",
+    "build_controller",
+    "load_scenario",
+    "run_scenario",
+    "scenario_from_table",
+    "with_controller",
+]
 
 _MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
+BACKENDS = ("python", "numba")
 _DISTURBANCE_TYPES = ("wrench_window", "push", "wind_steady", "wind_gust", "wind_dryden")
 
 
@@ -73,6 +82,9 @@ class Scenario:
         The validated ``[[disturbances]]`` tables (built afresh for every run).
     limits : TerminationLimits
     metrics_from_s : float
+    backend : {"python", "numba"}
+        ``"python"``: the readable loop (:func:`~tricopter.sim.simulate`); ``"numba"``: the compiled
+        one (:func:`~tricopter.fast.simulate_fast`), equal to rounding and about 300x faster.
     table : dict
         The file as parsed (recorded in ``summary.json``).
     source : str
@@ -91,6 +103,7 @@ class Scenario:
     disturbance_specs: tuple[dict[str, Any], ...]
     limits: TerminationLimits
     metrics_from_s: float
+    backend: str = "python"
     table: dict[str, Any] = field(default_factory=dict)
     source: str = ""
 
@@ -338,6 +351,7 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
     rate = r.number("control_rate_hz", 500.0, gt=0.0, le=1e5)
     seed = r.integer("seed", 0, ge=0)
     mount_name = r.string("mount", "free", choices=tuple(_MOUNTS))
+    backend = r.string("backend", "python", choices=BACKENDS)
     if dt is not None and rate is not None:
         try:
             substeps_for(dt, rate)
@@ -412,6 +426,13 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
             message = f"must be in [-{tmax:g}, {tmax:g}], got {math.degrees(initial.tilt_rad):g}"
             issues.append(ValidationIssue("initial.tilt_deg", message))
 
+    if backend == "numba" and len(disturbances) > _max_compiled_disturbances():
+        issues.append(
+            ValidationIssue(
+                "disturbances",
+                f'backend = "numba" takes at most {_max_compiled_disturbances()} disturbances, got {len(disturbances)}',
+            )
+        )
     if issues:
         raise ScenarioError(issues, source=source)
     return Scenario(
@@ -428,9 +449,29 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
         disturbance_specs=tuple(disturbances),
         limits=TerminationLimits(max_tilt_rad=float(rad(max_tilt)), ground_impact_speed_mps=impact, ground_z_m=ground),
         metrics_from_s=from_s,
+        backend=backend,
         table=copy.deepcopy(table),
         source=source,
     )
+
+
+def with_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
+    """A scenario table flown by controller ``kind`` with its default gains and the same nominal
+    ``[controller.model]`` (the table itself if it already uses ``kind``)."""
+    ctrl = table.get("controller", {})
+    if isinstance(ctrl, dict) and ctrl.get("kind") == kind:
+        return table
+    out = copy.deepcopy(table)
+    out["controller"] = {"kind": kind}
+    if isinstance(ctrl, dict) and "model" in ctrl:
+        out["controller"]["model"] = copy.deepcopy(ctrl["model"])
+    return out
+
+
+def _max_compiled_disturbances() -> int:
+    from ..fast.environment import MAX_DISTURBANCES
+
+    return MAX_DISTURBANCES
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -462,8 +503,10 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     return make_state(ic.position_m, vel, ic.euler_rad, ic.body_rate_radps, omega, tilt)
 
 
-def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None, controller=None) -> SimResult:
-    """Run a scenario; ``seed`` overrides the file's seed.
+def run_scenario(
+    scenario: Scenario, *, seed: int | None = None, progress=None, controller=None, backend: str | None = None
+) -> SimResult:
+    """Run a scenario; ``seed`` overrides the file's seed, ``backend`` the file's backend.
 
     ``controller`` replaces the scenario's own (any object of the Controller protocol, e.g. one
     built beforehand so that its design time is not counted, or a test's); by default it is
@@ -475,7 +518,14 @@ def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None, 
         With ``seed``, ``scenario`` (the parsed file), ``metrics`` and ``version`` filled in.
     """
     seed = scenario.seed if seed is None else int(seed)
-    result = simulate(
+    backend = scenario.backend if backend is None else backend
+    if backend == "numba":
+        from ..fast.run import simulate_fast as run
+    elif backend == "python":
+        run = simulate
+    else:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    result = run(
         scenario.vehicle,
         build_controller(scenario) if controller is None else controller,
         SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
@@ -491,4 +541,6 @@ def run_scenario(scenario: Scenario, *, seed: int | None = None, progress=None, 
     metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
     if scenario.reference.jumps:
         metrics["steps"] = step_metrics(result, scenario.reference)
-    return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)
+    return result.with_metadata(
+        seed=seed, scenario=scenario.table, metrics=metrics, version=__version__, backend=backend
+    )

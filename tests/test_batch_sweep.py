@@ -1,0 +1,238 @@
+"""Batched runs equal single runs; sweeps resume, run on Dask, and reject bad files."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tomli_w
+
+from tricopter.errors import ParameterError, ScenarioError
+from tricopter.fast.batch import Uncertain, apply_factors, sample_runs, simulate_batch
+from tricopter.fast.online_metrics import MetricSpec, metrics_from_result
+from tricopter.sim.scenario import run_scenario, scenario_from_table
+from tricopter.sweep import load_sweep, run_sweep
+
+from test_fast_sim import BASE, short_table
+
+UNCERTAIN = (
+    Uncertain("thrust_coeff", "uniform", low=0.7, high=1.3),
+    Uncertain("reaction_coeff", "uniform", low=0.7, high=1.3),
+    Uncertain("mass", "uniform", low=0.8, high=1.2),
+    Uncertain("inertia", "uniform", low=0.75, high=1.25),
+    Uncertain("arms", "uniform", low=0.95, high=1.05),
+    Uncertain("motor_tau", "uniform", low=0.8, high=1.5),
+    Uncertain("servo_tau", "uniform", low=0.8, high=1.5),
+    Uncertain("sensor_noise", "loguniform", low=0.5, high=2.0),
+    Uncertain("torque_disturbance", "uniform", low=0.5, high=3.0),
+)
+SPEC = MetricSpec(
+    windows={"hover": (0.5, 1.0), "fan": (1.0, 2.0), "push": (2.5, 4.0)},
+    events={"push": 2.5},
+    bands=(1.0, 1.0, 3.0, 0.05),
+    hold_s=0.5,
+    signals={"b_hat_2s": ("b_hat_N_per_kradps2", 2.0)},
+)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return scenario_from_table({**short_table("adaptive_st"), "backend": "numba"}, base_dir=BASE)
+
+
+def test_runs_depend_only_on_seed_and_index():
+    whole = sample_runs(UNCERTAIN, 9, range(6))
+    part = sample_runs(UNCERTAIN, 9, [4, 2])
+    pd.testing.assert_frame_equal(part.reset_index(drop=True), whole.iloc[[4, 2]].reset_index(drop=True))
+    assert whole["seed"].nunique() == 6
+    for u in UNCERTAIN:
+        col = whole[f"f_{u.name}"]
+        assert ((col >= u.low) & (col <= u.high)).all()
+    assert not sample_runs(UNCERTAIN, 10, range(6)).equals(whole)
+
+
+def test_apply_factors_scales_the_truth_only(scenario):
+    f = {"thrust_coeff": 1.2, "inertia_y": 1.1, "arms": 0.9, "sensor_noise": 2.0, "torque_disturbance": 3.0}
+    v = apply_factors(scenario, f)
+    t, n = v.vehicle, scenario.vehicle
+    assert t.rotor.thrust_coeff_Ns2prad2 == pytest.approx(1.2 * n.rotor.thrust_coeff_Ns2prad2)
+    assert t.inertia_kgm2[1][1] == pytest.approx(1.1 * n.inertia_kgm2[1][1])
+    assert t.inertia_kgm2[0][0] == pytest.approx(n.inertia_kgm2[0][0])
+    assert t.geometry.l1_tail_m == pytest.approx(0.9 * n.geometry.l1_tail_m)
+    assert v.sensors.yaw_white_rad == pytest.approx(2.0 * scenario.sensors.yaw_white_rad)
+    assert v.sensors.attitude_drift_tau_s == scenario.sensors.attitude_drift_tau_s
+    assert v.disturbance_specs[1]["torque_B_Nm"][0] == pytest.approx(3.0 * scenario.disturbance_specs[1]["torque_B_Nm"][0])
+    assert v.controller_model == scenario.controller_model  # the controller keeps its nominal model
+    with pytest.raises(ParameterError):
+        apply_factors(scenario, {"inertia_z": 4.0})  # Jz > Jx + Jy: not a rigid body
+
+
+def test_batch_equals_single_runs(scenario):
+    runs = sample_runs(UNCERTAIN, 4, range(5))
+    batch = simulate_batch(scenario, runs, metric_spec=SPEC, workers=2, stride=10)
+    assert list(batch.rows["run"]) == list(range(5))
+    for rec in batch.rows.to_dict("records"):
+        factors = {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}
+        single = run_scenario(apply_factors(scenario, factors), seed=rec["seed"], backend="numba")
+        assert rec["termination"] == single.termination
+        assert rec["t_end_s"] == single.t_end_s
+        ref = metrics_from_result(single, SPEC)
+        for k, v in ref.items():
+            assert rec[k] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True), k
+        traj = batch.trajectories[rec["run"]]
+        assert np.array_equal(traj[:-1, 1:18], single.state[:-1:10]) and np.array_equal(traj[-1, 1:18], single.state[-1])
+    # and one against the readable loop
+    rec = batch.rows.iloc[0]
+    readable = run_scenario(
+        apply_factors(scenario, {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}), seed=int(rec["seed"]), backend="python"
+    )
+    for k, v in metrics_from_result(readable, SPEC).items():
+        assert rec[k] == pytest.approx(v, rel=1e-9, abs=1e-12, nan_ok=True), k
+
+
+def test_batch_records_invalid_vehicles(scenario):
+    runs = pd.DataFrame({"run": [0, 1], "f_inertia_z": [1.0, 4.0], "seed": [1, 2]})
+    rows = simulate_batch(scenario, runs, metric_spec=SPEC, workers=1).rows
+    assert list(rows["termination"]) == ["completed", "invalid_parameters"]
+    assert "inertia" in rows["error"].iloc[1]
+    assert math.isnan(rows["hover.roll_deg.max_abs"].iloc[1])
+
+
+def write_toml(path: Path, table: dict) -> None:
+    path.write_bytes(tomli_w.dumps(table).encode())
+
+
+def _write_sweep(tmp: Path, n_runs: int = 7, **extra) -> Path:
+    write_toml(tmp / "short.toml", {**short_table("adaptive_st"), "seed": 3})
+    table = {
+        "scenario": "short.toml",
+        "controllers": ["adaptive_st", "pid"],
+        "n_runs": n_runs,
+        "seed": 5,
+        "chunk_size": 3,
+        "uncertain": {
+            "thrust_coeff": {"dist": "uniform", "low": 0.7, "high": 1.3},
+            "torque_disturbance": {"dist": "loguniform", "low": 0.5, "high": 3.0},
+            "inertia_x": {"dist": "normal", "mean": 1.0, "std": 0.1},
+        },
+        "metrics": {
+            "hold_s": 0.5,
+            "windows": {"hover": [0.5, 1.0], "fan": [1.0, 2.0], "push": [2.5, 4.0]},
+            "events": {"push": 2.5},
+            "signals": {"b_hat_2s": {"signal": "b_hat_N_per_kradps2", "time_s": 2.0}},
+        },
+        "success": {"fan.roll_deg.max_abs": 1.0, "recovery.push.roll_deg_s": 1.0},
+        **extra,
+    }
+    path = tmp / "sweep.toml"
+    write_toml(path, table)
+    return path
+
+
+def test_sweep_outputs_and_resume(tmp_path):
+    spec = load_sweep(_write_sweep(tmp_path))
+    full = tmp_path / "full"
+    summary = run_sweep(spec, full, workers=2, show_progress=False)
+    rows = pd.read_parquet(full / "runs.parquet")
+    assert len(rows) == 14 and summary["complete"]
+    assert set(rows["controller"]) == {"adaptive_st", "pid"}
+    assert rows.loc[rows["controller"] == "pid", "b_hat_2s"].isna().all()  # pid has no b_hat
+    assert rows.loc[rows["controller"] == "adaptive_st", "b_hat_2s"].notna().all()
+    for name in ("summary.json", "summary.md", "metrics.png", "failure_adaptive_st.png", "failure_pid.png"):
+        assert (full / name).is_file(), name
+    per = summary["controllers"]["adaptive_st"]
+    assert per["runs"] == 7 and 0.0 <= per["success_rate"] <= 1.0
+    p = per["metrics"]["fan.roll_deg.max_abs"]
+    assert p["p5"] <= p["p50"] <= p["p95"] <= p["max"]
+
+    # interrupted after two chunks, then resumed: same rows, finished chunks not run again
+    part = tmp_path / "part"
+    first = run_sweep(spec, part, workers=1, show_progress=False, max_chunks=2)
+    assert not first["complete"] and first["runs_done"] == 6
+    done_files = sorted((part / "chunks").rglob("*.parquet"))
+    stamps = {f: f.stat().st_mtime_ns for f in done_files}
+    second = run_sweep(spec, part, workers=2, show_progress=False)
+    assert second["complete"]
+    assert all(f.stat().st_mtime_ns == stamps[f] for f in done_files)
+    pd.testing.assert_frame_equal(pd.read_parquet(part / "runs.parquet"), rows)
+
+    # a different sweep in the same directory is refused
+    other = load_sweep(_write_sweep(tmp_path, n_runs=8))
+    with pytest.raises(ScenarioError, match="different sweep"):
+        run_sweep(other, part, show_progress=False)
+
+
+def test_sweep_on_dask_cluster_equals_local(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = load_sweep(_write_sweep(tmp_path, n_runs=4))
+    local = run_sweep(spec, tmp_path / "local", workers=1, show_progress=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        remote = run_sweep(spec, tmp_path / "dask", scheduler=address, show_progress=False)
+    assert local["complete"] and remote["complete"]
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "dask" / "runs.parquet"), pd.read_parquet(tmp_path / "local" / "runs.parquet")
+    )
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"uncertain": {"thrust": {"low": 0.7, "high": 1.3}}}, "uncertain.thrust"),
+        ({"uncertain": {"mass": {"dist": "gamma", "low": 0.7, "high": 1.3}}}, "uncertain.mass.dist"),
+        ({"uncertain": {"mass": {"low": 1.3, "high": 0.7}}}, "low <= high"),
+        ({"uncertain": {"mass": {"dist": "normal", "mean": 1.0, "std": 0.5}}}, "mean - 5 std > 0"),
+        ({"success": {"fan.roll.max_abs": 1.0}}, "success.fan.roll.max_abs"),
+        ({"controllers": ["adaptive_st", "mpc"]}, "controllers"),
+        ({"n_runs": 0}, "n_runs"),
+        ({"metrics": {"windows": {"w": [2.0, 1.0]}}}, "metrics.windows.w"),
+        ({"metrics": {"signals": {"x": {"signal": "b_hat", "time_s": 1.0}}}}, "metrics.signals.x.signal"),
+        ({"scenario": "missing.toml"}, "scenario"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
+def test_bad_sweep_files_name_key_and_value(tmp_path, change, needle):
+    path = _write_sweep(tmp_path)
+    from tricopter.params import read_toml
+
+    table = read_toml(path)
+    for k, v in change.items():
+        if isinstance(v, dict) and isinstance(table.get(k), dict) and k != "uncertain":
+            table[k] = {**table[k], **v}
+        else:
+            table[k] = v
+    write_toml(path, table)
+    with pytest.raises(ScenarioError) as info:
+        load_sweep(path)
+    assert needle in str(info.value)
+
+
+def test_sweep_cli_exit_codes(tmp_path):
+    path = _write_sweep(tmp_path, n_runs=2)
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    cmd = [sys.executable, "-m", "tricopter.cli", "sweep", str(path), "--out", str(tmp_path / "o"), "--quiet"]
+    ok = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert ok.returncode == 0, ok.stderr
+    assert "adaptive_st" in ok.stdout and (tmp_path / "o" / "runs.parquet").is_file()
+    bad = subprocess.run([*cmd[:-3], "--out", str(tmp_path / "p"), "--scheduler", "localhost:8786"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "tcp://HOST:PORT" in bad.stderr
+
+
+def test_shipped_robustness_sweep_is_valid():
+    spec = load_sweep(Path(__file__).resolve().parents[1] / "sweeps" / "jin2017_robustness.toml")
+    assert spec.controllers == ("adaptive_st", "hinf")
+    assert spec.n_runs >= 1000
+    names = {u.name: u for u in spec.uncertain}
+    assert {"thrust_coeff", "reaction_coeff", "mass", "inertia", "torque_disturbance"} <= names.keys()
+    assert names["torque_disturbance"].low == 0.5 and names["torque_disturbance"].high == 3.0
+    for kind, scen in spec.scenarios.items():
+        assert scen.backend == "numba" and scen.sim.duration_s == 200.0, kind
