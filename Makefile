@@ -20,6 +20,7 @@ demo: $(STAMP)
 	$(BIN)/tricopter run scenarios/hover_pid.toml --out $(OUT)/hover_pid
 	$(BIN)/tricopter reproduce jin2017 --out $(OUT)/jin2017
 	$(BIN)/tricopter reproduce yang2013 --out $(OUT)/yang2013
+	$(BIN)/tricopter sweep sweeps/jin2017_robustness.toml --out $(OUT)/jin2017_robustness --n-runs 100 --restart
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

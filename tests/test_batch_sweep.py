@@ -162,8 +162,15 @@ def test_sweep_outputs_and_resume(tmp_path):
     assert all(f.stat().st_mtime_ns == stamps[f] for f in done_files)
     pd.testing.assert_frame_equal(pd.read_parquet(part / "runs.parquet"), rows)
 
-    # a different sweep in the same directory is refused
-    other = load_sweep(_write_sweep(tmp_path, n_runs=8))
+    # more runs of the same sweep keep the finished chunks; a different sweep is refused
+    more = load_sweep(_write_sweep(tmp_path, n_runs=9))
+    kept = part / "chunks" / "adaptive_st" / "00000000-00000003.parquet"
+    stamp = kept.stat().st_mtime_ns
+    extended = run_sweep(more, part, workers=2, show_progress=False)
+    assert extended["complete"] and extended["runs_done"] == 18 and kept.stat().st_mtime_ns == stamp
+    rows9 = pd.read_parquet(part / "runs.parquet")
+    pd.testing.assert_frame_equal(rows9[rows9["run"] < 7].reset_index(drop=True), rows)
+    other = load_sweep(_write_sweep(tmp_path, seed=6))
     with pytest.raises(ScenarioError, match="different sweep"):
         run_sweep(other, part, show_progress=False)
 

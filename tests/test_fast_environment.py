@@ -188,7 +188,32 @@ def test_sample_equals_the_readable_set(kind):
     # the streams stayed in step: the next draws agree
     for m, member in enumerate(readable.members):
         if hasattr(member, "_rng"):
-            assert gens[m].standard_normal() == member._rng.standard_normal()
+            assert np.random.Generator(gens[m]).standard_normal() == member._rng.standard_normal()
+
+
+def test_kernels_also_take_generators():
+    # pack_* hand back bit generators; the Generators that own them draw the same stream
+    readable, packed = twin_sets("all")
+    dp, ds, bit_gens, n = pack_disturbances(packed)
+    gens = tuple(getattr(d, "_rng", np.random.default_rng(0)) for d in packed.members)
+    gens += (np.random.default_rng(0),) * (MAX_DISTURBANCES - n)
+    for m, d in enumerate(packed.members):
+        if hasattr(d, "_rng"):
+            assert bit_gens[m] is d._rng.bit_generator
+    ext = np.empty(EXT_SIZE)
+    for t in sample_times():
+        sample_disturbances_fast(float(t), n, dp, ds, gens, ext)
+        assert_close(ext, readable.sample(float(t)))
+    suite_r, suite_p = SensorSuite(SensorConfig(), 0.002), SensorSuite(SensorConfig(), 0.002)
+    suite_r.reset(np.random.default_rng(4))
+    suite_p.reset(np.random.default_rng(4))
+    sp, ss, _ = pack_sensors(suite_p)
+    g = (suite_p.attitude_drift._rng, suite_p.gyro_drift._rng, suite_p._rng_white)
+    y, rng = np.empty(MEAS_SIZE), np.random.default_rng(0)
+    for k in range(50):
+        x = random_state(rng, k)
+        measure_fast(x, sp, ss, *g, y)
+        assert_close(y, suite_r.measure(x))
 
 
 def test_type_codes():

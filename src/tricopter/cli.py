@@ -323,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes there)")
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: this machine)")
     p.add_argument("--workers", type=_positive_int, help="threads on this machine (default: all cores)")
-    p.add_argument("--n-runs", type=_positive_int, help="override the file's n_runs")
+    p.add_argument("--n-runs", type=_positive_int, help="override the file's n_runs (finished runs are kept)")
     p.add_argument("--restart", action="store_true", help="discard finished chunks in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)

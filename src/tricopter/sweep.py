@@ -88,13 +88,21 @@ class SweepSpec:
         return tuple(self.scenarios)
 
     def fingerprint(self) -> str:
-        """Hash of the parsed file and the resolved scenarios (a resume must match it)."""
+        """Hash of the parsed file (without ``n_runs``) and the resolved scenarios: a resume must
+        match it. Run ``i`` does not depend on ``n_runs``, so a sweep can be extended."""
+        table = {k: v for k, v in self.table.items() if k != "n_runs"}
         blob = json.dumps(
-            {"sweep": self.table, "scenarios": {k: s.table for k, s in self.scenarios.items()}},
-            sort_keys=True,
-            default=str,
+            {"sweep": table, "scenarios": {k: s.table for k, s in self.scenarios.items()}}, sort_keys=True, default=str
         )
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def chunks(self) -> list[tuple[str, int, int]]:
+        """``(controller, start, stop)`` of every chunk."""
+        return [
+            (kind, start, min(self.n_runs, start + self.chunk_size))
+            for kind in self.controllers
+            for start in range(0, self.n_runs, self.chunk_size)
+        ]
 
 
 def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) -> MetricSpec | None:
@@ -366,22 +374,24 @@ def run_sweep(
 
     Parameters
     ----------
+    spec : SweepSpec
+    out_dir : path
+        Where the outputs and finished chunks go (created).
     scheduler : str, optional
         ``tcp://HOST:PORT`` of a Dask scheduler; chunks go to its workers (which need tricopter
         installed). Default: this machine, ``workers`` threads.
     restart : bool
         Discard finished chunks of an earlier run in ``out_dir``.
+    workers : int, optional
+        Threads on this machine (default: all cores).
+    show_progress : bool
+        A progress bar (terminal) or 10 % lines.
     max_chunks : int, optional
         Stop after this many new chunks (for tests of resuming; the outputs are then partial).
     """
     out = Path(out_dir)
     _check_manifest(out, spec, restart)
-    todo = []
-    for kind in spec.controllers:
-        for start in range(0, spec.n_runs, spec.chunk_size):
-            stop = min(spec.n_runs, start + spec.chunk_size)
-            if not _chunk_path(out, kind, start, stop).is_file():
-                todo.append((kind, start, stop))
+    todo = [c for c in spec.chunks() if not _chunk_path(out, *c).is_file()]
     total = spec.n_runs * len(spec.controllers)
     done = total - sum(stop - start for _, start, stop in todo)
     report = _progress(total, f"sweep {Path(spec.source).stem}") if show_progress else (lambda n: None)
@@ -445,15 +455,11 @@ def run_sweep(
 
 
 def collect_rows(out: Path, spec: SweepSpec) -> pd.DataFrame:
-    """Every finished chunk's rows, ordered by controller (as in the file) and run."""
-    frames = [pd.read_parquet(f) for f in sorted((out / "chunks").rglob("*.parquet"))]
+    """The rows of every finished chunk of ``spec``, ordered by controller (as in the file) and run."""
+    frames = [pd.read_parquet(p) for c in spec.chunks() if (p := _chunk_path(out, *c)).is_file()]
     if not frames:
         return pd.DataFrame()
-    rows = pd.concat(frames, ignore_index=True)
-    rows = rows[rows["controller"].isin(spec.controllers)]
-    order = {k: i for i, k in enumerate(spec.controllers)}
-    rows = rows.assign(_o=rows["controller"].map(order)).sort_values(["_o", "run"]).drop(columns="_o")
-    return rows.reset_index(drop=True)
+    return pd.concat(frames, ignore_index=True)
 
 
 def _with_success(rows: pd.DataFrame, spec: SweepSpec) -> pd.DataFrame:

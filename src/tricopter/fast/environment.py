@@ -6,10 +6,14 @@ Exact ports of :meth:`tricopter.sensors.suite.SensorSuite.measure`,
 
 Randomness: the readable objects' ``reset`` is called in Python (it spawns the streams and draws
 the initial values exactly as the readable path does); ``pack_*`` then copies their state and hands
-back their :class:`numpy.random.Generator` objects, from which the kernels continue drawing in the
-readable order (one scalar ``standard_normal()`` per element of the readable array draws, which
-gives the same stream). The packed state and the readable object therefore share their
-Generators: drive one or the other, not both.
+back their random streams, from which the kernels continue drawing in the readable order (one
+scalar normal per element of the readable array draws, which is the same stream). The streams are
+handed back as the Generators' *bit generators* (``Generator.bit_generator``, see
+:func:`streams`): the same state, drawn with the same ziggurat as ``Generator.standard_normal``,
+but without the reference counting numba attaches to a Generator, which would cost about 10 ns
+per Generator and call (some 200 ns for the 16 of a disturbance set). The kernels accept either
+kind. The packed state and the readable object share these streams: drive one or the other, not
+both.
 
 Layouts (module-level offsets, numba freezes them as constants):
 
@@ -19,16 +23,18 @@ Sensors, ``sp`` (``SP_SIZE``) and ``ss`` (``SS_SIZE``)
 
 Disturbances, ``dp`` ``(MAX_DISTURBANCES, DP_WIDTH)`` and ``ds`` ``(MAX_DISTURBANCES, DS_WIDTH)``
     Every row: ``DP_TYPE`` (a ``TYPE_*`` code, ``TYPE_NONE`` for unused rows), ``DP_START``,
-    ``DP_END``, ``DP_RAMP`` (0 for the types without ramps) and ``DP_VEC``: an ``EXT_SIZE``
-    vector in the ``EXT_*`` layout -- the mean wrench (``wrench_window``), the peak torque
-    (``push``), the air velocity (``wind_steady``), the peak air velocity (``wind_gust``) or the
-    mean air velocity (``wind_dryden``, wind slots). ``wrench_window`` adds ``DP_GUST_FRAC``,
-    ``DP_GUST_A``, ``DP_GUST_B`` (gust fraction and the filter's ``a``, ``sqrt(1 - a^2)``);
-    its ``ds`` row holds the gust state (``EXT_SIZE``). ``wind_dryden`` adds, from
-    ``DP_DRYDEN``, one block of ``DRYDEN_BLOCK`` per W axis:
-    ``[n, Ad00, Ad01, Ad10, Ad11, Ld00, Ld01, Ld10, Ld11, C0, C1]`` (``n`` = 1 or 2 filter
-    states, unused entries 0); its ``ds`` row holds the filter states, two slots per axis
-    (``ds[2 axis + j]``).
+    ``DP_END``, ``DP_RAMP`` (0 for the types without ramps), ``DP_VEC``: an ``EXT_SIZE`` vector in
+    the ``EXT_*`` layout -- the mean wrench (``wrench_window``), the peak torque (``push``), the
+    air velocity (``wind_steady``), the peak air velocity (``wind_gust``) or the mean air velocity
+    (``wind_dryden``, wind slots) -- and ``DP_NDRAW``, the normals drawn per active sample (9 for a
+    gusty ``wrench_window``, the filter orders' sum 1 + 2 + 2 for ``wind_dryden``, else 0).
+    ``wrench_window`` adds ``DP_GUST_FRAC``, ``DP_GUST_A``, ``DP_GUST_B`` (gust fraction and the
+    filter's ``a``, ``sqrt(1 - a^2)``). ``wind_dryden`` adds, from ``DP_DRYDEN``, one block of
+    ``DRYDEN_BLOCK`` per W axis: ``[n, Ad00, Ad01, Ad10, Ad11, Ld00, Ld01, Ld10, Ld11, C0, C1]``
+    (``n`` = 1 or 2 filter states, unused entries 0). ``ds[m, DS_STATE:DS_STATE + EXT_SIZE]`` is
+    the gust state (``wrench_window``) or the filter states, two slots per axis
+    (``ds[m, 2 axis + j]``, ``wind_dryden``); ``ds[m, DS_DRAW:]`` is scratch for the draws of the
+    current sample.
 
 Reference, ``rp``
     ``[smoothing_s, n_jumps, initial (4), then per jump: time_s, change of eta (4)]``.
@@ -40,6 +46,9 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import types as nb_types
+from numba.extending import overload
+from numba.np.random.distributions import random_standard_normal
 
 from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
 from ..references.setpoint import N_ETA, REF_SIZE, SetpointSchedule
@@ -67,6 +76,7 @@ __all__ = [
     "reference_fast",
     "sample_disturbances_fast",
     "scale_disturbances",
+    "streams",
     "wrap_angle_fast",
 ]
 
@@ -122,6 +132,35 @@ _RATE, _ACC = N_ETA, 2 * N_ETA
 
 
 # =============================================================================================
+# random streams
+
+
+def _normal(g):
+    """One ``standard_normal()`` draw from a Generator or from its bit generator (same stream)."""
+    if isinstance(g, np.random.Generator):
+        return g.standard_normal()
+    return random_standard_normal(g)
+
+
+@overload(_normal, jit_options={"cache": True})
+def _normal_overload(g):
+    if isinstance(g, nb_types.NumPyRandomGeneratorType):
+        return lambda g: random_standard_normal(g.bit_generator)
+    if isinstance(g, nb_types.NumPyRandomBitGeneratorType):
+        return lambda g: random_standard_normal(g)
+    return None
+
+
+def streams(gens) -> tuple:
+    """The bit generators of ``gens`` (Generators; bit generators pass through).
+
+    Drawing from a Generator's bit generator advances the Generator, and the kernels draw normals
+    from it exactly as ``Generator.standard_normal`` does.
+    """
+    return tuple(g.bit_generator if isinstance(g, np.random.Generator) else g for g in gens)
+
+
+# =============================================================================================
 # sensors
 
 
@@ -157,8 +196,9 @@ def pack_sensors(suite: SensorSuite) -> tuple[np.ndarray, np.ndarray, tuple]:
     sp : numpy.ndarray, shape (SP_SIZE,)
     ss : numpy.ndarray, shape (SS_SIZE,)
         A copy of the drift values.
-    gens : tuple of numpy.random.Generator
-        ``(attitude, gyro, white)``, the suite's own streams (shared, not copied).
+    gens : tuple of numpy.random.BitGenerator
+        ``(attitude, gyro, white)``: the bit generators of the suite's own Generators (shared,
+        not copied; see :func:`streams`).
     """
     att, gyro = suite.attitude_drift, suite.gyro_drift
     if att._rng is None or gyro._rng is None or suite._rng_white is None:
@@ -172,7 +212,7 @@ def pack_sensors(suite: SensorSuite) -> tuple[np.ndarray, np.ndarray, tuple]:
     ss = np.zeros(SS_SIZE)
     ss[SS_ATT : SS_ATT + 3] = att.value
     ss[SS_GYRO : SS_GYRO + 3] = gyro.value
-    return sp, ss, (att._rng, gyro._rng, suite._rng_white)
+    return sp, ss, streams((att._rng, gyro._rng, suite._rng_white))
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -187,24 +227,24 @@ def measure_fast(x, sp, ss, g_att, g_gyro, g_white, y_out):
     x : numpy.ndarray, shape (STATE_SIZE,)
     sp, ss : numpy.ndarray
         From :func:`pack_sensors`; ``ss`` is updated.
-    g_att, g_gyro, g_white : numpy.random.Generator
+    g_att, g_gyro, g_white : numpy.random.BitGenerator or numpy.random.Generator
     y_out : numpy.ndarray, shape (MEAS_SIZE,)
     """
     roll, pitch, yaw = euler_from_quat_fast(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
     a = sp[SP_ATT_A]
     for i in range(3):
-        ss[SS_ATT + i] = a * ss[SS_ATT + i] + sp[SP_ATT_DRIVE + i] * g_att.standard_normal()
+        ss[SS_ATT + i] = a * ss[SS_ATT + i] + sp[SP_ATT_DRIVE + i] * _normal(g_att)
     y_out[_Y_EULER] = roll + ss[SS_ATT]
     y_out[_Y_EULER + 1] = pitch + ss[SS_ATT + 1]
     y_out[_Y_EULER + 2] = yaw + ss[SS_ATT + 2]
     a = sp[SP_GYRO_A]
     for i in range(3):
-        ss[SS_GYRO + i] = a * ss[SS_GYRO + i] + sp[SP_GYRO_DRIVE + i] * g_gyro.standard_normal()
+        ss[SS_GYRO + i] = a * ss[SS_GYRO + i] + sp[SP_GYRO_DRIVE + i] * _normal(g_gyro)
         y_out[_Y_W + i] = x[_W + i] + ss[SS_GYRO + i]
         y_out[_Y_P + i] = x[_P + i]
         y_out[_Y_V + i] = x[_V + i]
     for i in range(MEAS_SIZE):
-        y_out[i] += sp[SP_WHITE + i] * g_white.standard_normal()
+        y_out[i] += sp[SP_WHITE + i] * _normal(g_white)
     y_out[_Y_YAW] = wrap_angle_fast(y_out[_Y_YAW])
 
 
@@ -231,9 +271,9 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
     dp : numpy.ndarray, shape (MAX_DISTURBANCES, DP_WIDTH)
     ds : numpy.ndarray, shape (MAX_DISTURBANCES, DS_WIDTH)
         A copy of the gust and turbulence states.
-    gens : tuple of numpy.random.Generator
-        Exactly ``MAX_DISTURBANCES``: the members' own streams (shared, not copied), then
-        placeholders that are never drawn from.
+    gens : tuple of numpy.random.BitGenerator
+        Exactly ``MAX_DISTURBANCES``: the bit generators of the members' own Generators (shared,
+        not copied; see :func:`streams`), then placeholders that are never drawn from.
     n_members : int
 
     Raises
@@ -250,7 +290,7 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
         )
     dp = np.zeros((MAX_DISTURBANCES, DP_WIDTH))
     ds = np.zeros((MAX_DISTURBANCES, DS_WIDTH))
-    filler = np.random.Generator(np.random.PCG64(0))
+    filler = np.random.PCG64(0)
     gens = [filler] * MAX_DISTURBANCES
     for m, d in enumerate(members):
         row = dp[m]
@@ -263,7 +303,7 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
             row[DP_GUST_FRAC], row[DP_GUST_A], row[DP_GUST_B] = d.gust_fraction, d._a, d._b
             row[DP_NDRAW] = EXT_SIZE if d.gust_fraction > 0.0 else 0
             ds[m, :EXT_SIZE] = d._gust
-            gens[m] = d._rng
+            gens[m] = d._rng.bit_generator
         elif isinstance(d, Push):
             row[DP_TYPE] = TYPE_PUSH
             row[DP_VEC : DP_VEC + EXT_SIZE] = d.peak
@@ -291,7 +331,7 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
                         row[b + DRY_LD + 2 * i + j] = Ld[i, j]
                     row[b + DRY_C + i] = C[0, i]
                     ds[m, 2 * axis + i] = x[i]
-            gens[m] = d._rng
+            gens[m] = d._rng.bit_generator
         else:
             raise TypeError(f"disturbance {m} has an unknown type {type(d).__name__}")
     return dp, ds, tuple(gens), len(members)
@@ -359,9 +399,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
     others none). An inactive member (time factor 0) is skipped: the readable one adds an exact
     zero (``0 * value``), which leaves the sum unchanged for finite parameters.
 
-    All random draws go through one call site and rows are indexed in place (no views), which
-    keeps the compiled function small enough for numba to prune the reference counting of its
-    arguments: a call costs a few ns plus the members' work.
+    All random draws go through one call site and rows are indexed in place (no views).
 
     Parameters
     ----------
@@ -369,7 +407,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
     n_members : int
     dp, ds : numpy.ndarray
         From :func:`pack_disturbances` (or :func:`scale_disturbances`); ``ds`` is updated.
-    gens : tuple of numpy.random.Generator
+    gens : tuple of numpy.random.BitGenerator (or of Generators, slower)
         ``MAX_DISTURBANCES`` of them.
     ext_out : numpy.ndarray, shape (EXT_SIZE,)
     """
@@ -381,7 +419,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
         if f == 0.0:
             continue
         for j in range(int(dp[m, DP_NDRAW])):
-            ds[m, DS_DRAW + j] = gens[m].standard_normal()
+            ds[m, DS_DRAW + j] = _normal(gens[m])
         if kind == TYPE_WRENCH:
             frac = dp[m, DP_GUST_FRAC]
             if frac > 0.0:

@@ -100,48 +100,47 @@ def _wrap(a):
     return math.pi - ((math.pi - a) % (2.0 * math.pi))
 
 
+@nb.njit(cache=True, inline="always")
+def _fold(c, e, em, t, win, acc, ev, bands, hold, eacc):
+    """One channel's error ``e`` (true) and ``em`` (measured) into every window and event."""
+    ae, aem = abs(e), abs(em)
+    for w in range(win.shape[0]):
+        if t >= win[w, 0] and t < win[w, 1]:
+            if ae > acc[w, c, A_MAX]:
+                acc[w, c, A_MAX] = ae
+            acc[w, c, A_SQ] += e * e
+            acc[w, c, A_SUM] += e
+            acc[w, c, A_N] += 1.0
+            if aem > acc[w, c, A_MAX_MEAS]:
+                acc[w, c, A_MAX_MEAS] = aem
+            acc[w, c, A_SQ_MEAS] += em * em
+    for k in range(ev.shape[0]):
+        if t < ev[k]:
+            continue
+        eacc[k, c, E_LAST] = t
+        if not math.isnan(eacc[k, c, E_FOUND]):
+            continue
+        if ae > bands[c]:
+            # an exit: the stretch that began at E_CAND recovers if it held long enough
+            cand = eacc[k, c, E_CAND]
+            if not math.isnan(cand) and t > cand + hold:
+                eacc[k, c, E_FOUND] = cand
+            eacc[k, c, E_CAND] = math.nan
+        elif math.isnan(eacc[k, c, E_CAND]):
+            eacc[k, c, E_CAND] = t
+
+
 @nb.njit(cache=True)
 def metric_row(t, x, y, ref, sig, win, acc, ev, bands, hold, eacc, sig_idx, sig_t, samp):
     """Fold one logged sample into the accumulators (see the module docs)."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    e_true = np.empty(_N_CH)
-    e_meas = np.empty(_N_CH)
     roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
     pitch = math.asin(min(1.0, max(-1.0, 2.0 * (qw * qy - qz * qx))))
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    e_true[0] = _wrap(roll - ref[0]) * _DEG
-    e_true[1] = _wrap(pitch - ref[1]) * _DEG
-    e_true[2] = _wrap(yaw - ref[2]) * _DEG
-    e_true[3] = x[2] - ref[3]
-    for i in range(3):
-        e_meas[i] = _wrap(y[i] - ref[i]) * _DEG
-    e_meas[3] = y[8] - ref[3]
-    for w in range(win.shape[0]):
-        if t >= win[w, 0] and t < win[w, 1]:
-            for c in range(_N_CH):
-                a = acc[w, c]
-                e, em = e_true[c], e_meas[c]
-                a[A_MAX] = max(a[A_MAX], abs(e))
-                a[A_SQ] += e * e
-                a[A_SUM] += e
-                a[A_N] += 1.0
-                a[A_MAX_MEAS] = max(a[A_MAX_MEAS], abs(em))
-                a[A_SQ_MEAS] += em * em
-    for k in range(ev.shape[0]):
-        if t < ev[k]:
-            continue
-        for c in range(_N_CH):
-            r = eacc[k, c]
-            r[E_LAST] = t
-            if not math.isnan(r[E_FOUND]):
-                continue
-            if abs(e_true[c]) > bands[c]:
-                # an exit: the stretch that began at E_CAND recovers if it held long enough
-                if not math.isnan(r[E_CAND]) and t > r[E_CAND] + hold:
-                    r[E_FOUND] = r[E_CAND]
-                r[E_CAND] = math.nan
-            elif math.isnan(r[E_CAND]):
-                r[E_CAND] = t
+    _fold(0, _wrap(roll - ref[0]) * _DEG, _wrap(y[0] - ref[0]) * _DEG, t, win, acc, ev, bands, hold, eacc)
+    _fold(1, _wrap(pitch - ref[1]) * _DEG, _wrap(y[1] - ref[1]) * _DEG, t, win, acc, ev, bands, hold, eacc)
+    _fold(2, _wrap(yaw - ref[2]) * _DEG, _wrap(y[2] - ref[2]) * _DEG, t, win, acc, ev, bands, hold, eacc)
+    _fold(3, x[2] - ref[3], y[8] - ref[3], t, win, acc, ev, bands, hold, eacc)
     for k in range(sig_idx.shape[0]):
         if sig_idx[k] >= 0 and math.isnan(samp[k]) and t >= sig_t[k]:
             samp[k] = sig[sig_idx[k]]

@@ -123,6 +123,10 @@ def pack_run(
 ) -> PackedRun:
     """Reset the readable objects as :func:`~tricopter.sim.simulate` does and pack them.
 
+    The arguments are those of :func:`simulate_fast` (``params``, ``controller``, ``sensors``,
+    ``disturbances``, ``reference``, ``x0``, ``config``, ``rng``, ``mount``, ``limits``,
+    ``metric_spec``).
+
     ``vehicle_vector`` replaces ``pack_vehicle(params)`` (a batch samples it directly);
     ``controller_packed`` a packed controller (a batch shares one design; its state is copied);
     ``strict_signals=False`` lets metric signals the controller lacks stay NaN.
@@ -195,6 +199,22 @@ def simulate_fast(
 
     Parameters
     ----------
+    params : VehicleParams
+        The TRUE vehicle.
+    controller
+        A readable controller of a kind the compiled path knows (see
+        :func:`~tricopter.fast.controllers.pack_controller`); it is reset here.
+    sensors : SensorSuite
+    disturbances : DisturbanceSet
+    reference : SetpointSchedule
+    x0 : numpy.ndarray, shape (STATE_SIZE,)
+    config : SimConfig
+    rng : numpy.random.Generator
+        Spawned into sensors, disturbances and controller exactly as the readable loop does.
+    mount : Mount
+    limits : TerminationLimits, optional
+    progress : callable, optional
+        Called with the fraction done about a hundred times.
     stride : int
         Log every ``stride``-th control period (the final row always); 1 keeps every row.
     metric_spec : MetricSpec, optional

@@ -490,9 +490,14 @@ def build_controller(scenario: Scenario):
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
-    """The initial true state (actuators at the TRUE plant's trim unless given explicitly)."""
+    """The initial true state (actuators at the TRUE plant's trim unless given explicitly; the
+    numba backend trims with the compiled solver, equal to ~1e-16)."""
     ic = scenario.initial
-    if ic.actuators == "trim":
+    if ic.actuators == "trim" and scenario.backend == "numba":
+        from ..fast.trim import trim_fast
+
+        omega, tilt, _ = trim_fast(scenario.vehicle, scenario.mount)
+    elif ic.actuators == "trim":
         op = trim(scenario.vehicle, scenario.mount)
         omega, tilt = op.omega_radps, op.tilt_rad
     else:
