@@ -13,13 +13,12 @@ import pandas as pd
 import pytest
 import tomli_w
 
+from test_fast_sim import BASE, short_table
 from tricopter.errors import ParameterError, ScenarioError
 from tricopter.fast.batch import Uncertain, apply_factors, sample_runs, simulate_batch
 from tricopter.fast.online_metrics import MetricSpec, metrics_from_result
 from tricopter.sim.scenario import run_scenario, scenario_from_table
 from tricopter.sweep import load_sweep, run_sweep
-
-from test_fast_sim import BASE, short_table
 
 UNCERTAIN = (
     Uncertain("thrust_coeff", "uniform", low=0.7, high=1.3),
@@ -67,7 +66,9 @@ def test_apply_factors_scales_the_truth_only(scenario):
     assert t.geometry.l1_tail_m == pytest.approx(0.9 * n.geometry.l1_tail_m)
     assert v.sensors.yaw_white_rad == pytest.approx(2.0 * scenario.sensors.yaw_white_rad)
     assert v.sensors.attitude_drift_tau_s == scenario.sensors.attitude_drift_tau_s
-    assert v.disturbance_specs[1]["torque_B_Nm"][0] == pytest.approx(3.0 * scenario.disturbance_specs[1]["torque_B_Nm"][0])
+    assert v.disturbance_specs[1]["torque_B_Nm"][0] == pytest.approx(
+        3.0 * scenario.disturbance_specs[1]["torque_B_Nm"][0]
+    )
     assert v.controller_model == scenario.controller_model  # the controller keeps its nominal model
     with pytest.raises(ParameterError):
         apply_factors(scenario, {"inertia_z": 4.0})  # Jz > Jx + Jy: not a rigid body
@@ -86,11 +87,15 @@ def test_batch_equals_single_runs(scenario):
         for k, v in ref.items():
             assert rec[k] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True), k
         traj = batch.trajectories[rec["run"]]
-        assert np.array_equal(traj[:-1, 1:18], single.state[:-1:10]) and np.array_equal(traj[-1, 1:18], single.state[-1])
+        assert np.array_equal(traj[:-1, 1:18], single.state[:-1:10]) and np.array_equal(
+            traj[-1, 1:18], single.state[-1]
+        )
     # and one against the readable loop
     rec = batch.rows.iloc[0]
     readable = run_scenario(
-        apply_factors(scenario, {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}), seed=int(rec["seed"]), backend="python"
+        apply_factors(scenario, {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}),
+        seed=int(rec["seed"]),
+        backend="python",
     )
     for k, v in metrics_from_result(readable, SPEC).items():
         assert rec[k] == pytest.approx(v, rel=1e-9, abs=1e-12, nan_ok=True), k
@@ -230,7 +235,9 @@ def test_sweep_cli_exit_codes(tmp_path):
     ok = subprocess.run(cmd, capture_output=True, text=True, env=env)
     assert ok.returncode == 0, ok.stderr
     assert "adaptive_st" in ok.stdout and (tmp_path / "o" / "runs.parquet").is_file()
-    bad = subprocess.run([*cmd[:-3], "--out", str(tmp_path / "p"), "--scheduler", "localhost:8786"], capture_output=True, text=True)
+    bad = subprocess.run(
+        [*cmd[:-3], "--out", str(tmp_path / "p"), "--scheduler", "localhost:8786"], capture_output=True, text=True
+    )
     assert bad.returncode == 2 and "tcp://HOST:PORT" in bad.stderr
 
 

@@ -236,7 +236,9 @@ def format_bench(result: dict[str, Any]) -> str:
     extra = "" if result["monte_carlo_measured_runs"] == 1000 else f" (from {result['monte_carlo_measured_runs']} runs)"
     lines.append(f"Monte Carlo 1000 x 200 s: {result['monte_carlo_1000x200s_wall_s']:.1f} s{extra}")
     lines.append(f"peak memory at N = 10000: {result['peak_memory_mb_n10000']:.0f} MB")
-    lines.append(f"first run with empty cache {result['compile_s']:.1f} s; cached start {result['cached_start_s']:.2f} s")
+    lines.append(
+        f"first run with empty cache {result['compile_s']:.1f} s; cached start {result['cached_start_s']:.2f} s"
+    )
     m = result["machine"]
     lines.append(
         f"~{result['flop_per_step_estimate']} FLOP/step: {100 * result['fraction_of_peak']:.2f} % of the "
