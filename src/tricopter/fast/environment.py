@@ -54,6 +54,7 @@ from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, St
 from ..references.setpoint import N_ETA, REF_SIZE, SetpointSchedule
 from ..sensors.suite import MEAS_SIZE, SensorSuite
 from ..state import EXT_FORCE_B, EXT_SIZE, EXT_TORQUE_B, EXT_WIND_W, P_W, Q_WB, V_W, W_B
+from .mixer import wrap_angle_fast
 
 __all__ = [
     "DP_WIDTH",
@@ -93,7 +94,6 @@ SS_SIZE = 6
 
 _Q, _W, _P, _V = Q_WB.start, W_B.start, P_W.start, V_W.start
 _Y_EULER, _Y_W, _Y_P, _Y_V, _Y_YAW = 0, 3, 6, 9, 2
-_TWO_PI = 2.0 * np.pi
 
 # --- disturbances ----------------------------------------------------------------------------
 MAX_DISTURBANCES = 16
@@ -162,16 +162,6 @@ def streams(gens) -> tuple:
 
 # =============================================================================================
 # sensors
-
-
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def wrap_angle_fast(angle_rad):
-    """Scalar :func:`tricopter.rotation.wrap_angle`: ``pi - remainder(pi - a, 2 pi)`` in ``(-pi, pi]``.
-
-    Python's float ``%`` (also numba's) is NumPy's ``remainder``: ``fmod`` moved to the sign of
-    the divisor.
-    """
-    return math.pi - (math.pi - angle_rad) % _TWO_PI
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

@@ -87,10 +87,18 @@ def pack_mixer(model: MixerModel) -> np.ndarray:
     )
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def wrap_angle_fast(angle_rad):
-    """``rotation.wrap_angle`` of a float: ``pi - remainder(pi - angle, 2 pi)``, in ``(-pi, pi]``."""
-    return _PI - np.remainder(_PI - angle_rad, _TWO_PI)
+    """``rotation.wrap_angle`` of a float: ``pi - remainder(pi - angle, 2 pi)``, in ``(-pi, pi]``.
+
+    Bit-equal to NumPy: ``remainder(t, 2 pi)`` is ``t`` itself for ``0 <= t < 2 pi`` (the common
+    case, taken without the costly remainder); otherwise Python's float ``%``, which is NumPy's
+    ``remainder`` (``fmod`` moved to the sign of the divisor).
+    """
+    t = _PI - angle_rad
+    if 0.0 <= t < _TWO_PI:
+        return _PI - t
+    return _PI - t % _TWO_PI
 
 
 @nb.njit(cache=True, error_model="numpy")

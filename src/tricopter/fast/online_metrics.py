@@ -20,6 +20,7 @@ import numba as nb
 import numpy as np
 
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
+from .mixer import wrap_angle_fast as _wrap
 
 __all__ = ["MetricAccumulators", "MetricSpec", "finalize", "metric_columns", "metrics_from_result"]
 
@@ -93,11 +94,6 @@ class MetricAccumulators:
         self.acc[:, :, A_MAX_MEAS] = -np.inf
         self.eacc = np.full((self.ev.size, _N_CH, E_WIDTH), np.nan)
         self.samp = np.full(self.sig_idx.size, np.nan)
-
-
-@nb.njit(cache=True)
-def _wrap(a):
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
 
 
 @nb.njit(cache=True, inline="always")

@@ -40,6 +40,10 @@ PARAM_NAMES: tuple[str, ...] = (
     "cp_z_m",
     "tail_side_force",
     "tail_reaction_pitch",
+    # reciprocals, so the plant multiplies instead of dividing (a division is ~4x a step's cost)
+    "inv_mass_per_kg",
+    "inv_motor_tau_per_s",
+    "inv_servo_tau_per_s",
 )
 PARAM_SIZE = len(PARAM_NAMES)
 _INDEX = {name: i for i, name in enumerate(PARAM_NAMES)}
@@ -64,6 +68,9 @@ P_DQUAD = _INDEX["drag_quad_x"]
 P_CP = _INDEX["cp_x_m"]
 P_SIDE = _INDEX["tail_side_force"]
 P_REACT = _INDEX["tail_reaction_pitch"]
+P_INV_MASS = _INDEX["inv_mass_per_kg"]
+P_INV_TAU_M = _INDEX["inv_motor_tau_per_s"]
+P_INV_TAU_S = _INDEX["inv_servo_tau_per_s"]
 
 
 def pack_vehicle(params: VehicleParams) -> np.ndarray:
@@ -92,6 +99,9 @@ def pack_vehicle(params: VehicleParams) -> np.ndarray:
             *d.center_of_pressure_B_m,
             float(e.tail_side_force),
             float(e.tail_reaction_pitch),
+            1.0 / params.mass_kg,
+            1.0 / r.time_constant_s,
+            1.0 / s.time_constant_s,
         ],
         dtype=np.float64,
     )

@@ -21,18 +21,18 @@ from .params import (
     P_DQUAD,
     P_G,
     P_H,
+    P_INV_MASS,
+    P_INV_TAU_M,
+    P_INV_TAU_S,
     P_J,
     P_JINV,
     P_K,
     P_L1,
     P_L2,
     P_L3,
-    P_MASS,
     P_RATE_MAX,
     P_REACT,
     P_SIDE,
-    P_TAU_M,
-    P_TAU_S,
     P_TILT_MAX,
     P_WMAX,
     P_WMIN,
@@ -105,7 +105,7 @@ def derivatives_fast(x, u, p, ext, mount, out):
     ty += cz * dfx - cx * dfz + ext[_ET + 1]
     tz += cx * dfy - cy * dfx + ext[_ET + 2]
 
-    inv_m = 1.0 / p[P_MASS]
+    inv_m = p[P_INV_MASS]
     out[_P], out[_P + 1], out[_P + 2] = vx, vy, vz
     out[_V] = (r00 * fx + r01 * fy + r02 * fz) * inv_m
     out[_V + 1] = (r10 * fx + r11 * fy + r12 * fz) * inv_m
@@ -127,12 +127,12 @@ def derivatives_fast(x, u, p, ext, mount, out):
     out[_W + 1] = p[ji + 3] * mx + p[ji + 4] * my + p[ji + 5] * mz
     out[_W + 2] = p[ji + 6] * mx + p[ji + 7] * my + p[ji + 8] * mz
 
-    lo, hi, tau_m = p[P_WMIN], p[P_WMAX], p[P_TAU_M]
-    out[_OM] = (min(max(u[0], lo), hi) - o1) / tau_m
-    out[_OM + 1] = (min(max(u[1], lo), hi) - o2) / tau_m
-    out[_OM + 2] = (min(max(u[2], lo), hi) - o3) / tau_m
+    lo, hi, inv_tau_m = p[P_WMIN], p[P_WMAX], p[P_INV_TAU_M]
+    out[_OM] = (min(max(u[0], lo), hi) - o1) * inv_tau_m
+    out[_OM + 1] = (min(max(u[1], lo), hi) - o2) * inv_tau_m
+    out[_OM + 2] = (min(max(u[2], lo), hi) - o3) * inv_tau_m
     tmax, rmax = p[P_TILT_MAX], p[P_RATE_MAX]
-    rate = (min(max(u[3], -tmax), tmax) - tilt) / p[P_TAU_S]
+    rate = (min(max(u[3], -tmax), tmax) - tilt) * p[P_INV_TAU_S]
     out[_TL] = min(max(rate, -rmax), rmax)
     if mount == MOUNT_TESTBED:
         out[_P] = 0.0

@@ -79,12 +79,20 @@ def _write_row(log, row, t, x, y, ref, u, ua, ext, sig):
         r[C_SIG + i] = sig[i]
 
 
-@nb.njit(cache=True)
-def _tilt_exceeded(x, max_tilt):
+@nb.njit(cache=True, inline="always")
+def _tilt_exceeded(x, max_tilt, sin_safe, tan_safe):
+    """``|roll| > max_tilt or |pitch| > max_tilt`` as the readable loop computes them; the
+    ``asin``/``atan2`` are skipped when a cheap test with a 1e-9 margin (``sin_safe``,
+    ``tan_safe``: sine and tangent of the limit shrunk by it, 0 when the limit is >= 90 deg)
+    already shows both angles inside."""
     w, qx, qy, qz = x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3]
     sin_pitch = 2.0 * (w * qy - qz * qx)
+    num = 2.0 * (w * qx + qy * qz)
+    den = 1.0 - 2.0 * (qx * qx + qy * qy)
+    if abs(sin_pitch) < sin_safe and den > 0.0 and abs(num) < tan_safe * den:
+        return False
     pitch = math.asin(max(-1.0, min(1.0, sin_pitch)))
-    roll = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    roll = math.atan2(num, den)
     return abs(roll) > max_tilt or abs(pitch) > max_tilt
 
 
@@ -175,6 +183,9 @@ def advance(
     ua = work[_WK_UA, :INPUT_SIZE]
     wmin, wmax, tmax = pv[P_WMIN], pv[P_WMAX], pv[P_TILT_MAX]
     max_tilt, impact_limit, ground_z = limits[0], limits[1], limits[2]
+    safe = max_tilt * (1.0 - 1e-9)
+    sin_safe = math.sin(safe) if safe < 0.5 * math.pi else 0.0
+    tan_safe = math.tan(safe) if safe < 0.5 * math.pi else 0.0
     reason = -1
     t_end = n_ctrl * t_ctrl
     for k in range(k0, k1):
@@ -219,8 +230,9 @@ def advance(
                 + x_new[_Q + 2] * x_new[_Q + 2]
                 + x_new[_Q + 3] * x_new[_Q + 3]
             )
+            inv_qn = 1.0 / qn
             for i in range(4):
-                x_new[_Q + i] = x_new[_Q + i] / qn
+                x_new[_Q + i] = x_new[_Q + i] * inv_qn
             impact = 0.0
             if x_new[_PZ] < ground_z:
                 if x[_PZ] > ground_z:
@@ -237,7 +249,7 @@ def advance(
             if impact > impact_limit:
                 reason, t_end = R_GROUND, t_now
                 break
-            if _tilt_exceeded(x, max_tilt):
+            if _tilt_exceeded(x, max_tilt, sin_safe, tan_safe):
                 reason, t_end = R_ATTITUDE, t_now
                 break
         if reason >= 0:
