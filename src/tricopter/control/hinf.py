@@ -114,19 +114,21 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
 
-import control
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 import slycot
 import slycot.exceptions
 
+from .._lazy import lazy_import
 from .._schema import TableReader
 from ..allocation import MixerModel
 from ..errors import ParameterError, ValidationIssue
 from ..params import VehicleParams
 from .channels import ChannelMixer, channel_errors
 from .kinds import ControllerKind
+
+control = lazy_import("control")  # python-control: loaded when first used
 
 __all__ = [
     "CHANNELS",

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 
+from .._lazy import lazy_import
 from .._schema import TableReader
 from ..allocation import MixerModel
 from ..dynamics.linearize import EulerLayout, linearize
@@ -30,6 +30,8 @@ from ..references.setpoint import N_ETA
 from ..state import N_ROTORS
 from .channels import ChannelMixer, channel_errors
 from .kinds import POSITIVE, ControllerKind, read_gains
+
+control = lazy_import("control")  # python-control: loaded when first used
 
 __all__ = ["LQG_KIND", "ChannelDesign", "LQGController", "LQGGains", "design_channels"]
 

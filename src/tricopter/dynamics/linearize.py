@@ -15,9 +15,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import control
 import numpy as np
 
+from .._lazy import lazy_import
 from ..params import VehicleParams
 from ..rotation import (
     euler_from_quat,
@@ -44,6 +44,8 @@ from ..state import (
 )
 from .plant import Mount, derivatives
 from .trim import trim
+
+control = lazy_import("control")  # python-control: loaded when first used
 
 __all__ = [
     "DISTURBANCE_INPUT_NAMES",

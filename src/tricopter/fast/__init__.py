@@ -32,6 +32,15 @@ def _configure_cache() -> str:
     else:
         base = os.environ.get("TRICOPTER_CACHE_DIR") or current or str(Path.home() / ".cache" / "tricopter")
         path = str(Path(base) / leaf)
+        try:
+            Path(path).mkdir(parents=True, exist_ok=True)
+            probe = Path(path) / f".probe-{os.getpid()}"
+            probe.touch()
+            probe.unlink()
+        except OSError:  # no writable home (some CI runners): a per-user temporary directory
+            import tempfile
+
+            path = str(Path(tempfile.gettempdir()) / f"tricopter-{os.getuid()}" / leaf)
     config.CACHE_DIR = path
     os.environ["NUMBA_CACHE_DIR"] = path  # numba re-reads its configuration from the environment
     return path
