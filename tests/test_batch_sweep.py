@@ -173,6 +173,8 @@ def test_sweep_outputs_and_resume(tmp_path):
     stamp = kept.stat().st_mtime_ns
     extended = run_sweep(more, part, workers=2, show_progress=False)
     assert extended["complete"] and extended["runs_done"] == 18 and kept.stat().st_mtime_ns == stamp
+    names = sorted(p.name for p in (part / "chunks" / "pid").glob("*.parquet"))
+    assert names[-1] == "00000007-00000009.parquet"  # only runs 7 and 8 were flown (run 6 kept)
     rows9 = pd.read_parquet(part / "runs.parquet")
     pd.testing.assert_frame_equal(rows9[rows9["run"] < 7].reset_index(drop=True), rows)
     other = load_sweep(_write_sweep(tmp_path, seed=6))
@@ -250,3 +252,75 @@ def test_shipped_robustness_sweep_is_valid():
     assert names["torque_disturbance"].low == 0.5 and names["torque_disturbance"].high == 3.0
     for kind, scen in spec.scenarios.items():
         assert scen.backend == "numba" and scen.sim.duration_s == 200.0, kind
+
+
+def test_fingerprint_follows_the_order_of_the_factors(tmp_path):
+    from tricopter.params import read_toml
+
+    a = load_sweep(_write_sweep(tmp_path))
+    table = read_toml(tmp_path / "sweep.toml")
+    table["uncertain"] = dict(reversed(list(table["uncertain"].items())))
+    write_toml(tmp_path / "sweep.toml", table)
+    b = load_sweep(tmp_path / "sweep.toml")
+    assert a.fingerprint() != b.fingerprint()
+    assert (
+        sample_runs(a.uncertain, 5, [0]).iloc[0]["f_thrust_coeff"]
+        != sample_runs(b.uncertain, 5, [0]).iloc[0]["f_thrust_coeff"]
+    )
+
+
+def test_a_chunk_of_invalid_vehicles_still_summarizes(tmp_path):
+    path = _write_sweep(tmp_path, n_runs=2)
+    from tricopter.params import read_toml
+
+    table = read_toml(path)
+    table["uncertain"]["inertia_z"] = {"dist": "uniform", "low": 4.0, "high": 5.0}  # never a rigid body
+    write_toml(path, table)
+    summary = run_sweep(load_sweep(path), tmp_path / "o", show_progress=False)
+    rows = pd.read_parquet(tmp_path / "o" / "runs.parquet")
+    assert (rows["termination"] == "invalid_parameters").all() and not rows["success"].any()
+    assert summary["controllers"]["adaptive_st"]["terminations"] == {"invalid_parameters": 2}
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"uncertain": {"wind": {"low": 0.5, "high": 2.0}}}, "uncertain.wind"),
+        ({"metrics": {"windows": {"late": [10.0, 20.0]}}}, "metrics.windows.late"),
+        ({"metrics": {"signals": {"b": {"signal": "b_hat_N_per_kradps2", "time_s": 9.0}}}}, "metrics.signals.b.time_s"),
+    ],
+)
+def test_sweep_inputs_that_would_do_nothing_are_errors(tmp_path, change, needle):
+    from tricopter.params import read_toml
+
+    path = _write_sweep(tmp_path)
+    table = read_toml(path)
+    for k, v in change.items():
+        table[k] = {**table[k], **v}
+    write_toml(path, table)
+    with pytest.raises(ScenarioError) as info:
+        load_sweep(path)
+    assert needle in str(info.value)
+
+
+def test_batch_arguments_are_checked(scenario):
+    runs = sample_runs(UNCERTAIN, 1, range(1))
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        simulate_batch(scenario, runs, workers=0)
+    with pytest.raises(ValueError, match="stride must be an integer >= 0"):
+        simulate_batch(scenario, runs, stride=-3)
+
+
+def test_normal_factors_stay_positive():
+    u = Uncertain("mass", "normal", mean=1.0, std=0.19)
+    rng = np.random.default_rng(0)
+    assert min(u.draw(rng) for _ in range(20000)) > 0.0
+
+
+def test_sweep_cli_rejects_workers_with_a_scheduler(tmp_path):
+    from tricopter.cli import main
+
+    path = _write_sweep(tmp_path, n_runs=1)
+    args = ["sweep", str(path), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"]
+    assert main(args) == 2
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:1"]) == 2

@@ -207,3 +207,39 @@ def test_numba_backend_limits_disturbance_count():
     t["disturbances"] = [copy.deepcopy(push) for _ in range(MAX_DISTURBANCES + 1)]
     with pytest.raises(ScenarioError, match=f"at most {MAX_DISTURBANCES} disturbances"):
         scenario_from_table(t, base_dir=BASE)
+
+
+def test_file_with_numba_backend_uses_the_compiled_trim_and_equals_readable():
+    t = {**short_table("lqg", 2.0), "backend": "numba"}
+    s = scenario_from_table(t, base_dir=BASE)
+    fast = run_scenario(s, controller=build_controller(s))
+    readable = run_scenario(s, controller=build_controller(s), backend="python")
+    assert fast.backend == "numba" and readable.backend == "python"
+    assert_same_run(readable, fast)
+
+
+def test_backend_override_still_checks_the_disturbance_limit():
+    from tricopter.fast.environment import MAX_DISTURBANCES
+
+    t = short_table("pid", 1.0)
+    t["disturbances"] = [copy.deepcopy(t["disturbances"][1]) for _ in range(MAX_DISTURBANCES + 1)]
+    s = scenario_from_table(t, base_dir=BASE)  # fine for the python backend
+    with pytest.raises(ScenarioError, match="at most 16 disturbances"):
+        run_scenario(s, backend="numba")
+
+
+def test_lazy_module_loads_once_under_threads():
+    import threading
+
+    from tricopter._lazy import lazy_import
+
+    mod = lazy_import("json")
+    seen = []
+    threads = [threading.Thread(target=lambda: seen.append(mod.dumps)) for _ in range(8)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert len(seen) == 8 and len({id(f) for f in seen}) == 1
+    with pytest.raises(ModuleNotFoundError):
+        lazy_import("no_such_module_here")

@@ -75,6 +75,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         spec = dataclasses.replace(spec, n_runs=args.n_runs, table={**spec.table, "n_runs": args.n_runs})
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise TricopterError(f"--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    if args.scheduler and args.workers is not None:
+        raise TricopterError("--workers sets threads on this machine; with --scheduler the cluster's workers run")
     out = Path(args.out)
     summary = run_sweep(
         spec, out, scheduler=args.scheduler, workers=args.workers, restart=args.restart, show_progress=not args.quiet
@@ -319,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="Monte Carlo over uncertain factors (runs.parquet, summary, figures)")
-    p.add_argument("file", help="sweep TOML file (see docs/sweeps.md)")
+    p.add_argument("file", help="sweep TOML file (see docs/fast.md)")
     p.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes there)")
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: this machine)")
     p.add_argument("--workers", type=_positive_int, help="threads on this machine (default: all cores)")

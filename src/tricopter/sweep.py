@@ -13,12 +13,13 @@ metrics, success), ``summary.json`` / ``summary.md`` (success rate and percentil
 controller), ``metrics.png`` (metric distributions) and ``failure_<controller>.png`` (success and
 failure over every pair of sampled factors).
 
-See ``docs/sweeps.md`` for the file format.
+See ``docs/fast.md`` for the file format.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import math
@@ -36,7 +37,7 @@ import pandas as pd
 from . import __version__
 from ._schema import TableReader
 from .analysis.metrics import CHANNELS
-from .errors import ScenarioError, ValidationIssue
+from .errors import ScenarioError, TricopterError, ValidationIssue
 from .fast.batch import DISTRIBUTIONS, UNCERTAIN, Uncertain, sample_runs, simulate_batch
 from .fast.online_metrics import MetricSpec, metric_columns
 from .params import read_toml
@@ -50,6 +51,7 @@ SUMMARY_MD = "summary.md"
 MANIFEST = "sweep.json"
 PERCENTILES = (5, 50, 95)
 _BAND_KEYS = tuple(CHANNELS)
+_NOT_HASHED = ("table", "source", "reference")
 
 
 @dataclass(frozen=True)
@@ -88,21 +90,26 @@ class SweepSpec:
         return tuple(self.scenarios)
 
     def fingerprint(self) -> str:
-        """Hash of the parsed file (without ``n_runs``) and the resolved scenarios: a resume must
-        match it. Run ``i`` does not depend on ``n_runs``, so a sweep can be extended."""
-        table = {k: v for k, v in self.table.items() if k != "n_runs"}
-        blob = json.dumps(
-            {"sweep": table, "scenarios": {k: s.table for k, s in self.scenarios.items()}}, sort_keys=True, default=str
-        )
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        """Hash of everything that decides the rows except ``n_runs`` (run ``i`` does not depend on
+        it, so a sweep can be extended): the file (uncertain factors in file order), the resolved
+        scenarios (vehicle, nominal model, gains, sensors, disturbances, reference) and the source of
+        the package (:data:`tricopter.fast.CODE_HASH`). A resume must match it."""
+        from .fast import CODE_HASH
 
-    def chunks(self) -> list[tuple[str, int, int]]:
-        """``(controller, start, stop)`` of every chunk."""
-        return [
-            (kind, start, min(self.n_runs, start + self.chunk_size))
-            for kind in self.controllers
-            for start in range(0, self.n_runs, self.chunk_size)
-        ]
+        table = {k: v for k, v in self.table.items() if k not in ("n_runs", "uncertain")}
+        parts = {
+            "sweep": json.dumps(table, sort_keys=True, default=str),
+            "uncertain": [repr(u) for u in self.uncertain],
+            "scenarios": {
+                # the parsed file, plus what it resolves to (a vehicle file's content, defaults); the
+                # reference schedule has no stable repr and is fully given by the table
+                k: [json.dumps(s.table, sort_keys=True, default=str)]
+                + [repr(getattr(s, f.name)) for f in dataclasses.fields(s) if f.name not in _NOT_HASHED]
+                for k, s in self.scenarios.items()
+            },
+            "code": CODE_HASH,
+        }
+        return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) -> MetricSpec | None:
@@ -115,6 +122,9 @@ def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) 
             ok = False
         elif not v[0] < v[1]:
             w.add_issue(name, f"needs start < end, got {list(v)}")
+            ok = False
+        elif duration is not None and v[0] >= duration:
+            w.add_issue(name, f"must start before the scenario's duration_s = {duration:g}, got {list(v)}")
             ok = False
         else:
             windows[name] = (float(v[0]), float(v[1]))
@@ -143,7 +153,7 @@ def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) 
     for name in s.keys():
         sub = s.table(name)
         sig = sub.string("signal")
-        t = sub.number("time_s", ge=0.0)
+        t = sub.number("time_s", ge=0.0, le=duration if duration is not None else None)
         sub.finish()
         if sig is None or t is None:
             ok = False
@@ -183,6 +193,18 @@ def _read_uncertain(r: TableReader) -> tuple[Uncertain, ...] | None:
             ok = False
     r.finish()
     return tuple(out) if ok else None
+
+
+def _scales_something(name: str, scenario) -> bool:
+    """Whether factor ``name`` changes anything in ``scenario`` (a factor on nothing is an error)."""
+    kinds = {d["type"] for d in scenario.disturbance_specs}
+    if name == "torque_disturbance":
+        return bool(kinds & {"wrench_window", "push"})
+    if name == "wind":
+        return bool(kinds & {"wind_steady", "wind_gust", "wind_dryden"})
+    if name == "sensor_noise":
+        return any(v != 0.0 for k, v in dataclasses.asdict(scenario.sensors).items() if not k.endswith("tau_s"))
+    return True
 
 
 def sweep_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", source: str = "") -> SweepSpec:
@@ -247,6 +269,15 @@ def sweep_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", sourc
                     f"no controller of this sweep has a signal {sig!r}; they have {sorted(known)}",
                 )
     uncertain = _read_uncertain(r.table("uncertain", required=True))
+    if uncertain and scenarios:
+        for u in uncertain:
+            idle = [k for k, scen in scenarios.items() if not _scales_something(u.name, scen)]
+            if idle:
+                issues.append(
+                    ValidationIssue(
+                        f"uncertain.{u.name}", f"has nothing to scale in the scenario ({UNCERTAIN[u.name]})"
+                    )
+                )
     success: dict[str, float] = {}
     s = r.table("success")
     valid_cols = set(metric_columns(metrics)) if metrics is not None else set()
@@ -301,8 +332,44 @@ def run_chunk(scenario, uncertain, metrics, seed: int, start: int, stop: int, wo
     return simulate_batch(scenario, runs, metric_spec=metrics, workers=workers).rows
 
 
+def _remote_chunk(scenario, uncertain, metrics, seed: int, start: int, stop: int) -> tuple[str, pd.DataFrame]:
+    """:func:`run_chunk` on a Dask worker (one thread), with the worker's source hash."""
+    from .fast import CODE_HASH
+
+    return CODE_HASH, run_chunk(scenario, uncertain, metrics, seed, start, stop, 1)
+
+
 def _chunk_path(out: Path, kind: str, start: int, stop: int) -> Path:
     return out / "chunks" / kind / f"{start:08d}-{stop:08d}.parquet"
+
+
+def _finished(out: Path, kind: str) -> list[tuple[int, int, Path]]:
+    """Finished chunk files of ``kind`` as ``(start, stop, path)``, sorted."""
+    found = []
+    for p in (out / "chunks" / kind).glob("*.parquet"):
+        try:
+            a, b = (int(v) for v in p.stem.split("-"))
+        except ValueError:
+            continue
+        found.append((a, b, p))
+    return sorted(found)
+
+
+def _plan(out: Path, spec: SweepSpec) -> list[tuple[str, int, int]]:
+    """Chunks (``chunk_size`` runs at most) covering every run of ``spec`` that no finished file
+    holds: an extended sweep flies only its new runs, an interrupted one only the missing chunks."""
+    todo = []
+    for kind in spec.controllers:
+        gaps, pos = [], 0
+        for a, b, _ in _finished(out, kind):
+            if a > pos:
+                gaps.append((pos, min(a, spec.n_runs)))
+            pos = max(pos, b)
+        gaps.append((pos, spec.n_runs))
+        for a, b in gaps:
+            for start in range(a, b, spec.chunk_size):
+                todo.append((kind, start, min(b, start + spec.chunk_size)))
+    return todo
 
 
 def _write_atomic(df: pd.DataFrame, path: Path) -> None:
@@ -391,7 +458,7 @@ def run_sweep(
     """
     out = Path(out_dir)
     _check_manifest(out, spec, restart)
-    todo = [c for c in spec.chunks() if not _chunk_path(out, *c).is_file()]
+    todo = _plan(out, spec)
     total = spec.n_runs * len(spec.controllers)
     done = total - sum(stop - start for _, start, stop in todo)
     report = _progress(total, f"sweep {Path(spec.source).stem}") if show_progress else (lambda n: None)
@@ -410,15 +477,34 @@ def run_sweep(
     if scheduler:
         from distributed import Client, as_completed
 
-        with Client(scheduler, timeout="30s") as client:
+        from .fast import CODE_HASH
+
+        try:
+            client = Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            raise TricopterError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from None
+        with client:
             futures = {}
             for kind, start, stop in todo:
                 fut = client.submit(
-                    run_chunk, spec.scenarios[kind], spec.uncertain, spec.metrics, spec.seed, start, stop, 1, pure=False
+                    _remote_chunk,
+                    spec.scenarios[kind],
+                    spec.uncertain,
+                    spec.metrics,
+                    spec.seed,
+                    start,
+                    stop,
+                    pure=False,
                 )
                 futures[fut] = (kind, start, stop)
             for fut in as_completed(futures):
-                finished(*futures[fut], fut.result())
+                code, rows = fut.result()
+                if code != CODE_HASH:
+                    raise TricopterError(
+                        f"a Dask worker runs other tricopter code (source hash {code}, here {CODE_HASH}); "
+                        "install the same version on every worker"
+                    )
+                finished(*futures[fut], rows)
     else:
         for kind, start, stop in todo:
             finished(
@@ -455,11 +541,20 @@ def run_sweep(
 
 
 def collect_rows(out: Path, spec: SweepSpec) -> pd.DataFrame:
-    """The rows of every finished chunk of ``spec``, ordered by controller (as in the file) and run."""
-    frames = [pd.read_parquet(p) for c in spec.chunks() if (p := _chunk_path(out, *c)).is_file()]
+    """The finished rows of ``spec`` (runs below ``n_runs``), ordered by controller (as in the
+    file) and run."""
+    frames = []
+    for kind in spec.controllers:
+        for a, _, p in _finished(out, kind):
+            if a < spec.n_runs:
+                df = pd.read_parquet(p)
+                frames.append(df[df["run"] < spec.n_runs])
     if not frames:
         return pd.DataFrame()
-    return pd.concat(frames, ignore_index=True)
+    rows = pd.concat(frames, ignore_index=True).drop_duplicates(["controller", "run"])
+    order = {k: i for i, k in enumerate(spec.controllers)}
+    rows = rows.assign(_order=rows["controller"].map(order)).sort_values(["_order", "run"], kind="stable")
+    return rows.drop(columns="_order").reset_index(drop=True)
 
 
 def _with_success(rows: pd.DataFrame, spec: SweepSpec) -> pd.DataFrame:

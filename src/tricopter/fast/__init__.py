@@ -6,7 +6,8 @@ Compiled code is cached on disk so a second process starts fast. Numba's own cac
 the source file of each function, not the files of the functions it calls, so a changed callee
 could silently run stale code; the cache directory is therefore keyed by a hash of every source
 file of the package and the numba version: ``$TRICOPTER_CACHE_DIR`` (or ``$NUMBA_CACHE_DIR``, or
-``~/.cache/tricopter``) ``/numba-<hash>``.
+``~/.cache/tricopter``) ``/numba-<hash>``; directories of other versions unused for 30 days are
+removed. Without a writable home the cache goes to a private ``$TMPDIR/tricopter-<uid>``.
 """
 
 from __future__ import annotations
@@ -16,37 +17,84 @@ import os
 from pathlib import Path
 
 
-def _configure_cache() -> str:
+def _source_hash() -> str:
     import numba
-    from numba.core import config
 
     pkg = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256(numba.__version__.encode())
     for f in sorted(pkg.rglob("*.py")):
         digest.update(str(f.relative_to(pkg)).encode())
         digest.update(f.read_bytes())
-    leaf = f"numba-{digest.hexdigest()[:16]}"
+    return digest.hexdigest()[:16]
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+        return True
+    except OSError:
+        return False
+
+
+def _private_temp_dir() -> Path:
+    """``$TMPDIR/tricopter-<uid>``, created 0700 and required to be ours and private (the cache
+    holds pickled code); a fresh ``mkdtemp`` otherwise."""
+    import stat
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / f"tricopter-{os.getuid()}"
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = path.lstat()
+        if stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o077:
+            return path
+    except OSError:
+        pass
+    return Path(tempfile.mkdtemp(prefix="tricopter-"))
+
+
+def _prune(base: Path, keep: str, max_age_days: float = 30.0) -> None:
+    """Remove cache directories of other source versions unused for ``max_age_days``."""
+    import shutil
+    import time
+
+    try:
+        for d in base.glob("numba-*"):
+            if d.name != keep and time.time() - d.stat().st_mtime > max_age_days * 86400.0:
+                shutil.rmtree(d, ignore_errors=True)
+    except OSError:
+        pass
+
+
+def _configure_cache(code_hash: str) -> str:
+    import warnings
+
+    from numba.core import config
+
+    leaf = f"numba-{code_hash}"
     current = os.environ.get("NUMBA_CACHE_DIR", "")
     if Path(current).name == leaf:
-        path = current  # a child process of one that set it up
+        path = Path(current)  # a child process of one that set it up
     else:
-        base = os.environ.get("TRICOPTER_CACHE_DIR") or current or str(Path.home() / ".cache" / "tricopter")
-        path = str(Path(base) / leaf)
-        try:
-            Path(path).mkdir(parents=True, exist_ok=True)
-            probe = Path(path) / f".probe-{os.getpid()}"
-            probe.touch()
-            probe.unlink()
-        except OSError:  # no writable home (some CI runners): a per-user temporary directory
-            import tempfile
-
-            path = str(Path(tempfile.gettempdir()) / f"tricopter-{os.getuid()}" / leaf)
-    config.CACHE_DIR = path
-    os.environ["NUMBA_CACHE_DIR"] = path  # numba re-reads its configuration from the environment
-    return path
+        base = Path(os.environ.get("TRICOPTER_CACHE_DIR") or current or Path.home() / ".cache" / "tricopter")
+        path = base / leaf
+        if _writable(path):
+            _prune(base, leaf)
+        else:
+            fallback = _private_temp_dir() / leaf
+            warnings.warn(f"numba cache: {base} is not writable; using {fallback}", stacklevel=3)
+            path = fallback
+    config.CACHE_DIR = str(path)
+    os.environ["NUMBA_CACHE_DIR"] = str(path)  # numba re-reads its configuration from the environment
+    return str(path)
 
 
-CACHE_DIR = _configure_cache()
+CODE_HASH = _source_hash()
+"""Hash of the package's source files and the numba version (keys the cache and sweep resumes)."""
+CACHE_DIR = _configure_cache(CODE_HASH)
 
 from .batch import BatchResult, Uncertain, apply_factors, sample_runs, simulate_batch  # noqa: E402
 from .online_metrics import MetricSpec, metrics_from_result  # noqa: E402
@@ -56,6 +104,7 @@ from .run import simulate_fast  # noqa: E402
 
 __all__ = [
     "CACHE_DIR",
+    "CODE_HASH",
     "PARAM_NAMES",
     "PARAM_SIZE",
     "BatchResult",

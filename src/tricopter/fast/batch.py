@@ -29,7 +29,7 @@ from ..errors import ParameterError
 from ..sensors.suite import SensorConfig, SensorSuite
 from ..sim.scenario import Scenario, build_controller, build_disturbances, initial_state
 from .controllers import pack_controller
-from .online_metrics import MetricSpec, finalize
+from .online_metrics import MetricSpec, finalize, metric_columns
 from .run import pack_run
 from .sim import REASONS, log_width, rows_for
 
@@ -68,7 +68,8 @@ DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 
 @dataclass(frozen=True)
 class Uncertain:
-    """One uncertain factor: ``uniform(low, high)``, ``loguniform(low, high)`` or ``normal(mean, std)``."""
+    """One uncertain factor: ``uniform(low, high)``, ``loguniform(low, high)`` or ``normal(mean, std)``
+    truncated to positive values."""
 
     name: str
     dist: str
@@ -97,7 +98,10 @@ class Uncertain:
             return float(rng.uniform(self.low, self.high))
         if self.dist == "loguniform":
             return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
-        return float(rng.normal(self.mean, self.std))
+        while True:  # truncated at 0 (a factor must stay positive; mean - 5 std > 0 makes a redraw rare)
+            f = float(rng.normal(self.mean, self.std))
+            if f > 0.0:
+                return f
 
 
 def sample_runs(uncertain: tuple[Uncertain, ...], seed: int, indices) -> pd.DataFrame:
@@ -225,9 +229,11 @@ def _one_run(scenario, controller, packed, spec, factors, seed, stride):
     row: dict[str, Any] = {}
     try:
         variant = apply_factors(scenario, factors)
-        x0 = initial_state(variant)
+        x0 = initial_state(variant, "numba")
     except ParameterError as exc:
-        return {"termination": "invalid_parameters", "t_end_s": 0.0, "error": str(exc)}, None
+        row = {"termination": "invalid_parameters", "t_end_s": 0.0, "error": str(exc)}
+        row.update(dict.fromkeys(metric_columns(spec), math.nan))
+        return row, None
     run = pack_run(
         variant.vehicle,
         controller,
@@ -284,6 +290,10 @@ def simulate_batch(
     -------
     BatchResult
     """
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be an integer >= 1 (or None for every core), got {workers!r}")
+    if not (isinstance(stride, int) and stride >= 0):
+        raise ValueError(f"stride must be an integer >= 0 (0: no trajectories), got {stride!r}")
     spec = metric_spec or MetricSpec(windows={"all": (scenario.metrics_from_s, math.inf)})
     workers = workers or os.cpu_count() or 1
     controller, packed = _prepare_controller(scenario)
@@ -310,7 +320,13 @@ def simulate_batch(
         for j in range(len(records)):
             work(j)
     else:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
+        pool = ThreadPoolExecutor(max_workers=workers)
+        try:
             list(pool.map(work, range(len(records))))
+        except BaseException:
+            # Ctrl-C (or a failing run): drop the queued runs; at most `workers` runs finish
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     rows = pd.DataFrame(out)
     return BatchResult(rows=rows, trajectories=trajectories if stride > 0 else None)

@@ -432,7 +432,9 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
 
 @nb.njit(cache=True, error_model="numpy")
 def scale_disturbances(dp, n_members, torque_force_scale, wind_scale):
-    """A copy of a packed set with its magnitudes scaled (the batch engine's magnitude samples).
+    """A copy of a packed set with its magnitudes scaled, without rebuilding the readable objects
+    (the batch scales the scenario specs instead, :func:`tricopter.fast.batch.apply_factors`; this
+    gives the same numbers, see the tests).
 
     * ``wrench_window``: mean torque and force times ``torque_force_scale`` (the gust fraction is
       relative, so the gusts scale with them);

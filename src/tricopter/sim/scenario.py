@@ -489,11 +489,13 @@ def build_controller(scenario: Scenario):
     return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
 
 
-def initial_state(scenario: Scenario) -> np.ndarray:
+def initial_state(scenario: Scenario, backend: str | None = None) -> np.ndarray:
     """The initial true state (actuators at the TRUE plant's trim unless given explicitly; the
-    numba backend trims with the compiled solver, equal to ~1e-16)."""
+    numba backend — ``backend``, default the scenario's — trims with the compiled solver, equal
+    to ~1e-16)."""
     ic = scenario.initial
-    if ic.actuators == "trim" and scenario.backend == "numba":
+    backend = scenario.backend if backend is None else backend
+    if ic.actuators == "trim" and backend == "numba":
         from ..fast.trim import trim_fast
 
         omega, tilt, _ = trim_fast(scenario.vehicle, scenario.mount)
@@ -526,17 +528,22 @@ def run_scenario(
     backend = scenario.backend if backend is None else backend
     if backend == "numba":
         from ..fast.run import simulate_fast as run
+
+        limit = _max_compiled_disturbances()
+        if len(scenario.disturbance_specs) > limit:
+            message = f'backend "numba" takes at most {limit} disturbances, got {len(scenario.disturbance_specs)}'
+            raise ScenarioError([ValidationIssue("disturbances", message)], source=scenario.source)
     elif backend == "python":
         run = simulate
     else:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        raise ScenarioError([ValidationIssue("backend", f"must be one of {list(BACKENDS)}, got {backend!r}")])
     result = run(
         scenario.vehicle,
         build_controller(scenario) if controller is None else controller,
         SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
         build_disturbances(scenario.disturbance_specs),
         scenario.reference,
-        initial_state(scenario),
+        initial_state(scenario, backend),
         scenario.sim,
         np.random.default_rng(seed),
         mount=scenario.mount,
