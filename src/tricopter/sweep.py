@@ -486,17 +486,8 @@ def run_sweep(
         with client:
             futures = {}
             for kind, start, stop in todo:
-                fut = client.submit(
-                    _remote_chunk,
-                    spec.scenarios[kind],
-                    spec.uncertain,
-                    spec.metrics,
-                    spec.seed,
-                    start,
-                    stop,
-                    pure=False,
-                )
-                futures[fut] = (kind, start, stop)
+                args = (spec.scenarios[kind], spec.uncertain, spec.metrics, spec.seed, start, stop)
+                futures[client.submit(_remote_chunk, *args, pure=False)] = (kind, start, stop)
             for fut in as_completed(futures):
                 code, rows = fut.result()
                 if code != CODE_HASH:
@@ -506,21 +497,10 @@ def run_sweep(
                     )
                 finished(*futures[fut], rows)
     else:
+        threads = workers or os.cpu_count() or 1
         for kind, start, stop in todo:
-            finished(
-                kind,
-                start,
-                stop,
-                run_chunk(
-                    spec.scenarios[kind],
-                    spec.uncertain,
-                    spec.metrics,
-                    spec.seed,
-                    start,
-                    stop,
-                    workers or os.cpu_count() or 1,
-                ),
-            )
+            args = (spec.scenarios[kind], spec.uncertain, spec.metrics, spec.seed, start, stop)
+            finished(kind, start, stop, run_chunk(*args, threads))
     wall = time.perf_counter() - t0
     rows = collect_rows(out, spec)
     complete = len(rows) == total
