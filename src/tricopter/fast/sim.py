@@ -20,7 +20,7 @@ from ..references.setpoint import REF_SIZE
 from ..sensors.suite import MEAS_SIZE
 from ..state import EXT_SIZE, I_P_Z, I_V_Z, INPUT_SIZE, P_W, Q_WB, STATE_SIZE, V_W, W_B
 from .controllers import update_controller
-from .environment import measure_fast, reference_fast, sample_disturbances_fast
+from .environment import DP_END, DP_START, measure_fast, reference_fast, sample_disturbances_fast
 from .online_metrics import metric_row
 from .params import P_TILT_MAX, P_WMAX, P_WMIN
 from .plant import rk4_step_fast
@@ -94,6 +94,15 @@ def _tilt_exceeded(x, max_tilt, sin_safe, tan_safe):
     pitch = math.asin(max(-1.0, min(1.0, sin_pitch)))
     roll = math.atan2(num, den)
     return abs(roll) > max_tilt or abs(pitch) > max_tilt
+
+
+@nb.njit(cache=True, inline="always")
+def _sample(t, d_lo, d_hi, n_dist, dp, ds, dgens, ext):
+    if t <= d_lo or t >= d_hi:
+        for i in range(EXT_SIZE):
+            ext[i] = 0.0
+    else:
+        sample_disturbances_fast(t, n_dist, dp, ds, dgens, ext)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -186,6 +195,11 @@ def advance(
     safe = max_tilt * (1.0 - 1e-9)
     sin_safe = math.sin(safe) if safe < 0.5 * math.pi else 0.0
     tan_safe = math.tan(safe) if safe < 0.5 * math.pi else 0.0
+    # outside [first start, last end] every member gives zero without drawing: skip the call
+    d_lo, d_hi = math.inf, -math.inf
+    for m in range(n_dist):
+        d_lo = min(d_lo, dp[m, DP_START])
+        d_hi = max(d_hi, dp[m, DP_END])
     reason = -1
     t_end = n_ctrl * t_ctrl
     for k in range(k0, k1):
@@ -196,7 +210,7 @@ def advance(
         for i in range(3):
             ua[i] = min(max(u[i], wmin), wmax)
         ua[3] = min(max(u[3], -tmax), tmax)
-        sample_disturbances_fast(t, n_dist, dp, ds, dgens, ext)
+        _sample(t, d_lo, d_hi, n_dist, dp, ds, dgens, ext)
         for i in range(EXT_SIZE):
             ext_row[i] = ext[i]
         if stride > 0 and k % stride == 0:
@@ -212,7 +226,7 @@ def advance(
             break
         for j in range(n_sub):
             if j:
-                sample_disturbances_fast(t + j * dt, n_dist, dp, ds, dgens, ext)
+                _sample(t + j * dt, d_lo, d_hi, n_dist, dp, ds, dgens, ext)
             rk4_step_fast(x, u, pv, ext, dt, mount, x_new, rk)
             t_now = t + (j + 1) * dt
             finite = True
