@@ -15,10 +15,13 @@ import pytest
 
 from tricopter.disturbances import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
 from tricopter.fast.environment import (
+    DP_GEN,
+    DP_NDRAW,
     DP_TYPE,
     DP_WIDTH,
     DS_WIDTH,
     MAX_DISTURBANCES,
+    MAX_RANDOM_DISTURBANCES,
     SS_SIZE,
     TYPE_DRYDEN,
     TYPE_GUST_WIND,
@@ -176,7 +179,7 @@ def test_sample_equals_the_readable_set(kind):
     readable, packed = twin_sets(kind)
     dp, ds, gens, n = pack_disturbances(packed)
     assert dp.shape == (MAX_DISTURBANCES, DP_WIDTH) and ds.shape == (MAX_DISTURBANCES, DS_WIDTH)
-    assert len(gens) == MAX_DISTURBANCES and n == len(readable.members)
+    assert len(gens) == MAX_RANDOM_DISTURBANCES and n == len(readable.members)
     ext = np.empty(EXT_SIZE)
     nonzero = 0
     for t in sample_times():
@@ -187,19 +190,20 @@ def test_sample_equals_the_readable_set(kind):
     assert nonzero > 50 or kind == "empty"
     # the streams stayed in step: the next draws agree
     for m, member in enumerate(readable.members):
-        if hasattr(member, "_rng"):
-            assert np.random.Generator(gens[m]).standard_normal() == member._rng.standard_normal()
+        if dp[m, DP_NDRAW] > 0:
+            slot = int(dp[m, DP_GEN])
+            assert np.random.Generator(gens[slot]).standard_normal() == member._rng.standard_normal()
 
 
 def test_kernels_also_take_generators():
     # pack_* hand back bit generators; the Generators that own them draw the same stream
     readable, packed = twin_sets("all")
     dp, ds, bit_gens, n = pack_disturbances(packed)
-    gens = tuple(getattr(d, "_rng", np.random.default_rng(0)) for d in packed.members)
-    gens += (np.random.default_rng(0),) * (MAX_DISTURBANCES - n)
-    for m, d in enumerate(packed.members):
-        if hasattr(d, "_rng"):
-            assert bit_gens[m] is d._rng.bit_generator
+    drawing = [d for m, d in enumerate(packed.members) if dp[m, DP_NDRAW] > 0]
+    gens = tuple(d._rng for d in drawing)
+    gens += (np.random.default_rng(0),) * (MAX_RANDOM_DISTURBANCES - len(gens))
+    for slot, d in enumerate(drawing):
+        assert bit_gens[slot] is d._rng.bit_generator
     ext = np.empty(EXT_SIZE)
     for t in sample_times():
         sample_disturbances_fast(float(t), n, dp, ds, gens, ext)
@@ -343,3 +347,11 @@ def test_reference_equals_the_readable_schedule(name):
     for t in times:
         reference_fast(float(t), rp, out)
         assert_close(out, schedule(float(t)))
+
+
+def test_too_many_random_disturbances_are_refused():
+    members = [WrenchWindow([0.01, 0, 0], [0, 0, 0], 0.0, 1.0, 0.0, 0.5) for _ in range(MAX_RANDOM_DISTURBANCES + 1)]
+    dset = DisturbanceSet(members)
+    dset.reset(np.random.default_rng(0), 1e-3)
+    with pytest.raises(ValueError, match=f"at most {MAX_RANDOM_DISTURBANCES} random disturbances"):
+        pack_disturbances(dset)

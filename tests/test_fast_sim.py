@@ -243,3 +243,13 @@ def test_lazy_module_loads_once_under_threads():
     assert len(seen) == 8 and len({id(f) for f in seen}) == 1
     with pytest.raises(ModuleNotFoundError):
         lazy_import("no_such_module_here")
+
+
+def test_numba_backend_limits_random_disturbances():
+    from tricopter.fast.environment import MAX_RANDOM_DISTURBANCES
+
+    t = short_table("pid", 1.0)
+    t["backend"] = "numba"
+    t["disturbances"] = [copy.deepcopy(t["disturbances"][0]) for _ in range(MAX_RANDOM_DISTURBANCES + 1)]  # gusty fans
+    with pytest.raises(ScenarioError, match=f"at most {MAX_RANDOM_DISTURBANCES} random disturbances"):
+        scenario_from_table(t, base_dir=BASE)

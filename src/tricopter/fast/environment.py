@@ -60,6 +60,7 @@ __all__ = [
     "DP_WIDTH",
     "DS_WIDTH",
     "MAX_DISTURBANCES",
+    "MAX_RANDOM_DISTURBANCES",
     "RP_SIZE_BASE",
     "SP_SIZE",
     "SS_SIZE",
@@ -97,6 +98,9 @@ _Y_EULER, _Y_W, _Y_P, _Y_V, _Y_YAW = 0, 3, 6, 9, 2
 
 # --- disturbances ----------------------------------------------------------------------------
 MAX_DISTURBANCES = 16
+MAX_RANDOM_DISTURBANCES = 4
+"""Members that draw random numbers (gusty ``wrench_window``, ``wind_dryden``): each gets one of
+this many stream slots (every stream passed to a kernel costs about 12 us per call to unbox)."""
 TYPE_NONE = 0
 TYPE_WRENCH = 1
 TYPE_PUSH = 2
@@ -112,7 +116,8 @@ DP_GUST_FRAC = DP_VEC + EXT_SIZE
 DP_GUST_A = DP_GUST_FRAC + 1
 DP_GUST_B = DP_GUST_FRAC + 2
 DP_NDRAW = DP_GUST_FRAC + 3
-DP_DRYDEN = DP_NDRAW + 1
+DP_GEN = DP_NDRAW + 1
+DP_DRYDEN = DP_GEN + 1
 DRYDEN_BLOCK = 11
 DRY_N, DRY_AD, DRY_LD, DRY_C = 0, 1, 5, 9
 DP_WIDTH = DP_DRYDEN + 3 * DRYDEN_BLOCK
@@ -262,14 +267,16 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
     ds : numpy.ndarray, shape (MAX_DISTURBANCES, DS_WIDTH)
         A copy of the gust and turbulence states.
     gens : tuple of numpy.random.BitGenerator
-        Exactly ``MAX_DISTURBANCES``: the bit generators of the members' own Generators (shared,
-        not copied; see :func:`streams`), then placeholders that are never drawn from.
+        Exactly ``MAX_RANDOM_DISTURBANCES``: the bit generators of the random members' own
+        Generators (shared, not copied; see :func:`streams`) in member order (row ``DP_GEN`` of a
+        member is its slot), then placeholders that are never drawn from.
     n_members : int
 
     Raises
     ------
     ValueError
-        More than ``MAX_DISTURBANCES`` members, or a member that was not reset.
+        More than ``MAX_DISTURBANCES`` members or ``MAX_RANDOM_DISTURBANCES`` random ones, or a
+        member that was not reset.
     TypeError
         A member of an unknown type.
     """
@@ -281,7 +288,20 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
     dp = np.zeros((MAX_DISTURBANCES, DP_WIDTH))
     ds = np.zeros((MAX_DISTURBANCES, DS_WIDTH))
     filler = np.random.PCG64(0)
-    gens = [filler] * MAX_DISTURBANCES
+    gens = [filler] * MAX_RANDOM_DISTURBANCES
+    slot = 0
+
+    def take(m: int, bit_generator) -> int:
+        nonlocal slot
+        if slot >= MAX_RANDOM_DISTURBANCES:
+            raise ValueError(
+                f"the compiled path takes at most {MAX_RANDOM_DISTURBANCES} random disturbances "
+                f"(gusty wrench_window, wind_dryden); member {m} is one more"
+            )
+        gens[slot] = bit_generator
+        slot += 1
+        return slot - 1
+
     for m, d in enumerate(members):
         row = dp[m]
         row[DP_START], row[DP_END] = d.start_s, d.end_s
@@ -293,7 +313,8 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
             row[DP_GUST_FRAC], row[DP_GUST_A], row[DP_GUST_B] = d.gust_fraction, d._a, d._b
             row[DP_NDRAW] = EXT_SIZE if d.gust_fraction > 0.0 else 0
             ds[m, :EXT_SIZE] = d._gust
-            gens[m] = d._rng.bit_generator
+            if d.gust_fraction > 0.0:
+                row[DP_GEN] = take(m, d._rng.bit_generator)
         elif isinstance(d, Push):
             row[DP_TYPE] = TYPE_PUSH
             row[DP_VEC : DP_VEC + EXT_SIZE] = d.peak
@@ -321,7 +342,7 @@ def pack_disturbances(dset: DisturbanceSet) -> tuple[np.ndarray, np.ndarray, tup
                         row[b + DRY_LD + 2 * i + j] = Ld[i, j]
                     row[b + DRY_C + i] = C[0, i]
                     ds[m, 2 * axis + i] = x[i]
-            gens[m] = d._rng.bit_generator
+            row[DP_GEN] = take(m, d._rng.bit_generator)
         else:
             raise TypeError(f"disturbance {m} has an unknown type {type(d).__name__}")
     return dp, ds, tuple(gens), len(members)
@@ -384,7 +405,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
     """:meth:`DisturbanceSet.sample` at ``t_s`` into ``ext_out`` (EXT layout).
 
     The members are summed in order onto zeros; each advances its own state row of ``ds`` and
-    draws from its own Generator ``gens[m]`` exactly as the readable member does (an active
+    draws from its own Generator ``gens[dp[m, DP_GEN]]`` exactly as the readable member does (an active
     gusty ``wrench_window`` 9 normals, an active ``wind_dryden`` 1 + 2 + 2 in axis order, the
     others none). An inactive member (time factor 0) is skipped: the readable one adds an exact
     zero (``0 * value``), which leaves the sum unchanged for finite parameters.
@@ -398,7 +419,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
     dp, ds : numpy.ndarray
         From :func:`pack_disturbances` (or :func:`scale_disturbances`); ``ds`` is updated.
     gens : tuple of numpy.random.BitGenerator (or of Generators, slower)
-        ``MAX_DISTURBANCES`` of them.
+        ``MAX_RANDOM_DISTURBANCES`` of them (slot of member ``m`` in ``dp[m, DP_GEN]``).
     ext_out : numpy.ndarray, shape (EXT_SIZE,)
     """
     for i in range(EXT_SIZE):
@@ -409,7 +430,7 @@ def sample_disturbances_fast(t_s, n_members, dp, ds, gens, ext_out):
         if f == 0.0:
             continue
         for j in range(int(dp[m, DP_NDRAW])):
-            ds[m, DS_DRAW + j] = _normal(gens[m])
+            ds[m, DS_DRAW + j] = _normal(gens[int(dp[m, DP_GEN])])
         if kind == TYPE_WRENCH:
             frac = dp[m, DP_GUST_FRAC]
             if frac > 0.0:

@@ -426,13 +426,8 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
             message = f"must be in [-{tmax:g}, {tmax:g}], got {math.degrees(initial.tilt_rad):g}"
             issues.append(ValidationIssue("initial.tilt_deg", message))
 
-    if backend == "numba" and len(disturbances) > _max_compiled_disturbances():
-        issues.append(
-            ValidationIssue(
-                "disturbances",
-                f'backend = "numba" takes at most {_max_compiled_disturbances()} disturbances, got {len(disturbances)}',
-            )
-        )
+    if backend == "numba" and None not in disturbances and (why := compiled_disturbance_issue(disturbances)):
+        issues.append(ValidationIssue("disturbances", why))
     if issues:
         raise ScenarioError(issues, source=source)
     return Scenario(
@@ -468,10 +463,23 @@ def with_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
     return out
 
 
-def _max_compiled_disturbances() -> int:
-    from ..fast.environment import MAX_DISTURBANCES
+def compiled_disturbance_issue(specs) -> str | None:
+    """Why the numba backend cannot fly these disturbance specs (None when it can)."""
+    from ..fast.environment import MAX_DISTURBANCES, MAX_RANDOM_DISTURBANCES
 
-    return MAX_DISTURBANCES
+    if len(specs) > MAX_DISTURBANCES:
+        return f'backend "numba" takes at most {MAX_DISTURBANCES} disturbances, got {len(specs)}'
+    random = [
+        i
+        for i, d in enumerate(specs)
+        if d["type"] == "wind_dryden" or (d["type"] == "wrench_window" and d.get("gust_fraction", 0.0) > 0.0)
+    ]
+    if len(random) > MAX_RANDOM_DISTURBANCES:
+        return (
+            f'backend "numba" takes at most {MAX_RANDOM_DISTURBANCES} random disturbances (wrench_window with '
+            f"gust_fraction > 0, wind_dryden), got {len(random)} (entries {random})"
+        )
+    return None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -529,10 +537,9 @@ def run_scenario(
     if backend == "numba":
         from ..fast.run import simulate_fast as run
 
-        limit = _max_compiled_disturbances()
-        if len(scenario.disturbance_specs) > limit:
-            message = f'backend "numba" takes at most {limit} disturbances, got {len(scenario.disturbance_specs)}'
-            raise ScenarioError([ValidationIssue("disturbances", message)], source=scenario.source)
+        why = compiled_disturbance_issue(scenario.disturbance_specs)
+        if why:
+            raise ScenarioError([ValidationIssue("disturbances", why)], source=scenario.source)
     elif backend == "python":
         run = simulate
     else:
