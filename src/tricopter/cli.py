@@ -218,6 +218,7 @@ def _reproduce_jin(args: argparse.Namespace) -> int:
         workers=args.workers,
         show_progress=not args.quiet,
         duration_s=args.duration,
+        backend=args.backend,
     )
     wall = time.perf_counter() - t0
     paths = jin2017.write_outputs(results, metrics, out)
@@ -294,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float, help="shorten the experiment (s)")
     p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--backend", choices=("python", "numba"), help="jin2017: override the scenario's backend")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("linearize", help="hover linear models (12- and 10-state) and per-channel transfer functions")

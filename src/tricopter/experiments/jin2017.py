@@ -146,11 +146,11 @@ def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float 
     return out
 
 
-def _run_one(args: tuple[str, dict[str, Any], str, int, bool]) -> SimResult:
-    controller, table, base_dir, seed, show_progress = args
+def _run_one(args: tuple[str, dict[str, Any], str, int, bool, str | None]) -> SimResult:
+    controller, table, base_dir, seed, show_progress, backend = args
     scenario = scenario_from_table(table, base_dir=base_dir, source=f"jin2017_experiment ({controller})")
     progress = percent_lines(f"  {controller:<12}")
-    return run_scenario(scenario, seed=seed, progress=progress if show_progress else None)
+    return run_scenario(scenario, seed=seed, progress=progress if show_progress else None, backend=backend)
 
 
 def run_experiment(
@@ -161,6 +161,7 @@ def run_experiment(
     workers: int = 2,
     show_progress: bool = True,
     duration_s: float | None = None,
+    backend: str | None = None,
 ) -> tuple[dict[str, SimResult], dict[str, Any]]:
     """Fly the experiment with each controller on the same seed, in parallel processes.
 
@@ -176,6 +177,8 @@ def run_experiment(
     show_progress : bool
     duration_s : float, optional
         Shorten the experiment (for quick looks and tests).
+    backend : {"python", "numba"}, optional
+        Overrides the scenario's backend (the compiled one gives the same numbers ~40x sooner).
 
     Returns
     -------
@@ -190,7 +193,7 @@ def run_experiment(
         if duration_s is not None:
             shorten(table, duration_s)
         s = table.get("seed", 0) if seed is None else int(seed)
-        jobs.append((c, table, str(path.parent), s, show_progress))
+        jobs.append((c, table, str(path.parent), s, show_progress, backend))
     if workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
             runs = list(pool.map(_run_one, jobs))
