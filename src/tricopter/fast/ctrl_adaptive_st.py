@@ -187,7 +187,7 @@ def _gradient(cp, i, s_i, sq_i, sg_i, v_i, paper, sigma, dead_zone):
     n = (
         (4.0 * k3 + k1 * k1) * sq_i * sg_i
         + 3.0 * k1 * k2 * s_i
-        + 2.0 * (2.0 * k4 + k2 * k2) * math.pow(sq_i, 3.0) * sg_i
+        + 2.0 * (2.0 * k4 + k2 * k2) * (sq_i * sq_i * sq_i) * sg_i
     )
     n -= (2.0 * k2 * sq_i + k1) * v_i
     if paper:
