@@ -60,6 +60,27 @@ def both(table: dict, seed: int | None = None):
     return readable, fast
 
 
+def fast_run(s, seed: int, **options):
+    """:func:`simulate_fast` on the parts of scenario ``s`` (with ``stride`` / ``metric_spec``)."""
+    from tricopter.fast.run import simulate_fast
+    from tricopter.sensors.suite import SensorSuite
+    from tricopter.sim.scenario import build_disturbances, initial_state
+
+    parts = (SensorSuite(s.sensors, 1.0 / s.sim.control_rate_hz), build_disturbances(s.disturbance_specs))
+    return simulate_fast(
+        s.vehicle,
+        build_controller(s),
+        *parts,
+        s.reference,
+        initial_state(s),
+        s.sim,
+        np.random.default_rng(seed),
+        mount=s.mount,
+        limits=s.limits,
+        **options,
+    )
+
+
 def assert_same_run(a, b, rtol: float = 1e-9) -> None:
     assert a.termination == b.termination
     assert a.t_end_s == pytest.approx(b.t_end_s, rel=1e-12)
@@ -122,26 +143,10 @@ def test_chunked_progress_equals_one_call():
 
 
 def test_stride_keeps_every_kth_row_and_the_final_one():
-    from tricopter.fast.run import simulate_fast
-    from tricopter.sensors.suite import SensorSuite
-    from tricopter.sim.scenario import build_disturbances, initial_state
-
     s = scenario_from_table(short_table("pid", 1.0), base_dir=BASE)
 
     def run(stride):
-        return simulate_fast(
-            s.vehicle,
-            build_controller(s),
-            SensorSuite(s.sensors, 1.0 / s.sim.control_rate_hz),
-            build_disturbances(s.disturbance_specs),
-            s.reference,
-            initial_state(s),
-            s.sim,
-            np.random.default_rng(3),
-            mount=s.mount,
-            limits=s.limits,
-            stride=stride,
-        )
+        return fast_run(s, 3, stride=stride)
 
     full, dec = run(1), run(7)
     assert dec.t_s.size == (500 - 1) // 7 + 2
@@ -157,24 +162,8 @@ def test_online_metrics_equal_offline_metrics():
         hold_s=0.3,
         signals={"b20": ("b_hat_N_per_kradps2", 2.0), "b_end": ("b_hat_N_per_kradps2", 3.999)},
     )
-    from tricopter.fast.run import simulate_fast
-    from tricopter.sensors.suite import SensorSuite
-    from tricopter.sim.scenario import build_disturbances, initial_state
-
     s = scenario_from_table(short_table("adaptive_st"), base_dir=BASE)
-    r = simulate_fast(
-        s.vehicle,
-        build_controller(s),
-        SensorSuite(s.sensors, 1.0 / s.sim.control_rate_hz),
-        build_disturbances(s.disturbance_specs),
-        s.reference,
-        initial_state(s),
-        s.sim,
-        np.random.default_rng(s.seed),
-        mount=s.mount,
-        limits=s.limits,
-        metric_spec=spec,
-    )
+    r = fast_run(s, s.seed, metric_spec=spec)
     online = r.metrics["online"]
     offline = metrics_from_result(r, spec)
     assert online.keys() == offline.keys()

@@ -53,22 +53,9 @@ def _experiment_scenario(controller: str, duration_s: float | None = None):
 
 
 def _packed(scenario, controller, seed: int = 1):
-    from .fast.run import pack_run
-    from .sensors.suite import SensorSuite
-    from .sim.scenario import build_disturbances, initial_state
+    from .fast.run import pack_scenario
 
-    return pack_run(
-        scenario.vehicle,
-        controller,
-        SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
-        build_disturbances(scenario.disturbance_specs),
-        scenario.reference,
-        initial_state(scenario),
-        scenario.sim,
-        np.random.default_rng(seed),
-        mount=scenario.mount,
-        limits=scenario.limits,
-    )
+    return pack_scenario(scenario, controller, np.random.default_rng(seed))
 
 
 def _single_fast(controller: str, duration_s: float, repeats: int = 2) -> float:

@@ -26,11 +26,11 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ParameterError
-from ..sensors.suite import SensorConfig, SensorSuite
-from ..sim.scenario import Scenario, build_controller, build_disturbances, initial_state
+from ..sensors.suite import SensorConfig
+from ..sim.scenario import Scenario, build_controller
 from .controllers import pack_controller
 from .online_metrics import MetricSpec, finalize, metric_columns
-from .run import pack_run
+from .run import pack_scenario
 from .sim import REASONS, log_width, rows_for
 
 __all__ = [
@@ -229,26 +229,18 @@ def _one_run(scenario, controller, packed, spec, factors, seed, stride):
     row: dict[str, Any] = {}
     try:
         variant = apply_factors(scenario, factors)
-        x0 = initial_state(variant, "numba")
+        run = pack_scenario(
+            variant,
+            controller,
+            np.random.default_rng(seed),
+            metric_spec=spec,
+            controller_packed=packed,
+            strict_signals=False,
+        )
     except ParameterError as exc:
         row = {"termination": "invalid_parameters", "t_end_s": 0.0, "error": str(exc)}
         row.update(dict.fromkeys(metric_columns(spec), math.nan))
         return row, None
-    run = pack_run(
-        variant.vehicle,
-        controller,
-        SensorSuite(variant.sensors, 1.0 / variant.sim.control_rate_hz),
-        build_disturbances(variant.disturbance_specs),
-        variant.reference,
-        x0,
-        variant.sim,
-        np.random.default_rng(seed),
-        mount=variant.mount,
-        limits=variant.limits,
-        metric_spec=spec,
-        controller_packed=packed,
-        strict_signals=False,
-    )
     log = np.empty((rows_for(run.n_ctrl, stride), log_width(run.sig.size)))
     with np.errstate(all="ignore"):
         reason, t_end, n_rows = run.advance(0, run.n_ctrl, stride, log, 0)

@@ -27,17 +27,17 @@ from .ctrl_pid import (
     CP_G,
     CP_J,
     CP_MASS,
-    CP_MP,
     MIX_SIZE,
     PE_SIZE,
     PS_SIZE,
+    command_from_effort,
     pack_channel_mixer,
     pack_pid_element,
     pack_pid_element_state,
     pid_element_commit,
     pid_element_update,
 )
-from .mixer import channel_command_fast, channel_errors_fast
+from .mixer import channel_errors_fast
 
 __all__ = ["N_SIGNALS", "pack", "update"]
 
@@ -137,7 +137,7 @@ def update(t_s, y, ref, cp, cs, u_out, sig_out):
     effort[1] = cp[j + 3] * a0 + cp[j + 4] * a1 + cp[j + 5] * a2
     effort[2] = cp[j + 6] * a0 + cp[j + 7] * a1 + cp[j + 8] * a2
     effort[_I_ALT] = m * a_z
-    saturated = channel_command_fast(effort, y, cp[CP_MP : CP_MP + 9], m, cp[CP_G], cp[CP_J : CP_J + 9], u_out, applied)
+    saturated = command_from_effort(effort, y, cp, u_out, applied)
     # back-calculation with what the mixer could realise (a raised collective is no limit)
     ji = CP_JINV
     for i in range(3):

@@ -24,8 +24,8 @@ import numba as nb
 import numpy as np
 
 from ..control.hinf import HinfController
-from .ctrl_pid import CP_G, CP_J, CP_MASS, CP_MP, MIX_SIZE, pack_channel_mixer
-from .mixer import channel_command_fast, channel_errors_fast
+from .ctrl_pid import MIX_SIZE, command_from_effort, pack_channel_mixer
+from .mixer import channel_errors_fast
 
 __all__ = ["N_SIGNALS", "pack", "update"]
 
@@ -149,9 +149,7 @@ def update(t_s, y, ref, cp, cs, u_out, sig_out):
             cx += cp[oc + ch * n + j] * cs[xo + j]
         de = cp[od + ch * _N_IN + 2 * ch] * e[2 * ch] + cp[od + ch * _N_IN + 2 * ch + 1] * e[2 * ch + 1]
         effort[ch] = cx + de
-    saturated = channel_command_fast(
-        effort, y, cp[CP_MP : CP_MP + 9], cp[CP_MASS], cp[CP_G], cp[CP_J : CP_J + 9], u_out, applied
-    )
+    saturated = command_from_effort(effort, y, cp, u_out, applied)
     # x_next = A x + B e (+ L shortfall while saturated)
     for ch in range(_N_CH):
         s0 = int(cp[CP_BLOCKS + ch])

@@ -22,8 +22,8 @@ import numpy as np
 
 from ..control.lqg import LQGController
 from ..references.setpoint import REF_ACC
-from .ctrl_pid import CP_G, CP_J, CP_MASS, CP_MP, MIX_SIZE, pack_channel_mixer
-from .mixer import channel_command_fast, channel_errors_fast
+from .ctrl_pid import MIX_SIZE, command_from_effort, pack_channel_mixer
+from .mixer import channel_errors_fast
 
 __all__ = ["N_SIGNALS", "pack", "update"]
 
@@ -139,9 +139,7 @@ def update(t_s, y, ref, cp, cs, u_out, sig_out):
         kx = cp[k] * cs[x] + cp[k + 1] * cs[x + 1] + cp[k + 2] * cs[x + 2] + cp[k + 3] * cs[CS_XI + i]
         effort[i] = -kx + ref[_ACC + i] / cp[o + CH_B]
     cs[CS_FIRST] = 0.0
-    saturated = channel_command_fast(
-        effort, y, cp[CP_MP : CP_MP + 9], cp[CP_MASS], cp[CP_G], cp[CP_J : CP_J + 9], u_out, applied
-    )
+    saturated = command_from_effort(effort, y, cp, u_out, applied)
     # the observer takes what the mixer could apply; the integrator holds while saturated
     for i in range(_N_ETA):
         cs[CS_UPREV + i] = applied[i]

@@ -36,6 +36,7 @@ from .mixer import channel_command_fast, channel_errors_fast, pack_mixer
 
 __all__ = [
     "N_SIGNALS",
+    "command_from_effort",
     "pack",
     "pack_channel_mixer",
     "pack_pid_element",
@@ -85,6 +86,16 @@ def pack_channel_mixer(mix: ChannelMixer) -> np.ndarray:
     return np.concatenate(
         [pack_mixer(mix.mixer), [m.mass_kg, m.gravity_mps2], np.asarray(m.J, dtype=np.float64).ravel()]
     ).astype(np.float64)
+
+
+@nb.njit(cache=True, inline="always")
+def command_from_effort(effort, y, cp, u_out, applied_out):
+    """The shared mixer round trip (``ChannelMixer.command``) with the :data:`MIX_SIZE` header
+    at the start of ``cp``: command into ``u_out``, realisable efforts into ``applied_out``;
+    returns whether the mixer saturated."""
+    return channel_command_fast(
+        effort, y, cp[CP_MP : CP_MP + 9], cp[CP_MASS], cp[CP_G], cp[CP_J : CP_J + 9], u_out, applied_out
+    )
 
 
 def pack_pid_element(pid: PIDElement) -> np.ndarray:
@@ -216,9 +227,7 @@ def update(t_s, y, ref, cp, cs, u_out, sig_out):
         acc += ref[_ACC + i]
         sig_out[i] = acc
         effort[i] = acc * cp[CP_SCALE + i]
-    saturated = channel_command_fast(
-        effort, y, cp[CP_MP : CP_MP + 9], cp[CP_MASS], cp[CP_G], cp[CP_J : CP_J + 9], u_out, applied
-    )
+    saturated = command_from_effort(effort, y, cp, u_out, applied)
     applied[_I_ALT] = min(applied[_I_ALT], effort[_I_ALT])
     limited = saturated and cp[CP_AW] != 0.0
     for i in range(_N_ETA):

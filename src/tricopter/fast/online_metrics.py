@@ -20,6 +20,8 @@ import numba as nb
 import numpy as np
 
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
+from ..state import I_P_Z, Q_WB
+from .environment import euler_from_quat_fast
 from .mixer import wrap_angle_fast as _wrap
 
 __all__ = ["MetricAccumulators", "MetricSpec", "finalize", "metric_columns", "metrics_from_result"]
@@ -32,6 +34,7 @@ E_CAND, E_FOUND, E_LAST = 0, 1, 2
 E_WIDTH = 3
 _N_CH = 4
 _DEG = 180.0 / math.pi
+_Q, _PZ = Q_WB.start, I_P_Z
 
 
 @dataclass(frozen=True)
@@ -129,14 +132,11 @@ def _fold(c, e, em, t, win, acc, ev, bands, hold, eacc):
 @nb.njit(cache=True)
 def metric_row(t, x, y, ref, sig, win, acc, ev, bands, hold, eacc, sig_idx, sig_t, samp):
     """Fold one logged sample into the accumulators (see the module docs)."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    pitch = math.asin(min(1.0, max(-1.0, 2.0 * (qw * qy - qz * qx))))
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    roll, pitch, yaw = euler_from_quat_fast(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
     _fold(0, _wrap(roll - ref[0]) * _DEG, _wrap(y[0] - ref[0]) * _DEG, t, win, acc, ev, bands, hold, eacc)
     _fold(1, _wrap(pitch - ref[1]) * _DEG, _wrap(y[1] - ref[1]) * _DEG, t, win, acc, ev, bands, hold, eacc)
     _fold(2, _wrap(yaw - ref[2]) * _DEG, _wrap(y[2] - ref[2]) * _DEG, t, win, acc, ev, bands, hold, eacc)
-    _fold(3, x[2] - ref[3], y[8] - ref[3], t, win, acc, ev, bands, hold, eacc)
+    _fold(3, x[_PZ] - ref[3], y[8] - ref[3], t, win, acc, ev, bands, hold, eacc)
     for k in range(sig_idx.shape[0]):
         if sig_idx[k] >= 0 and math.isnan(samp[k]) and t >= sig_t[k]:
             samp[k] = sig[sig_idx[k]]

@@ -26,7 +26,7 @@ from .online_metrics import MetricAccumulators, MetricSpec, finalize
 from .params import pack_vehicle
 from .sim import C_EXT, C_REF, C_SIG, C_T, C_U, C_UA, C_X, C_Y, REASONS, advance, log_width, new_work, rows_for
 
-__all__ = ["PackedRun", "pack_run", "simulate_fast"]
+__all__ = ["PackedRun", "pack_run", "pack_scenario", "simulate_fast"]
 
 
 @dataclass
@@ -176,6 +176,36 @@ def pack_run(
         rp=pack_reference(reference),
         metrics=MetricAccumulators(metric_spec or MetricSpec(), tuple(controller.signal_names), strict_signals),
         work=new_work(),
+    )
+
+
+def pack_scenario(
+    scenario,
+    controller,
+    rng: np.random.Generator,
+    *,
+    metric_spec: MetricSpec | None = None,
+    controller_packed: tuple[int, np.ndarray, np.ndarray] | None = None,
+    strict_signals: bool = True,
+) -> PackedRun:
+    """:func:`pack_run` of a :class:`~tricopter.sim.scenario.Scenario`'s own parts (its TRUE
+    vehicle, sensors, disturbances, reference, compiled-trim initial state, timing and limits)."""
+    from ..sim.scenario import build_disturbances, initial_state
+
+    return pack_run(
+        scenario.vehicle,
+        controller,
+        SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
+        build_disturbances(scenario.disturbance_specs),
+        scenario.reference,
+        initial_state(scenario, "numba"),
+        scenario.sim,
+        rng,
+        mount=scenario.mount,
+        limits=scenario.limits,
+        metric_spec=metric_spec,
+        controller_packed=controller_packed,
+        strict_signals=strict_signals,
     )
 
 

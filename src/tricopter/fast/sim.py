@@ -277,9 +277,7 @@ def advance(
         reference_fast(t_end, rp, ref)
         if reason == R_COMPLETED:
             sample_disturbances_fast(t_end, n_dist, dp, ds, dgens, ext_row)
-        for i in range(3):
-            ua[i] = min(max(u[i], wmin), wmax)
-        ua[3] = min(max(u[3], -tmax), tmax)
+        # u is held, so ua (kept in ``work`` across calls) is still its saturation
         if stride > 0:
             _write_row(log, row, t_end, x, y, ref, u, ua, ext_row, sig)
             row += 1
