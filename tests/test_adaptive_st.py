@@ -158,13 +158,12 @@ def test_ideal_case_lyapunov_non_increasing_and_error_vanishes():
 
 @pytest.fixture(scope="module")
 def hover_runs():
-    from tricopter.experiments.jin2017 import experiment_table
+    from tricopter.experiments.jin2017 import experiment_table, shorten
     from tricopter.sim.scenario import run_scenario
 
     out = {}
     for reading, duration_s in (("torque", 40.0), ("literal", 100.0)):
-        t = experiment_table("adaptive_st")
-        t["duration_s"] = duration_s
+        t = shorten(experiment_table("adaptive_st"), duration_s)  # the fan (from 70 s) drops out at 40 s
         t["controller"]["gains"]["gain_reading"] = reading
         out[reading] = run_scenario(scenario_from_table(t, base_dir=SCENARIOS))
     return out

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tricopter.errors import ScenarioError
-from tricopter.experiments.jin2017 import _default_scenario_path, experiment_table
+from tricopter.experiments.jin2017 import _default_scenario_path, experiment_table, prune_after
 from tricopter.fast.online_metrics import MetricSpec, metrics_from_result
 from tricopter.sim.scenario import build_controller, run_scenario, scenario_from_table
 
@@ -28,6 +28,7 @@ def short_table(kind: str, duration_s: float = 4.0) -> dict:
     fan.update(start_s=1.0, end_s=2.0, ramp_s=0.2)
     push1.update(start_s=2.5, end_s=2.6)
     push2.update(start_s=3.0, end_s=3.1)
+    prune_after(t, duration_s)  # what would start after a shorter run's end
     return t
 
 
@@ -190,7 +191,7 @@ def test_backend_key_is_validated():
 def test_numba_backend_limits_disturbance_count():
     from tricopter.fast.environment import MAX_DISTURBANCES
 
-    t = short_table("pid", 1.0)
+    t = short_table("pid")
     t["backend"] = "numba"
     push = t["disturbances"][1]
     t["disturbances"] = [copy.deepcopy(push) for _ in range(MAX_DISTURBANCES + 1)]
@@ -210,7 +211,7 @@ def test_file_with_numba_backend_uses_the_compiled_trim_and_equals_readable():
 def test_backend_override_still_checks_the_disturbance_limit():
     from tricopter.fast.environment import MAX_DISTURBANCES
 
-    t = short_table("pid", 1.0)
+    t = short_table("pid")
     t["disturbances"] = [copy.deepcopy(t["disturbances"][1]) for _ in range(MAX_DISTURBANCES + 1)]
     s = scenario_from_table(t, base_dir=BASE)  # fine for the python backend
     with pytest.raises(ScenarioError, match="at most 16 disturbances"):
@@ -237,7 +238,7 @@ def test_lazy_module_loads_once_under_threads():
 def test_numba_backend_limits_random_disturbances():
     from tricopter.fast.environment import MAX_RANDOM_DISTURBANCES
 
-    t = short_table("pid", 1.0)
+    t = short_table("pid")
     t["backend"] = "numba"
     t["disturbances"] = [copy.deepcopy(t["disturbances"][0]) for _ in range(MAX_RANDOM_DISTURBANCES + 1)]  # gusty fans
     with pytest.raises(ScenarioError, match=f"at most {MAX_RANDOM_DISTURBANCES} random disturbances"):

@@ -327,5 +327,5 @@ def test_file_that_is_not_toml_raises_scenario_error_with_the_line(tmp_path):
 
 
 def test_missing_file_raises_scenario_error(tmp_path):
-    with pytest.raises(ScenarioError, match="cannot read file"):
+    with pytest.raises(ScenarioError, match="is neither a preset"):
         load_vehicle(tmp_path / "nope.toml")

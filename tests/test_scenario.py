@@ -94,7 +94,7 @@ def test_wrong_type_and_nan_and_bool():
 def test_all_problems_reported_at_once():
     t = _table(top="seed = -3\nmount = 'ceiling'", extra="[initial]\npitch_deg = 95.0")
     issues = _issues(t)
-    assert any(i.startswith("seed must be >= 0, got -3") for i in issues)
+    assert any(i.startswith("seed must be an integer >= 0, got -3") for i in issues)
     assert any(i.startswith("mount must be one of 'free', 'testbed', got 'ceiling'") for i in issues)
     assert any(i.startswith("initial.pitch_deg must be in (-90, 90), got 95.0") for i in issues)
 

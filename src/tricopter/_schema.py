@@ -15,7 +15,7 @@ from typing import Any
 
 from .errors import ValidationIssue
 
-__all__ = ["REQUIRED", "TableReader", "describe_range", "merge_tables"]
+__all__ = ["REQUIRED", "TableReader", "describe_range", "merge_tables", "shown_beyond"]
 
 
 class _Required:
@@ -26,14 +26,17 @@ class _Required:
 REQUIRED: Any = _Required()
 
 
+_MAX_SHOWN = 80
+
+
 def _fmt(value: Any) -> str:
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, float):
-        return repr(value)
+    """A value as a message shows it: its repr, cut to about 80 characters."""
     if isinstance(value, dict):
         return "a table"
-    return repr(value)
+    text = repr(value)
+    if len(text) <= _MAX_SHOWN:
+        return text
+    return text[:_MAX_SHOWN] + (" ...]" if isinstance(value, list) else " ...")
 
 
 def _type_name(value: Any) -> str:
@@ -67,6 +70,18 @@ def describe_range(gt=None, ge=None, lt=None, le=None) -> str:
     return "any finite number"
 
 
+def shown_beyond(value: float, bound: float, digits: int = 4) -> str:
+    """``value`` with at least ``digits`` significant digits, and as many more as it takes to show on
+    which side of ``bound`` it lies (3200.0004 beyond a bound of 3200 prints ``3200.0004``, not
+    ``3200``)."""
+    for n in range(digits, 18):
+        text = f"{value:.{n}g}"
+        shown = float(text)
+        if shown != bound and (shown > bound) == (value > bound):
+            return text
+    return repr(value)
+
+
 def _in_range(x: float, gt, ge, lt, le) -> bool:
     return not (
         (gt is not None and not x > gt)
@@ -98,13 +113,26 @@ class TableReader:
         Dotted key path of the table itself (``""`` for the document root).
     issues : list of ValidationIssue
         Shared list the problems are appended to.
+    overrides : dict of str to (str, value), optional
+        Values given elsewhere (command-line options) that replace keys of this table, as
+        ``key -> (option name, value)``. The file's own value is still checked as written; the
+        override is then checked with the same type and range, and its problems (and those of
+        checks made with it, such as a duration that is no whole number of control periods) name
+        the option, e.g. ``--duration (duration_s) must be ...``.
     """
 
-    def __init__(self, table: dict, path: str, issues: list[ValidationIssue]):
+    def __init__(
+        self,
+        table: dict,
+        path: str,
+        issues: list[ValidationIssue],
+        overrides: dict[str, tuple[str, Any]] | None = None,
+    ):
         self._table = table
         self.path = path
         self.issues = issues
         self._used: set[str] = set()
+        self._overrides = dict(overrides or {})
 
     # -- helpers ---------------------------------------------------------------------------
     @property
@@ -117,9 +145,21 @@ class TableReader:
             return f"{self.path}[{key}]"
         return f"{self.path}.{key}" if self.path else key
 
+    def where(self, key: str | int | None) -> str:
+        """The path a problem at ``key`` is reported under: the key path, or ``option (key path)``
+        when an override replaced the key."""
+        if key is None:
+            return self.path
+        if isinstance(key, str) and key in self._overrides:
+            return f"{self._overrides[key][0]} ({self.key_path(key)})"
+        return self.key_path(key)
+
     def add_issue(self, key: str | int | None, message: str) -> None:
         """Record a problem at ``key`` (or at the table itself when ``key`` is None)."""
-        self.issues.append(ValidationIssue(self.path if key is None else self.key_path(key), message))
+        self.issues.append(ValidationIssue(self.where(key), message))
+
+    def _issue_at(self, where: str, message: str) -> None:
+        self.issues.append(ValidationIssue(where, message))
 
     def has(self, key: str) -> bool:
         return key in self._table
@@ -136,50 +176,63 @@ class TableReader:
             return False, default
         return True, self._table[key]
 
-    def _check_number(self, key, value, expected, gt, ge, lt, le, integer) -> float | int | None:
+    def _check_number(self, where, value, expected, gt, ge, lt, le, integer) -> float | int | None:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.add_issue(key, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
+            self._issue_at(where, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
             return None
         if not math.isfinite(value):
-            self.add_issue(key, f"must be a finite number ({describe_range(gt, ge, lt, le)}), got {value!r}")
+            self._issue_at(where, f"must be a finite number ({describe_range(gt, ge, lt, le)}), got {value!r}")
             return None
         if integer and not float(value).is_integer():
-            self.add_issue(key, f"must be an integer, got {value!r}")
+            self._issue_at(where, f"must be an integer, got {value!r}")
             return None
         if not _in_range(value, gt, ge, lt, le):
-            self.add_issue(key, f"must be {describe_range(gt, ge, lt, le)}, got {value!r}")
+            kind = "an integer " if integer else ""
+            self._issue_at(where, f"must be {kind}{describe_range(gt, ge, lt, le)}, got {value!r}")
             return None
         return int(value) if integer else float(value)
+
+    def _read(self, key: str, default: Any, expected: str, check) -> Any:
+        """The checked value of ``key`` (``check(where, value)``), or of its override, checked the
+        same way after the file's own value."""
+        present, value = self._get(key, default, expected)
+        out = check(self.key_path(key), value) if present else value
+        if key in self._overrides:
+            out = check(self.where(key), self._overrides[key][1])
+        return out
 
     # -- typed getters ---------------------------------------------------------------------
     def number(self, key: str, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
         """A finite float within the given bounds; ``None`` (and an issue) when invalid."""
         expected = f"a number {describe_range(gt, ge, lt, le)}".replace("number any finite number", "finite number")
-        present, value = self._get(key, default, expected)
-        if not present:
-            return value
-        return self._check_number(key, value, expected, gt, ge, lt, le, False)
+        return self._read(
+            key, default, expected, lambda where, v: self._check_number(where, v, expected, gt, ge, lt, le, False)
+        )
 
     def integer(self, key: str, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
         """An integer within the given bounds; ``None`` (and an issue) when invalid."""
         expected = f"an integer {describe_range(gt, ge, lt, le)}".replace("integer any finite number", "integer")
-        present, value = self._get(key, default, expected)
-        if not present:
-            return value
-        return self._check_number(key, value, expected, gt, ge, lt, le, True)
+        return self._read(
+            key, default, expected, lambda where, v: self._check_number(where, v, expected, gt, ge, lt, le, True)
+        )
 
     def vector(self, key: str, size: int, default: Any = REQUIRED, *, gt=None, ge=None, lt=None, le=None):
         """A tuple of ``size`` finite floats, each within the bounds."""
         expected = f"an array of {size} numbers, each {describe_range(gt, ge, lt, le)}"
-        present, value = self._get(key, default, expected)
-        if not present:
-            return value
-        if not isinstance(value, list) or len(value) != size:
-            self.add_issue(key, f"must be {expected}, got {_fmt(value)}")
-            return None
+
+        def check(where: str, value: Any) -> tuple[float, ...] | None:
+            if not isinstance(value, list) or len(value) != size:
+                self._issue_at(where, f"must be {expected}, got {_fmt(value)}")
+                return None
+            return self._check_items(where, value, gt, ge, lt, le)
+
+        return self._read(key, default, expected, check)
+
+    def _check_items(self, where: str, items: list, gt=None, ge=None, lt=None, le=None) -> tuple[float, ...] | None:
+        """Every item a finite number in the bounds (the first bad one reported), as a tuple."""
         out = []
-        for i, item in enumerate(value):
-            checked = self._check_number(f"{key}[{i}]", item, "a number", gt, ge, lt, le, False)
+        for i, item in enumerate(items):
+            checked = self._check_number(f"{where}[{i}]", item, "a number", gt, ge, lt, le, False)
             if checked is None:
                 return None
             out.append(checked)
@@ -188,50 +241,50 @@ class TableReader:
     def matrix(self, key: str, rows: int, cols: int, default: Any = REQUIRED):
         """A ``rows`` x ``cols`` nested array of finite floats, as a tuple of tuples."""
         expected = f"a {rows}x{cols} array of numbers"
-        present, value = self._get(key, default, expected)
-        if not present:
-            return value
-        if (
-            not isinstance(value, list)
-            or len(value) != rows
-            or not all(isinstance(r, list) and len(r) == cols for r in value)
-        ):
-            self.add_issue(key, f"must be {expected}, got {_fmt(value)}")
-            return None
-        out = []
-        for i, row in enumerate(value):
-            checked_row = []
-            for j, item in enumerate(row):
-                checked = self._check_number(f"{key}[{i}][{j}]", item, "a number", None, None, None, None, False)
+
+        def check(where: str, value: Any) -> tuple[tuple[float, ...], ...] | None:
+            if (
+                not isinstance(value, list)
+                or len(value) != rows
+                or not all(isinstance(r, list) and len(r) == cols for r in value)
+            ):
+                self._issue_at(where, f"must be {expected}, got {_fmt(value)}")
+                return None
+            out = []
+            for i, row in enumerate(value):
+                checked = self._check_items(f"{where}[{i}]", row)
                 if checked is None:
                     return None
-                checked_row.append(checked)
-            out.append(tuple(checked_row))
-        return tuple(out)
+                out.append(checked)
+            return tuple(out)
+
+        return self._read(key, default, expected, check)
 
     def boolean(self, key: str, default: Any = REQUIRED):
         """A TOML boolean."""
-        present, value = self._get(key, default, "true or false")
-        if not present:
+
+        def check(where: str, value: Any) -> bool | None:
+            if not isinstance(value, bool):
+                self._issue_at(where, f"must be true or false, got {_fmt(value)} ({_type_name(value)})")
+                return None
             return value
-        if not isinstance(value, bool):
-            self.add_issue(key, f"must be true or false, got {_fmt(value)} ({_type_name(value)})")
-            return None
-        return value
+
+        return self._read(key, default, "true or false", check)
 
     def string(self, key: str, default: Any = REQUIRED, *, choices: Sequence[str] | None = None):
         """A string, optionally one of ``choices``."""
         expected = "one of " + ", ".join(repr(c) for c in choices) if choices else "a string"
-        present, value = self._get(key, default, expected)
-        if not present:
+
+        def check(where: str, value: Any) -> str | None:
+            if not isinstance(value, str):
+                self._issue_at(where, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
+                return None
+            if choices is not None and value not in choices:
+                self._issue_at(where, f"must be {expected}, got {value!r}")
+                return None
             return value
-        if not isinstance(value, str):
-            self.add_issue(key, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
-            return None
-        if choices is not None and value not in choices:
-            self.add_issue(key, f"must be {expected}, got {value!r}")
-            return None
-        return value
+
+        return self._read(key, default, expected, check)
 
     def table(self, key: str, *, required: bool = False) -> TableReader:
         """A sub-table (an empty one when absent and not required)."""

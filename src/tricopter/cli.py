@@ -1,7 +1,10 @@
 """The ``tricopter`` command line.
 
-Every user error (bad file, bad value) prints one message per problem to stderr, naming the key,
-the value and the allowed range, and exits with status 2.
+Exit status: 0 done; 1 done, but the results could not go where asked (they were saved in a
+temporary directory, which the message names), or an internal error; 2 bad input (a file, a value,
+an option, an output directory): one message per problem on stderr naming the key or option, the
+value and the allowed range, and nothing flown or written; 130 interrupted (Ctrl-C or SIGTERM),
+after saying what was kept; 141 the output pipe was closed (``tricopter ... | head``).
 """
 
 from __future__ import annotations
@@ -9,77 +12,100 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import signal
 import sys
+import tempfile
+import traceback
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .errors import TricopterError
+from .errors import Interrupted, TricopterError
 from .units import deg, kradps, rpm
 
 __all__ = ["main"]
 
+EXIT_OK = 0
+EXIT_ELSEWHERE = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141
 
 
-def _progress_bar(total_s: float, label: str):
-    """A tqdm bar on a terminal; plain lines every 10 % otherwise (logs, CI)."""
-    if not sys.stderr.isatty():
-        from .sim.progress import percent_lines
+def _note(text: str) -> None:
+    """A line for the user on stderr (never fails: a closed stderr is ignored)."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
 
-        return percent_lines(f"{label} ({total_s:g} s simulated)")
 
-    from tqdm import tqdm
-
-    bar = tqdm(total=round(total_s, 3), unit="sim s", desc=label, file=sys.stderr, mininterval=0.5, leave=False)
-
-    def update(fraction: float) -> None:
-        bar.n = round(fraction * total_s, 3)
-        bar.refresh()
-        if fraction >= 1.0:
-            bar.close()
-
-    return update
+def _overrides(**given) -> dict:
+    """Command-line values that replace keys of the file: ``key -> (option, value)``."""
+    return {key: (option, value) for key, (option, value) in given.items() if value is not None}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .analysis.plots import save_figures
+    from .outputs import check_output_dir, save_with_fallback
+    from .sim.interrupt import stop_requests
+    from .sim.progress import progress_bar
     from .sim.scenario import load_scenario, run_scenario
 
-    scenario = load_scenario(args.file)
-    out = Path(args.out) if args.out else Path("out") / Path(args.file).stem
-    progress = None if args.quiet else _progress_bar(scenario.sim.duration_s, Path(args.file).stem)
-    result = run_scenario(scenario, seed=args.seed, progress=progress, backend=args.backend)
-    result.save(out)
-    figures = [] if args.no_figures else save_figures(result, out)
+    scenario = load_scenario(
+        args.file, _overrides(seed=("--seed", args.seed), backend=("--backend", args.backend))
+    )
+    out = check_output_dir(args.out if args.out is not None else Path("out") / Path(args.file).stem)
+    total_s = scenario.sim.duration_s
+    bar = None if args.quiet else progress_bar(total_s, Path(args.file).stem, "sim s")
+    with stop_requests() as stopped:
+        result = run_scenario(
+            scenario, progress=None if bar is None else (lambda f: bar(f * total_s)), stop=stopped
+        )
+    where, _, problem = save_with_fallback(result.save, out, "run")
+    figures = []
+    if not args.no_figures:
+        try:
+            figures = save_figures(result, where)
+        except OSError as exc:
+            problem = problem or f"cannot write the figures to {where}: {exc.strerror or exc}"
     print(
         f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s "
         f"(seed {result.seed}, {result.backend} backend)"
     )
     print(_metrics_table(result.metrics["tracking"], result.metrics["from_s"]))
     print(
-        f"wrote {out / 'timeseries.parquet'}, {out / 'summary.json'}"
+        f"wrote {where / 'timeseries.parquet'}, {where / 'summary.json'}"
         + (f" and {len(figures)} figures" if figures else "")
     )
-    return 0
+    if problem:
+        _note(f"error: {problem}; the results are in {where}")
+        return EXIT_ELSEWHERE
+    if result.termination == "interrupted":
+        _note(f"interrupted at t = {result.t_end_s:.3f} s of {total_s:g} s: the run so far is saved in {where}")
+        return EXIT_INTERRUPTED
+    return EXIT_OK
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from .sweep import load_sweep, run_sweep
 
-    spec = load_sweep(args.file)
-    if args.n_runs is not None:
-        spec = dataclasses.replace(spec, n_runs=args.n_runs, table={**spec.table, "n_runs": args.n_runs})
+    spec = load_sweep(args.file, _overrides(n_runs=("--n-runs", args.n_runs)))
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise TricopterError(f"--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
     if args.scheduler and args.workers is not None:
-        raise TricopterError("--workers sets threads on this machine; with --scheduler the cluster's workers run")
+        raise TricopterError("--workers sets cores on this machine; with --scheduler the cluster's workers run")
     out = Path(args.out)
     summary = run_sweep(
-        spec, out, scheduler=args.scheduler, workers=args.workers, restart=args.restart, show_progress=not args.quiet
+        spec,
+        out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        restart=args.restart,
+        show_progress=not args.quiet,
+        notify=lambda text: _note(f"note: {text}"),
     )
     for kind, per in summary["controllers"].items():
         terms = ", ".join(f"{k} {v}" for k, v in per["terminations"].items())
@@ -88,7 +114,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         f"wrote {out / 'runs.parquet'}, {out / 'summary.json'}, {out / 'summary.md'} and figures"
         f" in {summary['wall_s_this_session']:.1f} s"
     )
-    return 0
+    return EXIT_OK
 
 
 def _metrics_table(tracking: dict, from_s: float) -> str:
@@ -100,22 +126,31 @@ def _metrics_table(tracking: dict, from_s: float) -> str:
     return "\n".join(lines)
 
 
-def _cmd_validate(args: argparse.Namespace) -> int:
-    from .sim.scenario import load_scenario
+def _is_sweep(table: dict) -> bool:
+    """A sweep file names its scenario by path and has uncertain factors; a scenario has neither."""
+    return "uncertain" in table or isinstance(table.get("scenario"), str)
 
-    status = 0
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .params import read_toml
+    from .sim.scenario import scenario_from_table
+    from .sweep import sweep_from_table
+
+    status = EXIT_OK
     for file in args.files:
         try:
-            load_scenario(file)
+            table = read_toml(Path(file))
+            build = sweep_from_table if _is_sweep(table) else scenario_from_table
+            build(table, base_dir=Path(file).parent, source=file)
         except TricopterError as exc:
             issues = getattr(exc, "issues", ())
             for issue in issues:
-                print(f"{file}: {issue}", file=sys.stderr)
+                _note(f"{file}: {issue}")
             if not issues:
-                print(f"{file}: {exc}", file=sys.stderr)
+                _note(f"{file}: {exc}")
             status = EXIT_USAGE
         else:
-            print(f"{file}: ok")
+            print(f"{file}: ok ({'sweep' if _is_sweep(table) else 'scenario'})")
     return status
 
 
@@ -164,34 +199,47 @@ def _cmd_trim(args: argparse.Namespace) -> int:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     from .analysis.plots import save_figures
-    from .sim.results import SUMMARY_FILE, SimResult
+    from .outputs import check_output_dir
+    from .sim.results import SimResult
 
-    out = Path(args.dir)
-    from .sim.results import TIMESERIES_FILE
-
-    for name in (SUMMARY_FILE, TIMESERIES_FILE):
-        if not (out / name).is_file():
-            raise TricopterError(f"{out} holds no {name}: not a results directory of 'tricopter run'")
-    result = SimResult.load(out)
-    paths = save_figures(result, Path(args.out) if args.out else out)
+    out = check_output_dir(args.out) if args.out is not None else None
+    result = SimResult.load(Path(args.dir))
+    paths = save_figures(result, out or Path(args.dir))
     for p in paths:
         print(p)
-    return 0
+    return EXIT_OK
+
+
+_JIN_ONLY = ("seed", "controllers", "scenario", "duration", "backend")
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .outputs import check_output_dir
+
     if args.paper == "yang2013":
-        return _reproduce_yang(args)
-    return _reproduce_jin(args)
+        given = [f"--{k}" for k in _JIN_ONLY if getattr(args, k) is not None]
+        if given:
+            raise TricopterError(
+                f"{', '.join(given)}: only for 'reproduce jin2017' (the Yang et al. study is linear models and "
+                "step responses with no scenario, seed or duration)"
+            )
+    out = check_output_dir(args.out)
+    if args.paper == "yang2013":
+        return _reproduce_yang(out)
+    return _reproduce_jin(args, out)
 
 
-def _reproduce_yang(args: argparse.Namespace) -> int:
+def _reproduce_yang(out: Path) -> int:
     from .experiments import yang2013
+    from .outputs import save_with_fallback
 
-    metrics = yang2013.run_reproduction(Path(args.out))
-    print((Path(args.out) / "metrics.md").read_text())
-    print(f"wrote metrics.json, metrics.md and {len(metrics.get('figures', []))} figures under {args.out}")
-    return 0
+    where, metrics, problem = save_with_fallback(yang2013.run_reproduction, out, "yang2013")
+    print((where / "metrics.md").read_text(encoding="utf-8"))
+    print(f"wrote metrics.json, metrics.md and {len(metrics.get('figures', []))} figures under {where}")
+    if problem:
+        _note(f"error: {problem}; the results are in {where}")
+        return EXIT_ELSEWHERE
+    return EXIT_OK
 
 
 def _cmd_linearize(args: argparse.Namespace) -> int:
@@ -202,31 +250,40 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _reproduce_jin(args: argparse.Namespace) -> int:
+def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
     import time
 
     from .experiments import jin2017
+    from .outputs import save_with_fallback
 
-    out = Path(args.out)
     controllers = tuple(args.controllers) if args.controllers else jin2017.CONTROLLERS
-    print(f"reproducing Jin & Xian (2017): {', '.join(controllers)} on the 200 s test-bed experiment", file=sys.stderr)
-    t0 = time.perf_counter()
-    results, metrics = jin2017.run_experiment(
-        args.seed,
-        controllers=controllers,
-        scenario_path=Path(args.scenario) if args.scenario else None,
-        workers=args.workers,
-        show_progress=not args.quiet,
+    scenarios = jin2017.experiment_scenarios(
+        controllers,
+        Path(args.scenario) if args.scenario else None,
+        seed=args.seed,
         duration_s=args.duration,
         backend=args.backend,
+        notify=lambda text: _note(f"note: {text}"),
     )
+    duration = scenarios[controllers[0]].sim.duration_s
+    _note(f"reproducing Jin & Xian (2017): {', '.join(controllers)} on the {duration:g} s test-bed experiment")
+    t0 = time.perf_counter()
+    results, metrics = jin2017.run_experiment(workers=args.workers, show_progress=not args.quiet, scenarios=scenarios)
     wall = time.perf_counter() - t0
-    paths = jin2017.write_outputs(results, metrics, out)
-    # timing is not a result: it goes beside metrics.json, which stays identical for the same seed
-    (out / "timing.json").write_text(json.dumps({"wall_time_s": wall, "workers": args.workers}) + "\n")
+
+    def write(directory: Path) -> list[Path]:
+        paths = jin2017.write_outputs(results, metrics, directory)
+        # timing is not a result: it goes beside metrics.json, which stays identical for the same seed
+        (directory / "timing.json").write_text(json.dumps({"wall_time_s": wall, "workers": args.workers}) + "\n")
+        return paths
+
+    where, paths, problem = save_with_fallback(write, out, "jin2017")
     print(jin2017.metrics_markdown(metrics))
-    print(f"wall time {wall:.1f} s; wrote {len(paths)} files under {out}")
-    return 0
+    print(f"wall time {wall:.1f} s; wrote {len(paths)} files under {where}")
+    if problem:
+        _note(f"error: {problem}; the results are in {where}")
+        return EXIT_ELSEWHERE
+    return EXIT_OK
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -268,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a scenario file and save results and figures")
     p.add_argument("file", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
-    p.add_argument("--seed", type=_nonnegative_int, help="override the scenario's seed")
+    p.add_argument("--seed", type=_integer, help="override the scenario's seed (an integer >= 0)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -276,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("validate", help="check scenario files; every problem with its key path (exit 2)")
+    p = sub.add_parser("validate", help="check scenario and sweep files; every problem with its key path (exit 2)")
     p.add_argument("files", nargs="+", metavar="FILE")
     p.set_defaults(func=_cmd_validate)
 
@@ -289,11 +346,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="reproduce a paper's experiment (metrics.json, metrics.md, figures)")
     p.add_argument("paper", choices=("jin2017", "yang2013"), help="which paper")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--seed", type=_nonnegative_int, help="override the experiment's seed (same for every controller)")
+    p.add_argument("--seed", type=_integer, help="override the experiment's seed (same for every controller)")
     p.add_argument("--controllers", nargs="+", choices=("adaptive_st", "hinf"), help="default: both")
     p.add_argument("--scenario", help="another experiment scenario file (default scenarios/jin2017_experiment.toml)")
-    p.add_argument("--duration", type=_positive_float, help="shorten the experiment (s)")
-    p.add_argument("--workers", type=_positive_int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--duration", type=_number, help="shorten the experiment (s)")
+    p.add_argument("--workers", type=_bounded(int, 0, strict=True, upper=64), default=2, help="parallel processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--backend", choices=("python", "numba"), help="jin2017: override the scenario's backend")
     p.set_defaults(func=_cmd_reproduce)
@@ -307,7 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", help="rebuild a controller design from code and report it")
     p.add_argument("what", choices=("hinf",), help="which design")
     p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
-    p.add_argument("--rate-hz", type=_positive_float, default=500.0, help="control rate for discretisation")
+    p.add_argument(
+        "--rate-hz", type=_bounded(float, 0.0, strict=True, upper=1e5), default=500.0, help="control rate (Hz)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_design)
 
@@ -326,8 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="sweep TOML file (see docs/fast.md)")
     p.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes there)")
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: this machine)")
-    p.add_argument("--workers", type=_positive_int, help="threads on this machine (default: all cores)")
-    p.add_argument("--n-runs", type=_positive_int, help="override the file's n_runs (finished runs are kept)")
+    p.add_argument("--workers", type=_positive_int, help="cores on this machine (default: all it may use)")
+    p.add_argument("--n-runs", type=_integer, help="override the file's n_runs (finished runs are kept)")
     p.add_argument("--restart", action="store_true", help="discard finished chunks in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
@@ -339,10 +398,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _bounded(kind: type, lower: float, strict: bool):
-    """An argparse type: ``kind`` (int or float), finite, ``> lower`` (strict) or ``>= lower``."""
+def _bounded(kind: type, lower: float, strict: bool, upper: float | None = None):
+    """An argparse type: ``kind`` (int or float), finite, ``> lower`` (strict) or ``>= lower``, and
+    ``<= upper`` when given."""
     what = "an integer" if kind is int else "a finite number"
-    bound = f"{'>' if strict else '>='} {lower:g}"
+    if upper is None:
+        bound = f"{'>' if strict else '>='} {lower:g}"
+    else:
+        bound = f"in {'(' if strict else '['}{lower:g}, {upper:g}]"
 
     def parse(text: str):
         try:
@@ -350,6 +413,8 @@ def _bounded(kind: type, lower: float, strict: bool):
         except ValueError:
             raise argparse.ArgumentTypeError(f"must be {what} {bound}, got {text!r}") from None
         ok = value > lower if strict else value >= lower
+        if upper is not None:
+            ok = ok and value <= upper
         if not ok or not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"must be {what} {bound}, got {text}")
         return value
@@ -357,28 +422,94 @@ def _bounded(kind: type, lower: float, strict: bool):
     return parse
 
 
-_nonnegative_int = _bounded(int, 0, strict=False)
+def _integer(text: str) -> int:
+    """An argparse type: any integer (its range is the file key's, checked with the file)."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+
+
+def _number(text: str) -> float:
+    """An argparse type: a number (its range is the file key's, checked with the file)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
 _positive_int = _bounded(int, 0, strict=True)
-_positive_float = _bounded(float, 0.0, strict=True)
 _nonnegative_float = _bounded(float, 0.0, strict=False)
 
 
+def _internal_error(exc: BaseException) -> int:
+    """An unexpected exception: one line for the user, the traceback in a file for a bug report."""
+    fd, path = tempfile.mkstemp(prefix="tricopter-crash-", suffix=".txt")
+    with os.fdopen(fd, "w") as f:
+        f.write(f"tricopter {__version__}: {' '.join(sys.argv)}\n")
+        traceback.print_exception(exc, file=f)
+    _note(
+        f"internal error: {type(exc).__name__}: {exc}\n"
+        f"This is a bug in tricopter; please report it with the details written to {path} "
+        "(set TRICOPTER_DEBUG=1 to see them here)"
+    )
+    return EXIT_ELSEWHERE
+
+
+def _print_error(exc: TricopterError) -> None:
+    issues = getattr(exc, "issues", ())
+    source = getattr(exc, "source", "")
+    if issues:
+        for issue in issues:
+            _note(f"error: {source + ': ' if source else ''}{issue}")
+    else:
+        _note(f"error: {exc}")
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate) if _can_handle_signals() else None
     try:
         with np.errstate(all="ignore"):
-            return int(args.func(args))
+            status = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return status
+    except Interrupted as exc:
+        _note(str(exc))
+        return EXIT_INTERRUPTED
     except TricopterError as exc:
-        issues = getattr(exc, "issues", ())
-        source = getattr(exc, "source", "")
-        if issues:
-            for issue in issues:
-                print(f"error: {source + ': ' if source else ''}{issue}", file=sys.stderr)
-        else:
-            print(f"error: {exc}", file=sys.stderr)
+        _print_error(exc)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        _note("interrupted")
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader went away (``| head``): stop writing, without a second error at exit
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except MemoryError:
+        _note("error: out of memory")
+        return EXIT_ELSEWHERE
+    except Exception as exc:
+        if os.environ.get("TRICOPTER_DEBUG"):
+            raise
+        return _internal_error(exc)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _can_handle_signals() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

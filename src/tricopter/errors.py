@@ -9,7 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "Interrupted",
+    "OutputError",
     "ParameterError",
+    "ResultsError",
     "ScenarioError",
     "TricopterError",
     "ValidationIssue",
@@ -64,3 +67,23 @@ class ParameterError(_IssuesError):
 
 class ScenarioError(_IssuesError):
     """Invalid scenario file or scenario content."""
+
+
+class OutputError(_IssuesError):
+    """An output location that cannot be written (a file where a directory is needed, no
+    permission, a read-only file system) or that another process is using."""
+
+
+class ResultsError(_IssuesError):
+    """A results directory that does not exist, is incomplete or holds damaged files."""
+
+
+class Interrupted(TricopterError):
+    """A long command stopped by the user (Ctrl-C or SIGTERM); the message says what was kept.
+
+    Parameters
+    ----------
+    message : str
+        What was kept and how to go on, e.g. ``"interrupted: 120 of 400 runs saved; run the
+        same command to resume"``.
+    """

@@ -310,18 +310,65 @@ def preset_table(name: str) -> dict[str, Any]:
     return tomllib.loads(text)
 
 
+MAX_FILE_BYTES = 10_000_000
+"""Largest scenario, vehicle or sweep file read (a bigger one is refused, not read into memory)."""
+
+
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file, turning syntax errors into a ScenarioError with the line."""
+    """Parse a TOML file; every way it can fail is a :class:`~tricopter.errors.ScenarioError` naming
+    the file and the reason (missing, a directory, unreadable, too large, not UTF-8 text, or a TOML
+    syntax error with its line)."""
+    import stat
+
     from .errors import ScenarioError
 
+    path = Path(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        info = path.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise ScenarioError("is a directory, not a TOML file", source=str(path))
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError("is not a regular file (a device, pipe or socket), not a TOML file", source=str(path))
+        if info.st_size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                f"is {info.st_size:,} bytes; a TOML file here is at most {MAX_FILE_BYTES:,}", source=str(path)
+            )
+        data = path.read_bytes()
     except OSError as exc:
-        raise ScenarioError(f"cannot read file: {exc.strerror}", source=str(path)) from exc
+        raise ScenarioError(f"cannot read file: {exc.strerror or exc}", source=str(path)) from None
     try:
-        return tomllib.loads(text)
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise ScenarioError(
+            f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at line {line}, column {column}); "
+            "TOML files must be UTF-8",
+            source=str(path),
+        ) from None
+    try:
+        table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"is not valid TOML: {exc}", source=str(path)) from exc
+        raise ScenarioError(f"is not valid TOML: {exc}", source=str(path)) from None
+    except RecursionError:
+        table = None
+    if table is None or _depth(table) > MAX_NESTING:
+        raise ScenarioError(f"nests arrays and tables more than {MAX_NESTING} levels deep", source=str(path))
+    return table
+
+
+MAX_NESTING = 32
+"""Deepest nesting of arrays and tables a TOML file here may have."""
+
+
+def _depth(value: Any, level: int = 0) -> int:
+    if level > MAX_NESTING:
+        return level
+    if isinstance(value, dict):
+        return max((_depth(v, level + 1) for v in value.values()), default=level + 1)
+    if isinstance(value, list):
+        return max((_depth(v, level + 1) for v in value), default=level + 1)
+    return level
 
 
 def load_vehicle(
@@ -344,6 +391,12 @@ def load_vehicle(
     """
     if isinstance(preset_or_path, str) and preset_or_path in PRESETS:
         table, source = preset_table(preset_or_path), preset_or_path
+    elif not Path(preset_or_path).exists():
+        from .errors import ScenarioError
+
+        raise ScenarioError(
+            f"is neither a preset ({', '.join(PRESETS)}) nor an existing vehicle file", source=str(preset_or_path)
+        )
     else:
         table, source = read_toml(Path(preset_or_path)), str(preset_or_path)
     if overrides:

@@ -38,7 +38,8 @@ def _metric_figure(rows: pd.DataFrame, spec, path: Path) -> Path:
             ax.axvline(bound, color="k", ls="--", lw=1.0, label=f"bound {bound:g}")
         ax.set_title(col, fontsize=9)
         ax.set_ylabel("runs")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle(f"Metric distributions ({len(rows)} runs; NaN = no samples or never recovered)", fontsize=10)

@@ -9,11 +9,13 @@ two are reported side by side by ``tricopter trim``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import root
 
+from .._schema import shown_beyond
 from ..errors import ParameterError, ValidationIssue
 from ..params import VehicleParams
 from ..state import I_V_Z, INPUT_SIZE, N_ROTORS, U_OMEGA, U_TILT, W_B, make_state
@@ -91,18 +93,21 @@ def _check_trim(params: VehicleParams, omega: np.ndarray, tilt: float, residual:
     problems = []
     for i, w in enumerate(omega):
         if not r.speed_min_radps <= w <= r.speed_max_radps:
+            bound = r.speed_max_radps if w > r.speed_max_radps else r.speed_min_radps
             problems.append(
                 ValidationIssue(
                     "rotor.speed_max_radps" if w > r.speed_max_radps else "rotor.speed_min_radps",
-                    f"cannot hover: rotor {i + 1} needs {w:.1f} rad/s, outside "
+                    f"cannot hover: rotor {i + 1} needs {shown_beyond(w, bound)} rad/s, outside "
                     f"[{r.speed_min_radps:g}, {r.speed_max_radps:g}]",
                 )
             )
     if abs(tilt) > sv.tilt_max_rad:
+        limit_deg = float(np.degrees(sv.tilt_max_rad))
         problems.append(
             ValidationIssue(
                 "servo.tilt_max_deg",
-                f"cannot hover: the tail needs {np.degrees(tilt):.2f} deg of tilt, beyond the limit",
+                f"cannot hover: the tail needs {shown_beyond(float(np.degrees(tilt)), math.copysign(limit_deg, tilt))}"
+                f" deg of tilt, beyond the limit of ±{limit_deg:g} deg",
             )
         )
     # the residual is the test (the solver's own flag also fails when xtol is merely unreachable)

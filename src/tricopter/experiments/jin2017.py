@@ -10,15 +10,22 @@ pitch 1°, yaw 3°, altitude 5 cm) and stays there 2 s.
 
 from __future__ import annotations
 
+import copy
 import json
-from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+import signal
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._threads import one_blas_thread, set_one_blas_thread
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
+from ..errors import Interrupted
 from ..params import read_toml
+from ..sim.interrupt import stop_requests
 from ..sim.progress import percent_lines
 from ..sim.results import SimResult
 from ..sim.scenario import run_scenario, scenario_from_table, with_controller
@@ -81,12 +88,41 @@ def experiment_table(controller: str, scenario_path: Path | None = None) -> dict
     return with_controller(read_toml(scenario_path or _default_scenario_path()), controller)
 
 
-def shorten(table: dict[str, Any], duration_s: float) -> dict[str, Any]:
-    """Shorten an experiment table in place (metrics then start at 0 if the run ends before them)."""
-    table["duration_s"] = float(duration_s)
+def prune_after(table: dict[str, Any], end_s: float) -> list[str]:
+    """Drop, in place, the disturbances and reference steps of a scenario table that start at or
+    after ``end_s`` (they would never act in a run that short), and start the metrics at 0 when
+    they would start after it. Returns what was dropped, for a note to the user."""
+    dropped = []
+    kept = []
+    for i, d in enumerate(table.get("disturbances", [])):
+        start = d.get("start_s") if isinstance(d, dict) else None
+        if isinstance(start, (int, float)) and start >= end_s:
+            dropped.append(f"disturbances[{i}] ({d.get('type')} from {start:g} s)")
+        else:
+            kept.append(d)
+    if "disturbances" in table:
+        table["disturbances"] = kept
+    reference = table.get("reference")
+    if isinstance(reference, dict) and isinstance(reference.get("steps"), list):
+        steps = []
+        for i, st in enumerate(reference["steps"]):
+            t = st.get("time_s") if isinstance(st, dict) else None
+            if isinstance(t, (int, float)) and t >= end_s:
+                dropped.append(f"reference.steps[{i}] (at {t:g} s)")
+            else:
+                steps.append(st)
+        reference["steps"] = steps
     metrics = table.setdefault("metrics", {})
-    if metrics.get("from_s", 5.0) >= duration_s:
+    if isinstance(metrics, dict) and metrics.get("from_s", 5.0) >= end_s:
         metrics["from_s"] = 0.0
+    return dropped
+
+
+def shorten(table: dict[str, Any], duration_s: float) -> dict[str, Any]:
+    """Shorten an experiment table in place: ``duration_s``, and :func:`prune_after` it (metrics
+    then start at 0 if the run ends before them)."""
+    prune_after(table, duration_s)
+    table["duration_s"] = float(duration_s)
     return table
 
 
@@ -146,11 +182,82 @@ def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float 
     return out
 
 
-def _run_one(args: tuple[str, dict[str, Any], str, int, bool, str | None]) -> SimResult:
-    controller, table, base_dir, seed, show_progress, backend = args
-    scenario = scenario_from_table(table, base_dir=base_dir, source=f"jin2017_experiment ({controller})")
+_WORKER: dict[str, Any] = {}
+"""A worker process's stop event (set by the parent on Ctrl-C), from :func:`_worker_init`."""
+
+
+def _worker_init(stop_event) -> None:
+    # the parent decides what Ctrl-C means; the worker stops its run when the event is set
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER["stop"] = stop_event.is_set
+    set_one_blas_thread()
+
+
+def _run_one(args: tuple[str, Any, bool], stop: Callable[[], bool] | None = None) -> SimResult:
+    controller, scenario, show_progress = args
     progress = percent_lines(f"  {controller:<12}")
-    return run_scenario(scenario, seed=seed, progress=progress if show_progress else None, backend=backend)
+    stop = stop or _WORKER.get("stop")
+    return run_scenario(scenario, progress=progress if show_progress else None, stop=stop)
+
+
+def _fly(jobs: list, workers: int) -> list[SimResult]:
+    """Each job in its own process (or here, for one worker); Ctrl-C or SIGTERM stops every run
+    at its current moment and raises :class:`~tricopter.errors.Interrupted`."""
+    with stop_requests() as stopped:
+        if workers > 1 and len(jobs) > 1:
+            event = multiprocessing.get_context().Event()
+            with ProcessPoolExecutor(
+                max_workers=min(workers, len(jobs)), initializer=_worker_init, initargs=(event,)
+            ) as pool:
+                pending = [pool.submit(_run_one, j) for j in jobs]
+                while not all(f.done() for f in pending):
+                    wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    if stopped():
+                        event.set()
+                runs = [f.result() for f in pending]
+        else:
+            with one_blas_thread():
+                runs = [_run_one(j, stop=stopped) for j in jobs]
+    cut = [r for r in runs if r.termination == "interrupted"]
+    if cut or stopped():
+        at = ", ".join(f"{j[0]} at t = {r.t_end_s:.2f} s" for j, r in zip(jobs, runs, strict=True))
+        raise Interrupted(f"interrupted ({at}): nothing written; run the command again to start over")
+    return runs
+
+
+def experiment_scenarios(
+    controllers: tuple[str, ...] = CONTROLLERS,
+    scenario_path: Path | None = None,
+    *,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    backend: str | None = None,
+    notify=None,
+) -> dict[str, Any]:
+    """The validated scenario of each controller: the file checked as written first, then with
+    ``seed``, ``duration_s`` and ``backend`` as the command-line options ``--seed``,
+    ``--duration`` and ``--backend`` (same ranges; problems name the option). A shortened
+    experiment leaves out the disturbances and steps that would start after its end, and says so
+    through ``notify(text)``."""
+    path = Path(scenario_path or _default_scenario_path())
+    table = read_toml(path)
+    scenario_from_table(table, base_dir=path.parent, source=str(path))
+    overrides: dict[str, tuple[str, Any]] = {}
+    if seed is not None:
+        overrides["seed"] = ("--seed", seed)
+    if duration_s is not None:
+        overrides["duration_s"] = ("--duration", duration_s)
+    if backend is not None:
+        overrides["backend"] = ("--backend", backend)
+    out = {}
+    for c in controllers:
+        t = with_controller(copy.deepcopy(table), c)
+        if duration_s is not None:
+            dropped = prune_after(t, duration_s)
+            if dropped and notify is not None and c == controllers[0]:
+                notify(f"--duration {duration_s:g}: leaving out what starts after the end: {', '.join(dropped)}")
+        out[c] = scenario_from_table(t, base_dir=path.parent, source=f"{path} ({c})", overrides=overrides)
+    return out
 
 
 def run_experiment(
@@ -162,6 +269,8 @@ def run_experiment(
     show_progress: bool = True,
     duration_s: float | None = None,
     backend: str | None = None,
+    notify: Callable[[str], None] | None = None,
+    scenarios: dict[str, Any] | None = None,
 ) -> tuple[dict[str, SimResult], dict[str, Any]]:
     """Fly the experiment with each controller on the same seed, in parallel processes.
 
@@ -179,6 +288,11 @@ def run_experiment(
         Shorten the experiment (for quick looks and tests).
     backend : {"python", "numba"}, optional
         Overrides the scenario's backend (the compiled one gives the same numbers ~40x sooner).
+    notify : callable, optional
+        Told what a shortened experiment leaves out.
+    scenarios : dict of str to Scenario, optional
+        Already validated by :func:`experiment_scenarios` (then ``controllers``, ``scenario_path``,
+        ``seed``, ``duration_s`` and ``backend`` are not used).
 
     Returns
     -------
@@ -186,28 +300,21 @@ def run_experiment(
     metrics : dict
         The ``metrics.json`` content.
     """
-    path = scenario_path or _default_scenario_path()
-    jobs = []
-    for c in controllers:
-        table = experiment_table(c, path)
-        if duration_s is not None:
-            shorten(table, duration_s)
-        s = table.get("seed", 0) if seed is None else int(seed)
-        jobs.append((c, table, str(path.parent), s, show_progress, backend))
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-            runs = list(pool.map(_run_one, jobs))
-    else:
-        runs = [_run_one(j) for j in jobs]
+    if scenarios is None:
+        scenarios = experiment_scenarios(
+            controllers, scenario_path, seed=seed, duration_s=duration_s, backend=backend, notify=notify
+        )
+    controllers = tuple(scenarios)
+    runs = _fly([(c, scenarios[c], show_progress) for c in controllers], workers)
     results = dict(zip(controllers, runs, strict=True))
-    truth = scenario_from_table(jobs[0][1], base_dir=jobs[0][2]).vehicle
+    truth = scenarios[controllers[0]].vehicle
     krad2 = 1e6  # N s^2/rad^2 -> N/(krad/s)^2
     b_true = truth.rotor.thrust_coeff_Ns2prad2 * krad2
     r_true = truth.reaction_ratio * krad2
     metrics: dict[str, Any] = {c: experiment_metrics(r, b_true, r_true) for c, r in results.items()}
     if "adaptive_st" in metrics and results["adaptive_st"].t_end_s >= PHASES["push2"][1] - 1e-9:
         metrics["adaptive_st"]["acceptance"] = acceptance(metrics["adaptive_st"])
-    metrics["seed"] = jobs[0][3]
+    metrics["seed"] = scenarios[controllers[0]].seed
     return results, metrics
 
 
@@ -300,11 +407,11 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
 def write_outputs(results: dict[str, SimResult], metrics: dict[str, Any], out_dir: Path) -> list[Path]:
     """metrics.json, metrics.md, each run's timeseries/summary, and the figures."""
     from ..analysis.experiment_plots import experiment_figures
-    from ..sim.results import _jsonable
+    from ..outputs import jsonable
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n")
+    (out / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False) + "\n")
     (out / "metrics.md").write_text(metrics_markdown(metrics))
     for c, r in results.items():
         r.save(out / c)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._threads import one_blas_thread, usable_cores
 from ..errors import ParameterError
 from ..sensors.suite import SensorConfig
 from ..sim.scenario import Scenario, build_controller
@@ -272,7 +272,8 @@ def simulate_batch(
     metric_spec : MetricSpec, optional
         Default: every channel over ``[metrics.from_s, end]``.
     workers : int, optional
-        Threads (default: the machine's cores).
+        Threads, one core each (default: the cores this process may use); BLAS runs on one
+        thread meanwhile, so ``workers`` is the number of cores the batch takes.
     stride : int
         0: no trajectories; k: keep every k-th control period of every run.
     progress : callable, optional
@@ -287,7 +288,12 @@ def simulate_batch(
     if not (isinstance(stride, int) and stride >= 0):
         raise ValueError(f"stride must be an integer >= 0 (0: no trajectories), got {stride!r}")
     spec = metric_spec or MetricSpec(windows={"all": (scenario.metrics_from_s, math.inf)})
-    workers = workers or os.cpu_count() or 1
+    workers = workers or usable_cores()
+    with one_blas_thread():
+        return _fly(scenario, runs, spec, workers, stride, progress)
+
+
+def _fly(scenario, runs, spec, workers, stride, progress) -> BatchResult:
     controller, packed = _prepare_controller(scenario)
     factor_cols = [c for c in runs.columns if c.startswith("f_")]
     records = runs.to_dict("records")

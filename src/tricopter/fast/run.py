@@ -57,14 +57,19 @@ class PackedRun:
     metrics: MetricAccumulators
     work: np.ndarray
 
-    def advance(self, k0: int, k1: int, stride: int, log: np.ndarray, row: int) -> tuple[int, float, int]:
-        """Run periods ``k0 .. k1``; returns ``(reason code or -1, t_end, rows written)``."""
+    def advance(
+        self, k0: int, k1: int, stride: int, log: np.ndarray, row: int, n_ctrl: int | None = None
+    ) -> tuple[int, float, int]:
+        """Run periods ``k0 .. k1``; returns ``(reason code or -1, t_end, rows written)``.
+
+        ``n_ctrl`` (default the run's) ends the run after that many periods: ``advance(k, k, ...,
+        n_ctrl=k)`` writes the final row of a run stopped at period ``k``."""
         m = self.metrics
         g_att, g_gyro, g_white = self.sgens
         reason, t_end, row = advance(
             k0,
             k1,
-            self.n_ctrl,
+            self.n_ctrl if n_ctrl is None else n_ctrl,
             self.t_ctrl,
             self.dt,
             self.n_sub,
@@ -224,6 +229,7 @@ def simulate_fast(
     progress: Callable[[float], None] | None = None,
     metric_spec: MetricSpec | None = None,
     stride: int = 1,
+    stop: Callable[[], bool] | None = None,
 ) -> Any:
     """:func:`tricopter.sim.simulate` on the compiled path (same arguments, same result).
 
@@ -249,6 +255,9 @@ def simulate_fast(
         Log every ``stride``-th control period (the final row always); 1 keeps every row.
     metric_spec : MetricSpec, optional
         Online metrics; their values are in ``result.metrics["online"]``.
+    stop : callable, optional
+        Polled between chunks of about 1 % of the run (as :func:`tricopter.sim.simulate`):
+        when true the run ends there, ``termination = "interrupted"``.
 
     Returns
     -------
@@ -273,9 +282,15 @@ def simulate_fast(
     )
     n_sig = run.sig.size
     log = np.empty((rows_for(run.n_ctrl, stride), log_width(n_sig)))
-    chunk = run.n_ctrl if progress is None else max(1, run.n_ctrl // 100)
+    chunk = run.n_ctrl if progress is None and stop is None else max(1, run.n_ctrl // 100)
     row, reason, t_end, k = 0, -1, 0.0, 0
+    interrupted = False
     while reason < 0:
+        if k and stop is not None and stop():
+            # the final row at the state reached: a run of k periods
+            reason, t_end, row = run.advance(k, k, stride, log, row, n_ctrl=k)
+            interrupted = True
+            break
         k1 = min(run.n_ctrl, k + chunk)
         reason, t_end, row = run.advance(k, k1, stride, log, row)
         k = k1
@@ -293,7 +308,7 @@ def simulate_fast(
         external=log[:, C_EXT : C_EXT + EXT_SIZE].copy(),
         signals=log[:, C_SIG : C_SIG + n_sig].copy(),
         signal_names=tuple(controller.signal_names),
-        termination=REASONS[reason],
+        termination="interrupted" if interrupted else REASONS[reason],
         t_end_s=t_end,
     )
     if metric_spec is not None:

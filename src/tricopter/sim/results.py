@@ -119,26 +119,61 @@ class SimResult:
         }
 
     def save(self, out_dir: str | Path) -> Path:
-        """Write ``timeseries.parquet`` and ``summary.json`` into ``out_dir`` (created)."""
+        """Write ``timeseries.parquet`` and ``summary.json`` into ``out_dir`` (created), each
+        through a temporary file and a rename (never half a file)."""
+        import io
+
+        from ..outputs import jsonable, write_bytes_atomic, write_text_atomic
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.to_dataframe().to_parquet(out / TIMESERIES_FILE, index=False)
-        (out / SUMMARY_FILE).write_text(json.dumps(_jsonable(self.summary()), indent=2, allow_nan=False) + "\n")
+        buffer = io.BytesIO()
+        self.to_dataframe().to_parquet(buffer, index=False)
+        write_bytes_atomic(out / TIMESERIES_FILE, buffer.getvalue())
+        write_text_atomic(out / SUMMARY_FILE, json.dumps(jsonable(self.summary()), indent=2, allow_nan=False) + "\n")
         return out
 
     @classmethod
     def load(cls, out_dir: str | Path) -> SimResult:
-        """Read back what :meth:`save` wrote."""
+        """Read back what :meth:`save` wrote.
+
+        Raises
+        ------
+        ResultsError
+            If the directory does not exist, is not one :meth:`save` wrote, or holds a damaged
+            (truncated, not JSON, inconsistent) file; the message names the file and the reason.
+        """
         out = Path(out_dir)
-        summary = json.loads((out / SUMMARY_FILE).read_text())
-        df = pd.read_parquet(out / TIMESERIES_FILE)
+        summary = _read_summary(out)
+        df = _read_timeseries(out / TIMESERIES_FILE)
         names = tuple(summary["signal_names"])
+        needed = [
+            "t_s",
+            *STATE_NAMES,
+            *MEAS_NAMES,
+            *REF_NAMES,
+            *(f"cmd_{n}" for n in INPUT_NAMES),
+            *(f"applied_{n}" for n in INPUT_NAMES),
+            *EXT_NAMES,
+            *(f"ctrl_{n}" for n in names),
+        ]
+        missing = [c for c in needed if c not in df.columns]
+        if missing:
+            more = " ..." if len(missing) > 6 else ""
+            raise _damaged(out / TIMESERIES_FILE, f"lacks the columns {missing[:6]}{more}")
+        if len(df) != summary["n_samples"]:
+            raise _damaged(
+                out / TIMESERIES_FILE, f"has {len(df)} rows where {SUMMARY_FILE} says {summary['n_samples']}"
+            )
 
         def take(cols) -> np.ndarray:
-            return df[list(cols)].to_numpy(dtype=float).reshape(len(df), len(cols))
+            try:
+                return df[list(cols)].to_numpy(dtype=float).reshape(len(df), len(cols))
+            except (TypeError, ValueError) as exc:
+                raise _damaged(out / TIMESERIES_FILE, f"holds non-numeric data ({exc})") from None
 
         return cls(
-            t_s=df["t_s"].to_numpy(dtype=float),
+            t_s=take(["t_s"])[:, 0],
             state=take(STATE_NAMES),
             measurement=take(MEAS_NAMES),
             reference=take(REF_NAMES),
@@ -157,19 +192,65 @@ class SimResult:
         )
 
 
-def _jsonable(value: Any) -> Any:
-    """Turn numpy scalars/arrays and non-finite floats into JSON-safe values (NaN -> null)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        f = float(value)
-        return f if np.isfinite(f) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
+_SUMMARY_TYPES: dict[str, tuple[type, ...]] = {
+    "termination_reason": (str,),
+    "t_end_s": (int, float),
+    "n_samples": (int,),
+    "signal_names": (list,),
+    "scenario": (dict,),
+    "metrics": (dict,),
+    "version": (str,),
+}
+
+
+def _damaged(path: Path, why: str):
+    from ..errors import ResultsError
+
+    return ResultsError(f"{path} is damaged: {why}")
+
+
+def _read_summary(out: Path) -> dict[str, Any]:
+    from ..errors import ResultsError
+
+    if not out.exists():
+        raise ResultsError(f"{out} does not exist")
+    if not out.is_dir():
+        raise ResultsError(f"{out} is a file, not a results directory")
+    missing = [n for n in (SUMMARY_FILE, TIMESERIES_FILE) if not (out / n).is_file()]
+    if missing:
+        hint = ""
+        if any((out / c / SUMMARY_FILE).is_file() for c in (p.name for p in out.iterdir() if p.is_dir())):
+            hint = " (it holds run directories: give one of them, e.g. " + next(
+                str(p) for p in sorted(out.iterdir()) if (p / SUMMARY_FILE).is_file()
+            ) + ")"
+        raise ResultsError(
+            f"{out} holds no {' and no '.join(missing)}: not a results directory of 'tricopter run'{hint}"
+        )
+    path = out / SUMMARY_FILE
+    try:
+        summary = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _damaged(path, "not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise _damaged(path, f"not JSON ({exc})") from None
+    except OSError as exc:
+        raise ResultsError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if not isinstance(summary, dict):
+        raise _damaged(path, "not a JSON object")
+    for key, types in _SUMMARY_TYPES.items():
+        value = summary.get(key)
+        if not isinstance(value, types) or isinstance(value, bool):
+            raise _damaged(path, f"{key!r} is missing or not a {types[0].__name__}")
+    if not all(isinstance(n, str) for n in summary["signal_names"]):
+        raise _damaged(path, "'signal_names' holds a value that is not a string")
+    return summary
+
+
+def _read_timeseries(path: Path) -> pd.DataFrame:
+    import pyarrow as pa
+
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise _damaged(path, f"not a readable Parquet file ({first})") from None

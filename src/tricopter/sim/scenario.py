@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import __version__
 from .._schema import TableReader, merge_tables
+from .._threads import one_blas_thread
 from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS
 from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
@@ -33,6 +34,7 @@ from .simulator import SimConfig, TerminationLimits, simulate, substeps_for
 
 __all__ = [
     "BACKENDS",
+    "MAX_CONTROL_RATE_HZ",
     "Scenario",
     "build_controller",
     "load_scenario",
@@ -43,6 +45,8 @@ __all__ = [
 
 _MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
 BACKENDS = ("python", "numba")
+MAX_CONTROL_RATE_HZ = 1e5
+"""Fastest control rate a scenario (or ``tricopter design --rate-hz``) may ask for."""
 _DISTURBANCE_TYPES = ("wrench_window", "push", "wind_steady", "wind_gust", "wind_dryden")
 
 
@@ -155,7 +159,17 @@ def _read_vehicle_ref(r: TableReader, base_dir: Path, label: str) -> VehiclePara
         return None
 
 
-def _read_reference(r: TableReader) -> SetpointSchedule | None:
+def _ends_before(s: TableReader, key: str, value: float | None, end: tuple[float | None, str], what: str) -> None:
+    """An issue when ``value`` (a start time) is at or after the end of the run ``end = (duration,
+    its key)``: the input would be accepted and never act."""
+    duration, duration_key = end
+    if value is not None and duration is not None and value >= duration:
+        s.add_issue(
+            key, f"must be < {duration_key} = {duration:g} ({what} at or after the end never acts), got {value:g}"
+        )
+
+
+def _read_reference(r: TableReader, end: tuple[float | None, str]) -> SetpointSchedule | None:
     initial = (
         r.number("roll_deg", 0.0, gt=-90.0, lt=90.0),
         r.number("pitch_deg", 0.0, gt=-90.0, lt=90.0),
@@ -166,6 +180,7 @@ def _read_reference(r: TableReader) -> SetpointSchedule | None:
     steps = []
     for s in r.tables("steps"):
         time_s = s.number("time_s", ge=0.0)
+        _ends_before(s, "time_s", time_s, end, "a step")
         eta = (
             s.number("roll_deg", math.nan, gt=-90.0, lt=90.0),
             s.number("pitch_deg", math.nan, gt=-90.0, lt=90.0),
@@ -255,9 +270,10 @@ def _read_sensors(r: TableReader) -> SensorConfig | None:
     return SensorConfig(**values)
 
 
-def _read_disturbance(r: TableReader) -> dict[str, Any] | None:
+def _read_disturbance(r: TableReader, end: tuple[float | None, str]) -> dict[str, Any] | None:
     kind = r.string("type", choices=_DISTURBANCE_TYPES)
     start = r.number("start_s", ge=0.0)
+    _ends_before(r, "start_s", start, end, "a disturbance starting")
     end = r.number("end_s", gt=0.0)
     spec: dict[str, Any] = {"type": kind, "start_s": start, "end_s": end}
     if start is not None and end is not None and not end > start:
@@ -325,7 +341,13 @@ def build_disturbances(specs: tuple[dict[str, Any], ...]) -> DisturbanceSet:
     return DisturbanceSet(members)
 
 
-def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", source: str = "") -> Scenario:
+def scenario_from_table(
+    table: dict[str, Any],
+    *,
+    base_dir: str | Path = ".",
+    source: str = "",
+    overrides: dict[str, tuple[str, Any]] | None = None,
+) -> Scenario:
     """Validate a parsed scenario table.
 
     Parameters
@@ -336,6 +358,10 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
         Directory that relative vehicle ``file`` paths are resolved against.
     source : str
         Name of the file, for messages.
+    overrides : dict of str to (str, value), optional
+        Top-level keys replaced from elsewhere, ``key -> (option, value)``, e.g.
+        ``{"duration_s": ("--duration", 1.0)}``: the file's own value is checked as written, then
+        the override with the same range, its problems naming the option.
 
     Raises
     ------
@@ -344,19 +370,23 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
     """
     issues: list[ValidationIssue] = []
     base = Path(base_dir)
-    r = TableReader(table, "", issues)
+    r = TableReader(table, "", issues, overrides)
     r.string("description", "")
     duration = r.number("duration_s", gt=0.0, le=1e6)
     dt = r.number("dt_s", 1e-3, gt=0.0, le=0.1)
-    rate = r.number("control_rate_hz", 500.0, gt=0.0, le=1e5)
+    rate = r.number("control_rate_hz", 500.0, gt=0.0, le=MAX_CONTROL_RATE_HZ)
     seed = r.integer("seed", 0, ge=0)
     mount_name = r.string("mount", "free", choices=tuple(_MOUNTS))
     backend = r.string("backend", "python", choices=BACKENDS)
     if dt is not None and rate is not None:
         try:
             substeps_for(dt, rate)
-        except ValueError as exc:
-            r.add_issue("dt_s", f"{exc} (got control_rate_hz = {rate:g})")
+        except ValueError:
+            r.add_issue(
+                "dt_s",
+                f"must divide the control period 1/control_rate_hz = {1.0 / rate:g} s "
+                f"(control_rate_hz = {rate:g}), got {dt:g}",
+            )
     if duration is not None and rate is not None:
         periods = duration * rate
         if round(periods) < 1 or abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
@@ -384,10 +414,11 @@ def scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", so
         config = CONTROLLER_KINDS[kind].read(c)
     c.finish()
 
-    reference = _read_reference(r.table("reference", required=True))
+    end = (duration, r.where("duration_s"))
+    reference = _read_reference(r.table("reference", required=True), end)
     initial = _read_initial(r.table("initial"))
     sensors = _read_sensors(r.table("sensors"))
-    disturbances = [_read_disturbance(d) for d in r.tables("disturbances")]
+    disturbances = [_read_disturbance(d, end) for d in r.tables("disturbances")]
 
     t = r.table("termination")
     max_tilt = t.number("max_tilt_deg", 80.0, gt=0.0, le=180.0)
@@ -482,10 +513,13 @@ def compiled_disturbance_issue(specs) -> str | None:
     return None
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (relative vehicle files resolve from its directory)."""
+def load_scenario(path: str | Path, overrides: dict[str, tuple[str, Any]] | None = None) -> Scenario:
+    """Read and validate a scenario file (relative vehicle files resolve from its directory).
+
+    ``overrides`` replace top-level keys after the file itself is checked (see
+    :func:`scenario_from_table`)."""
     p = Path(path)
-    return scenario_from_table(read_toml(p), base_dir=p.parent, source=str(path))
+    return scenario_from_table(read_toml(p), base_dir=p.parent, source=str(path), overrides=overrides)
 
 
 # -- running -------------------------------------------------------------------------------------
@@ -519,9 +553,19 @@ def initial_state(scenario: Scenario, backend: str | None = None) -> np.ndarray:
 
 
 def run_scenario(
-    scenario: Scenario, *, seed: int | None = None, progress=None, controller=None, backend: str | None = None
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    progress=None,
+    controller=None,
+    backend: str | None = None,
+    stop=None,
 ) -> SimResult:
     """Run a scenario; ``seed`` overrides the file's seed, ``backend`` the file's backend.
+
+    ``progress`` is called with the fraction done; ``stop`` is polled during the run and ends it
+    early (``termination = "interrupted"``) when true (see
+    :func:`~tricopter.sim.interrupt.stop_requests`).
 
     ``controller`` replaces the scenario's own (any object of the Controller protocol, e.g. one
     built beforehand so that its design time is not counted, or a test's); by default it is
@@ -544,9 +588,21 @@ def run_scenario(
         run = simulate
     else:
         raise ScenarioError([ValidationIssue("backend", f"must be one of {list(BACKENDS)}, got {backend!r}")])
-    result = run(
+    controller = build_controller(scenario) if controller is None else controller
+    with one_blas_thread():  # the loop's 3x3 algebra gains nothing from BLAS threads, which only spin
+        result = _fly(run, scenario, controller, seed, progress, stop, backend)
+    metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
+    if scenario.reference.jumps:
+        metrics["steps"] = step_metrics(result, scenario.reference)
+    return result.with_metadata(
+        seed=seed, scenario=scenario.table, metrics=metrics, version=__version__, backend=backend
+    )
+
+
+def _fly(run, scenario: Scenario, controller, seed: int, progress, stop, backend: str) -> SimResult:
+    return run(
         scenario.vehicle,
-        build_controller(scenario) if controller is None else controller,
+        controller,
         SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
         build_disturbances(scenario.disturbance_specs),
         scenario.reference,
@@ -556,10 +612,5 @@ def run_scenario(
         mount=scenario.mount,
         limits=scenario.limits,
         progress=progress,
-    )
-    metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
-    if scenario.reference.jumps:
-        metrics["steps"] = step_metrics(result, scenario.reference)
-    return result.with_metadata(
-        seed=seed, scenario=scenario.table, metrics=metrics, version=__version__, backend=backend
+        stop=stop,
     )

@@ -37,6 +37,7 @@ class Termination(enum.StrEnum):
     NONFINITE_COMMAND = "nonfinite_command"
     ATTITUDE_LIMIT = "attitude_limit"
     GROUND_IMPACT = "ground_impact"
+    INTERRUPTED = "interrupted"
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,7 @@ def simulate(
     mount: Mount = Mount.FREE,
     limits: TerminationLimits = TerminationLimits(),
     progress: Callable[[float], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> SimResult:
     """Run one closed-loop simulation.
 
@@ -129,6 +131,10 @@ def simulate(
     limits : TerminationLimits
     progress : callable, optional
         Called with the fraction done (0..1) about a hundred times per run.
+    stop : callable, optional
+        Polled before every control period after the first (see
+        :func:`~tricopter.sim.interrupt.stop_requests`); when it returns true the run ends there
+        with ``termination = "interrupted"``, its record kept up to that moment.
 
     Returns
     -------
@@ -166,6 +172,9 @@ def simulate(
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n_ctrl):
             t = k * t_ctrl
+            if k and stop is not None and stop():
+                reason, t_end = Termination.INTERRUPTED, t
+                break
             y = sensors.measure(x)
             ref = reference(t)
             u = np.asarray(controller.update(t, y, ref), dtype=float)

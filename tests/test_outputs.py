@@ -1,0 +1,268 @@
+"""Results are never lost: unwritable outputs refused before flying, a failed save falls back to a
+temporary directory, damaged results are reported by file, Ctrl-C keeps the run so far, a closed
+pipe ends quietly."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tricopter._schema import shown_beyond
+from tricopter.cli import main
+from tricopter.errors import OutputError, ResultsError
+from tricopter.outputs import check_output_dir
+from tricopter.sim.results import SimResult
+from tricopter.sim.scenario import load_scenario, run_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+HOVER = ROOT / "scenarios" / "hover_pid.toml"
+ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "tricopter.cli", *args]
+
+
+def _without_root_override() -> list[str]:
+    """A command prefix under which the permission bits hold (root ignores them)."""
+    if os.geteuid() != 0:
+        return []
+    if shutil.which("setpriv") is None:
+        pytest.skip("running as root without setpriv: a read-only directory cannot be made")
+    drop = "-dac_override,-dac_read_search"
+    return ["setpriv", f"--inh-caps={drop}", f"--bounding-set={drop}", "--"]
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o555)
+    yield d
+    d.chmod(0o755)
+
+
+@pytest.mark.parametrize("target", ["ro", "ro/new/deeper"])
+def test_run_into_an_unwritable_directory_is_refused_before_flying(tmp_path, read_only, target):
+    out = tmp_path / target
+    proc = subprocess.run(
+        [*_without_root_override(), *_cli("run", str(HOVER), "--out", str(out))],
+        capture_output=True,
+        text=True,
+        env=ENV,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "--out cannot" in proc.stderr and "permission denied" in proc.stderr
+    assert " %" not in proc.stderr  # no progress: nothing was flown
+    assert "Traceback" not in proc.stderr
+    assert list(read_only.iterdir()) == []
+
+
+def test_check_output_dir_creates_nothing(tmp_path):
+    assert check_output_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="is an existing file"):
+        check_output_dir(tmp_path / "f")
+    with pytest.raises(OutputError, match="must name a directory"):
+        check_output_dir("  ")
+
+
+def test_a_finished_run_that_cannot_be_saved_goes_to_a_temporary_directory(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "wanted"
+    real_save = SimResult.save
+
+    def failing(self, directory):
+        if Path(directory) == out:
+            raise PermissionError(13, "Permission denied")
+        return real_save(self, directory)
+
+    monkeypatch.setattr(SimResult, "save", failing)
+    scenario = ROOT / "scenarios" / "wind_testbed_pid.toml"
+    code = main(["run", str(scenario), "--out", str(out), "--quiet", "--backend", "numba", "--no-figures"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert f"cannot write to {out}: permission denied; the results are in " in err
+    kept = Path(err.split("the results are in ")[1].split()[0])
+    try:
+        saved = SimResult.load(kept)
+        assert saved.termination == "completed" and saved.t_end_s == pytest.approx(saved.t_s[-1])
+        fresh = run_scenario(load_scenario(scenario), backend="numba")
+        np.testing.assert_array_equal(saved.state, fresh.state)
+    finally:
+        shutil.rmtree(kept)
+
+
+# -- damaged results ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def results_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("results")
+    s = load_scenario(HOVER)
+    s = dataclasses.replace(s, sim=dataclasses.replace(s.sim, duration_s=0.2), metrics_from_s=0.0)
+    run_scenario(s).save(d / "run")
+    return d / "run"
+
+
+def _damage(d: Path, how: str) -> None:
+    ts, summary = d / "timeseries.parquet", d / "summary.json"
+    if how == "truncated parquet":
+        ts.write_bytes(ts.read_bytes()[:500])
+    elif how == "empty parquet":
+        ts.write_bytes(b"")
+    elif how == "summary not json":
+        summary.write_text('{"termination_reason": "compl')
+    elif how == "summary not utf-8":
+        summary.write_bytes(b"\xff\xfe{}")
+    elif how == "summary a list":
+        summary.write_text("[1, 2]")
+    elif how == "summary without a key":
+        data = json.loads(summary.read_text())
+        del data["signal_names"]
+        summary.write_text(json.dumps(data))
+    elif how == "column dropped":
+        pd.read_parquet(ts).drop(columns=["p_W_z_m"]).to_parquet(ts)
+    elif how == "rows dropped":
+        pd.read_parquet(ts).iloc[:-10].to_parquet(ts)
+    elif how == "text in a column":
+        df = pd.read_parquet(ts)
+        df["p_W_z_m"] = "x"
+        df.to_parquet(ts)
+    elif how == "summary missing":
+        summary.unlink()
+
+
+DAMAGE = {
+    "truncated parquet": "timeseries.parquet is damaged: not a readable Parquet file",
+    "empty parquet": "timeseries.parquet is damaged: not a readable Parquet file",
+    "summary not json": "summary.json is damaged: not JSON",
+    "summary not utf-8": "summary.json is damaged: not UTF-8 text",
+    "summary a list": "summary.json is damaged: not a JSON object",
+    "summary without a key": "summary.json is damaged: 'signal_names' is missing",
+    "column dropped": "timeseries.parquet is damaged: lacks the columns ['p_W_z_m']",
+    "rows dropped": "timeseries.parquet is damaged: has 91 rows where summary.json says 101",
+    "text in a column": "timeseries.parquet is damaged: holds non-numeric data",
+    "summary missing": "holds no summary.json: not a results directory",
+}
+
+
+@pytest.mark.parametrize("how", list(DAMAGE))
+def test_plot_on_damaged_results_names_the_file(tmp_path, results_dir, capsys, how):
+    d = tmp_path / "run"
+    shutil.copytree(results_dir, d)
+    _damage(d, how)
+    before = sorted(p.name for p in d.iterdir())
+    assert main(["plot", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert DAMAGE[how] in err and "Traceback" not in err
+    assert sorted(p.name for p in d.iterdir()) == before
+    with pytest.raises(ResultsError):
+        SimResult.load(d)
+
+
+def test_plot_points_into_a_reproduction(tmp_path, results_dir, capsys):
+    shutil.copytree(results_dir, tmp_path / "adaptive_st")
+    assert main(["plot", str(tmp_path)]) == 2
+    assert f"give one of them, e.g. {tmp_path / 'adaptive_st'}" in capsys.readouterr().err
+
+
+# -- interrupted runs -----------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["python", "numba"])
+def test_a_stopped_run_keeps_exactly_what_it_flew(backend):
+    s = load_scenario(ROOT / "scenarios" / "wind_testbed_pid.toml")
+    s = dataclasses.replace(s, sim=dataclasses.replace(s.sim, duration_s=4.0), metrics_from_s=0.0)
+    full = run_scenario(s, backend=backend)
+    polls = [0]
+
+    def stop() -> bool:
+        polls[0] += 1
+        return polls[0] > 1200 if backend == "python" else polls[0] > 37
+
+    cut = run_scenario(s, backend=backend, stop=stop)
+    assert cut.termination == "interrupted" and 0.0 < cut.t_end_s < full.t_end_s
+    n = cut.t_s.size - 1  # every row but the final one is a row of the full run
+    np.testing.assert_array_equal(cut.state[:n], full.state[:n])
+    np.testing.assert_array_equal(cut.command[:n], full.command[:n])
+    assert cut.t_s[-1] == cut.t_end_s
+    i = int(np.searchsorted(full.t_s, cut.t_end_s))
+    np.testing.assert_allclose(cut.state[-1], full.state[i], rtol=0, atol=0)
+
+
+def _wait_for_line(proc: subprocess.Popen, needle: str, timeout_s: float = 120.0) -> str:
+    seen = ""
+    t0 = time.monotonic()
+    while needle not in seen:
+        line = proc.stderr.readline()
+        if not line and proc.poll() is not None:
+            raise AssertionError(f"ended first ({proc.returncode}): {seen}")
+        seen += line
+        if time.monotonic() - t0 > timeout_s:
+            raise AssertionError(f"timed out: {seen}")
+    return seen
+
+
+def test_ctrl_c_on_run_saves_the_run_so_far(tmp_path):
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        _cli("run", str(HOVER), "--out", str(out), "--no-figures", "--backend", "python"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    seen = _wait_for_line(proc, "20 %")
+    proc.send_signal(signal.SIGINT)
+    _, rest = proc.communicate(timeout=60)
+    err = seen + rest
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted at t = " in err and f"saved in {out}" in err
+    saved = SimResult.load(out)
+    assert saved.termination == "interrupted" and 6.0 <= saved.t_end_s < 30.0
+    assert saved.t_s[-1] == pytest.approx(saved.t_end_s)
+
+
+def test_ctrl_c_on_reproduce_stops_both_processes_cleanly(tmp_path):
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        _cli("reproduce", "jin2017", "--out", str(out), "--duration", "30", "--backend", "python"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+        start_new_session=True,
+    )
+    seen = _wait_for_line(proc, "10 %")
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    _, rest = proc.communicate(timeout=60)
+    err = seen + rest
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert "interrupted (adaptive_st at t = " in err and "nothing written" in err
+    assert not out.exists()
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    for args in (("trim", "--vehicle", "jin2017"), ("validate", str(HOVER))):
+        proc = subprocess.Popen(_cli(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+        proc.stdout.close()  # the reader is gone before the first line
+        err = proc.stderr.read().decode()
+        proc.wait(timeout=60)
+        assert proc.returncode == 141, err
+        assert "Traceback" not in err and "BrokenPipeError" not in err
+
+
+def test_rounded_limits_show_which_side_they_are_on():
+    assert shown_beyond(3200.0004, 3200.0) == "3200.0004"
+    assert shown_beyond(3199.9996, 3200.0) == "3199.9996"
+    assert shown_beyond(3500.0, 3200.0) == "3500"
+    assert shown_beyond(-30.00001, -30.0) == "-30.00001"
