@@ -1,0 +1,273 @@
+"""Random streams inside compiled code: NumPy's ``SeedSequence``, ``PCG64`` and normal draws.
+
+Every random number of a run comes from streams derived from the run's seed exactly as NumPy
+derives them: stream ``key`` of seed ``s`` is ``PCG64(SeedSequence(s, spawn_key=key))``, which is
+what ``numpy.random.default_rng(s).spawn(...)`` gives; :func:`standard_normal` draws with NumPy's
+256-layer ziggurat (``Generator.standard_normal``). The values are NumPy's, bit for bit
+(``tests/test_streams.py`` checks millions of draws against NumPy itself); what is gained is that
+a compiled kernel seeds and draws without a Python object per stream, so a batch of ten
+thousand runs seeds them all inside one call.
+
+A stream is a ``uint64`` array of :data:`STREAM_SIZE` words: the 128-bit LCG state (high, low)
+and its increment (high, low). Arithmetic that wraps goes through :func:`mul64`, :func:`add64`,
+:func:`mul32`, :func:`sub32` and :func:`mul_wide`, native ``uint64``/``i128`` operations when compiled and Python
+integers when numba's JIT is disabled (NumPy scalars would warn on the wrap-around).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic, overload
+from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
+
+__all__ = [
+    "STREAM_SIZE",
+    "entropy_words",
+    "next_double",
+    "next_uint64",
+    "seed_stream",
+    "standard_normal",
+    "stream_state",
+]
+
+STREAM_SIZE = 4
+S_STATE_HI, S_STATE_LO, S_INC_HI, S_INC_LO = 0, 1, 2, 3
+_MASK64 = (1 << 64) - 1
+_MASK32 = (1 << 32) - 1
+_U64 = np.uint64
+_PCG_MULT_HI = _U64(2549297995355413924)
+_PCG_MULT_LO = _U64(4865540595714422341)
+# SeedSequence's hash constants (numpy/random/bit_generator.pyx)
+_INIT_A = _U64(0x43B0D7E5)
+_MULT_A = _U64(0x931E8875)
+_INIT_B = _U64(0x8B51F9DD)
+_MULT_B = _U64(0x58F38DED)
+_MIX_MULT_L = _U64(0xCA01F9DD)
+_MIX_MULT_R = _U64(0x4973F715)
+_M32 = _U64(0xFFFFFFFF)
+_POOL_SIZE = 4
+_DOUBLE_UNIT = 1.0 / 9007199254740992.0
+_KI = ki_double.astype(np.uint64)
+_WI = wi_double.astype(np.float64)
+_FI = fi_double.astype(np.float64)
+
+
+# -- wrapping arithmetic: native when compiled, Python integers when not ------------------------------------
+def mul64(a, b):
+    """``a * b mod 2**64``."""
+    return _U64((int(a) * int(b)) & _MASK64)
+
+
+def add64(a, b):
+    """``a + b mod 2**64``."""
+    return _U64((int(a) + int(b)) & _MASK64)
+
+
+def mul32(a, b):
+    """``a * b mod 2**32`` (as uint64)."""
+    return _U64((int(a) * int(b)) & _MASK32)
+
+
+def sub32(a, b):
+    """``a - b mod 2**32`` (as uint64)."""
+    return _U64((int(a) - int(b)) & _MASK32)
+
+
+def mul_wide(a, b):
+    """The 128-bit product of two uint64 as ``(high, low)``."""
+    p = int(a) * int(b)
+    return _U64(p >> 64), _U64(p & _MASK64)
+
+
+@overload(mul64, jit_options={"cache": True})
+def _mul64(a, b):
+    return lambda a, b: a * b
+
+
+@overload(add64, jit_options={"cache": True})
+def _add64(a, b):
+    return lambda a, b: a + b
+
+
+@overload(mul32, jit_options={"cache": True})
+def _mul32(a, b):
+    return lambda a, b: (a * b) & _M32
+
+
+@overload(sub32, jit_options={"cache": True})
+def _sub32(a, b):
+    return lambda a, b: (a - b) & _M32
+
+
+@intrinsic
+def _mul_wide_i128(typingctx, a, b):
+    signature = types.UniTuple(types.uint64, 2)(types.uint64, types.uint64)
+
+    def codegen(context, builder, sig, args):
+        i128, i64 = ir.IntType(128), ir.IntType(64)
+        p = builder.mul(builder.zext(args[0], i128), builder.zext(args[1], i128))
+        hi = builder.trunc(builder.lshr(p, ir.Constant(i128, 64)), i64)
+        lo = builder.trunc(p, i64)
+        return context.make_tuple(builder, sig.return_type, [hi, lo])
+
+    return signature, codegen
+
+
+@overload(mul_wide, jit_options={"cache": True})
+def _mul_wide(a, b):
+    return lambda a, b: _mul_wide_i128(a, b)
+
+
+# -- SeedSequence --------------------------------------------------------------------------------------------
+def entropy_words(seed: int) -> np.ndarray:
+    """A non-negative integer seed as SeedSequence reads it: 32-bit words, least significant first."""
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"a seed must be >= 0, got {seed}")
+    words = [0] if seed == 0 else []
+    while seed > 0:
+        words.append(seed & _MASK32)
+        seed >>= 32
+    return np.array(words, dtype=np.uint64)
+
+
+@nb.njit(cache=True, inline="always")
+def _hashmix(value, hash_const):
+    """``(mixed value, next hash constant)``."""
+    value = value ^ hash_const[0]
+    hash_const[0] = mul32(hash_const[0], _MULT_A)
+    value = mul32(value, hash_const[0])
+    return value ^ (value >> _U64(16))
+
+
+@nb.njit(cache=True, inline="always")
+def _mix(x, y):
+    result = sub32(mul32(_MIX_MULT_L, x), mul32(_MIX_MULT_R, y))
+    return result ^ (result >> _U64(16))
+
+
+@nb.njit(cache=True)
+def _pool(entropy, key):
+    """SeedSequence's entropy pool of ``entropy`` words and spawn ``key`` (one word per key entry
+    below 2**32). With a key, short entropy is padded with zeros to the pool size first."""
+    n_run = entropy.shape[0]
+    if key.shape[0] > 0 and n_run < _POOL_SIZE:
+        n_run = _POOL_SIZE
+    n = n_run + key.shape[0]
+    words = np.zeros(n, dtype=np.uint64)
+    for i in range(entropy.shape[0]):
+        words[i] = entropy[i]
+    for i in range(key.shape[0]):
+        words[n_run + i] = key[i]
+    pool = np.zeros(_POOL_SIZE, dtype=np.uint64)
+    hash_const = np.full(1, _INIT_A, dtype=np.uint64)
+    for i in range(_POOL_SIZE):
+        pool[i] = _hashmix(words[i] if i < n else _U64(0), hash_const)
+    for i_src in range(_POOL_SIZE):
+        for i_dst in range(_POOL_SIZE):
+            if i_src != i_dst:
+                pool[i_dst] = _mix(pool[i_dst], _hashmix(pool[i_src], hash_const))
+    for i_src in range(_POOL_SIZE, n):
+        for i_dst in range(_POOL_SIZE):
+            pool[i_dst] = _mix(pool[i_dst], _hashmix(words[i_src], hash_const))
+    return pool
+
+
+@nb.njit(cache=True)
+def _generate_state_u64(pool, n_words):
+    """``SeedSequence.generate_state(n_words, uint64)``."""
+    out = np.zeros(n_words, dtype=np.uint64)
+    hash_const = _INIT_B
+    for i in range(2 * n_words):
+        value = pool[i % _POOL_SIZE] ^ hash_const
+        hash_const = mul32(hash_const, _MULT_B)
+        value = mul32(value, hash_const)
+        value = value ^ (value >> _U64(16))
+        if i % 2 == 0:
+            out[i // 2] = value
+        else:
+            out[i // 2] |= value << _U64(32)
+    return out
+
+
+# -- PCG64 ---------------------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _step(s):
+    """``state = state * MULT + inc (mod 2**128)``."""
+    hi, lo = s[S_STATE_HI], s[S_STATE_LO]
+    p_hi, p_lo = mul_wide(lo, _PCG_MULT_LO)
+    p_hi = add64(p_hi, add64(mul64(lo, _PCG_MULT_HI), mul64(hi, _PCG_MULT_LO)))
+    new_lo = add64(p_lo, s[S_INC_LO])
+    carry = _U64(1) if new_lo < p_lo else _U64(0)
+    s[S_STATE_HI] = add64(add64(p_hi, s[S_INC_HI]), carry)
+    s[S_STATE_LO] = new_lo
+
+
+@nb.njit(cache=True)
+def seed_stream(entropy, key, out):
+    """Seed ``out`` (a :data:`STREAM_SIZE` uint64 array) as ``PCG64(SeedSequence(entropy,
+    spawn_key=key))``: ``entropy`` from :func:`entropy_words`, ``key`` the spawn key as uint64."""
+    seed = _generate_state_u64(_pool(entropy, key), 4)
+    init_hi, init_lo, seq_hi, seq_lo = seed[0], seed[1], seed[2], seed[3]
+    out[S_STATE_HI] = _U64(0)
+    out[S_STATE_LO] = _U64(0)
+    out[S_INC_HI] = (seq_hi << _U64(1)) | (seq_lo >> _U64(63))
+    out[S_INC_LO] = (seq_lo << _U64(1)) | _U64(1)
+    _step(out)
+    lo = add64(out[S_STATE_LO], init_lo)
+    carry = _U64(1) if lo < init_lo else _U64(0)
+    out[S_STATE_HI] = add64(add64(out[S_STATE_HI], init_hi), carry)
+    out[S_STATE_LO] = lo
+    _step(out)
+
+
+@nb.njit(cache=True, inline="always")
+def next_uint64(s):
+    """The next 64 random bits of stream ``s`` (PCG64's XSL-RR output of the stepped state)."""
+    _step(s)
+    hi, lo = s[S_STATE_HI], s[S_STATE_LO]
+    rot = hi >> _U64(58)
+    v = hi ^ lo
+    return (v >> rot) | (v << ((_U64(64) - rot) & _U64(63)))
+
+
+@nb.njit(cache=True, inline="always")
+def next_double(s):
+    """A uniform draw in [0, 1) with 53 random bits."""
+    return float(next_uint64(s) >> _U64(11)) * _DOUBLE_UNIT
+
+
+@nb.njit(cache=True)
+def standard_normal(s):
+    """One ``Generator.standard_normal()`` draw from stream ``s`` (NumPy's ziggurat)."""
+    while True:
+        r = next_uint64(s)
+        idx = r & _U64(0xFF)
+        r = r >> _U64(8)
+        sign = r & _U64(1)
+        rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
+        x = float(rabs) * _WI[idx]
+        if sign:
+            x = -x
+        if rabs < _KI[idx]:
+            return x
+        if idx == 0:
+            while True:
+                xx = -ziggurat_nor_inv_r * math.log1p(-next_double(s))
+                yy = -math.log1p(-next_double(s))
+                if yy + yy > xx * xx:
+                    return -(ziggurat_nor_r + xx) if (rabs >> _U64(8)) & _U64(1) else ziggurat_nor_r + xx
+        elif (_FI[idx - 1] - _FI[idx]) * next_double(s) + _FI[idx] < math.exp(-0.5 * x * x):
+            return x
+
+
+def stream_state(seed: int, key: tuple[int, ...] = ()) -> np.ndarray:
+    """Stream ``key`` of ``seed`` (a fresh :data:`STREAM_SIZE` array), for Python callers."""
+    out = np.zeros(STREAM_SIZE, dtype=np.uint64)
+    seed_stream(entropy_words(seed), np.array(key, dtype=np.uint64), out)
+    return out

@@ -1,0 +1,104 @@
+"""Golden data: the runs, metrics and sweep rows recorded before issue 10 (``tests/golden/record.py``)
+are reproduced to 1e-9 relative.
+
+They were recorded when the readable and the compiled implementations still existed side by
+side and agreed to ~1e-13, so they are what both computed: every controller on the golden
+scenarios (test bed with the fan and a push; free flight with every wind model and smoothed
+steps; a run that ends at the attitude limit), the full 200 s Jin & Xian experiment for
+``adaptive_st`` and ``hinf``, the Yang et al. metrics, and the first runs of ``make demo``'s sweep.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tricopter.experiments import jin2017
+from tricopter.outputs import jsonable
+from tricopter.sim.scenario import run_scenario, scenario_from_table
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = ROOT / "tests" / "golden"
+META = json.loads((GOLDEN / "runs.json").read_text())
+ARRAYS = ("t_s", "state", "measurement", "reference", "command", "applied", "external", "signals")
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def stored():
+    with np.load(GOLDEN / "runs.npz") as data:
+        return {k: data[k] for k in data.files}
+
+
+def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    """Equal to RTOL relative to each column's magnitude over the run."""
+    assert a.shape == b.shape, what
+    if a.size == 0:
+        return
+    scale = np.maximum(np.abs(b).max(axis=0), 1e-12 * max(1.0, float(np.abs(b).max())))
+    err = float((np.abs(a - b) / scale).max())
+    assert err <= RTOL, f"{what}: worst relative difference {err:.3e}"
+
+
+@pytest.mark.parametrize("name", sorted(META))
+def test_golden_run_is_reproduced(stored, name):
+    case = META[name]
+    scenario = scenario_from_table(copy.deepcopy(case["table"]), base_dir=ROOT / "scenarios")
+    result = run_scenario(scenario, seed=case["seed"], backend="numba")
+    assert result.termination == case["termination"]
+    assert result.t_end_s == pytest.approx(case["t_end_s"], rel=1e-12)
+    assert list(result.signal_names) == case["signal_names"]
+    assert result.t_s.size == case["n_rows"]
+    rows = stored[f"{name}/rows"]
+    for a in ARRAYS:
+        _close(getattr(result, a)[rows], stored[f"{name}/{a}"], f"{name} {a}")
+    if "experiment_metrics" in case:
+        _same_numbers(jsonable(jin2017.experiment_metrics(result)), case["experiment_metrics"], name)
+
+
+def _same_numbers(got, want, where: str) -> None:
+    if isinstance(want, dict):
+        assert set(got) == set(want), where
+        for k in want:
+            _same_numbers(got[k], want[k], f"{where}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _same_numbers(g, w, f"{where}[{i}]")
+    elif isinstance(want, float) and isinstance(got, (int, float)):
+        assert got == pytest.approx(want, rel=RTOL, abs=1e-12), where
+    else:
+        assert got == want, where
+
+
+def test_yang2013_metrics_are_reproduced(tmp_path):
+    from tricopter.experiments import yang2013
+
+    got = yang2013.run_reproduction(tmp_path, figures=False)
+    want = json.loads((GOLDEN / "yang2013_metrics.json").read_text())
+    got, want = dict(got), dict(want)
+    got.pop("figures"), want.pop("figures")
+    _same_numbers(json.loads(json.dumps(jsonable(got))), want, "yang2013")
+
+
+@pytest.mark.parametrize("kind", jin2017.CONTROLLERS)
+def test_demo_sweep_rows_are_reproduced(kind):
+    from tricopter.sweep import load_sweep, run_chunk
+
+    spec = load_sweep(ROOT / "sweeps" / "jin2017_robustness.toml")
+    want = pd.read_parquet(GOLDEN / "demo_sweep_runs.parquet")
+    want = want[(want["controller"] == kind) & (want["run"] < 8)].reset_index(drop=True)
+    got = run_chunk(spec.scenarios[kind], spec.uncertain, spec.metrics, spec.seed, 0, 8)
+    assert got["run"].tolist() == want["run"].tolist()
+    assert got["termination"].tolist() == want["termination"].tolist()
+    for col in got.columns:
+        if col in ("termination", "error") or col not in want.columns:
+            continue
+        for g, w in zip(got[col].to_numpy(float), want[col].to_numpy(float), strict=True):
+            assert (math.isnan(g) and math.isnan(w)) or g == pytest.approx(w, rel=RTOL, abs=1e-12), (col, g, w)
