@@ -2,6 +2,8 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
+from . import _cache  # noqa: F401  (first: compiled functions below find their cache directory)
+
 try:
     __version__ = version("tricopter")
 except PackageNotFoundError:  # running from a source tree without installation

@@ -25,6 +25,7 @@ from .units import deg, rad
 
 __all__ = [
     "PRESETS",
+    "VEHICLE",
     "DragParams",
     "GeometryParams",
     "PlantEffects",
@@ -32,8 +33,10 @@ __all__ = [
     "ServoParams",
     "VehicleParams",
     "load_vehicle",
+    "new_record",
     "preset_table",
     "vehicle_from_table",
+    "vehicle_record",
 ]
 
 PRESETS: tuple[str, ...] = ("jin2017", "yang2013")
@@ -146,6 +149,11 @@ class VehicleParams:
         j.setflags(write=False)
         return j
 
+    @cached_property
+    def record(self) -> np.record:
+        """The vehicle as compiled code reads it: one :data:`VEHICLE` record (read only)."""
+        return vehicle_record(self)
+
     @property
     def reaction_ratio(self) -> float:
         """``r = c * b`` in the paper's notation (here with b in SI: N m s²/rad²)."""
@@ -187,6 +195,72 @@ class VehicleParams:
             "drag": {k: list(v) for k, v in dataclasses.asdict(self.drag).items()},
             "effects": dataclasses.asdict(self.effects),
         }
+
+
+VEHICLE = np.dtype(
+    [
+        ("mass_kg", "f8"),
+        ("gravity_mps2", "f8"),
+        ("J_kgm2", "f8", (3, 3)),
+        ("J_inv_per_kgm2", "f8", (3, 3)),
+        ("l1_tail_m", "f8"),
+        ("l2_lateral_m", "f8"),
+        ("l3_front_m", "f8"),
+        ("rotor_height_m", "f8"),
+        ("thrust_coeff_Ns2prad2", "f8"),
+        ("reaction_coeff_m", "f8"),
+        ("speed_min_radps", "f8"),
+        ("speed_max_radps", "f8"),
+        ("motor_tau_s", "f8"),
+        ("tilt_max_rad", "f8"),
+        ("tilt_rate_max_radps", "f8"),
+        ("servo_tau_s", "f8"),
+        ("drag_linear_Nspm", "f8", (3,)),
+        ("drag_quadratic_Ns2pm2", "f8", (3,)),
+        ("center_of_pressure_B_m", "f8", (3,)),
+        ("tail_side_force", "?"),
+        ("tail_reaction_pitch", "?"),
+        # reciprocals, so the plant multiplies instead of dividing (a division costs ~4x a step's)
+        ("inv_mass_per_kg", "f8"),
+        ("inv_motor_tau_per_s", "f8"),
+        ("inv_servo_tau_per_s", "f8"),
+    ],
+    align=True,
+)
+"""A vehicle as compiled code reads it (:attr:`VehicleParams.record`): the parameters under the
+names of their TOML keys, the inverse inertia and the reciprocals the plant multiplies by. A batch of
+vehicles is an array of these records."""
+
+
+def new_record(dtype: np.dtype) -> np.record:
+    """A zeroed record of ``dtype`` whose fields read and write by name in Python (``rec.mass_kg``)
+    and in compiled code alike; it is a view into a one-element array, so compiled code that is
+    handed it updates it in place."""
+    return np.zeros(1, dtype=dtype).view(np.recarray)[0]
+
+
+def vehicle_record(params: VehicleParams) -> np.record:
+    """A fresh :data:`VEHICLE` record of ``params`` (see :attr:`VehicleParams.record`)."""
+    g, r, s, d, e = params.geometry, params.rotor, params.servo, params.drag, params.effects
+    rec = new_record(VEHICLE)
+    rec.mass_kg = params.mass_kg
+    rec.gravity_mps2 = params.gravity_mps2
+    rec.J_kgm2[:] = params.J
+    rec.J_inv_per_kgm2[:] = params.J_inv
+    rec.l1_tail_m, rec.l2_lateral_m, rec.l3_front_m = g.l1_tail_m, g.l2_lateral_m, g.l3_front_m
+    rec.rotor_height_m = g.rotor_height_m
+    rec.thrust_coeff_Ns2prad2, rec.reaction_coeff_m = r.thrust_coeff_Ns2prad2, r.reaction_coeff_m
+    rec.speed_min_radps, rec.speed_max_radps = r.speed_min_radps, r.speed_max_radps
+    rec.motor_tau_s = r.time_constant_s
+    rec.tilt_max_rad, rec.tilt_rate_max_radps, rec.servo_tau_s = s.tilt_max_rad, s.rate_max_radps, s.time_constant_s
+    rec.drag_linear_Nspm[:] = d.linear_Nspm
+    rec.drag_quadratic_Ns2pm2[:] = d.quadratic_Ns2pm2
+    rec.center_of_pressure_B_m[:] = d.center_of_pressure_B_m
+    rec.tail_side_force, rec.tail_reaction_pitch = e.tail_side_force, e.tail_reaction_pitch
+    rec.inv_mass_per_kg = 1.0 / params.mass_kg
+    rec.inv_motor_tau_per_s = 1.0 / r.time_constant_s
+    rec.inv_servo_tau_per_s = 1.0 / s.time_constant_s
+    return rec
 
 
 def _read_vehicle(r: TableReader) -> VehicleParams | None:

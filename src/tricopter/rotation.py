@@ -10,15 +10,23 @@ Conventions (pinned by ``tests/test_rotation.py``):
 * ``Psi`` maps Euler-angle rates to the body angular velocity, ``w_B = Psi(euler) @ euler_dot``
   (Jin & Xian eq. 3).
 
-All functions accept a single vector or a stack with leading batch axes.
+All functions accept a single vector or a stack with leading batch axes. The ones compiled code
+also needs (``wrap_angle``, ``euler_from_quat``, ``quat_to_rotmat``, ``Psi^{-1}`` applied to a body
+rate) are written once as scalar kernels (``*_core``, compiled and inlined into the loops) and
+the array functions here loop over them.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 __all__ = [
     "enu_to_ned",
+    "euler_from_quat_core",
+    "euler_rates_core",
     "euler_from_quat",
     "euler_rate_matrix",
     "euler_rate_matrix_dot",
@@ -35,14 +43,89 @@ __all__ = [
     "quat_normalize",
     "quat_to_rotmat",
     "quat_to_scalar_last",
+    "rotmat_core",
     "rotmat_from_euler",
+    "wrap_angle",
+    "wrap_angle_core",
 ]
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@nb.njit(cache=True, inline="always")
+def wrap_angle_core(angle_rad):
+    """An angle wrapped into ``(-pi, pi]``: ``pi - remainder(pi - angle, 2 pi)``.
+
+    ``remainder(t, 2 pi)`` is ``t`` itself for ``0 <= t < 2 pi`` (the common case, taken without
+    the costly remainder); otherwise Python's float ``%``, which is NumPy's ``remainder``.
+    """
+    t = _PI - angle_rad
+    if 0.0 <= t < _TWO_PI:
+        return _PI - t
+    return _PI - t % _TWO_PI
+
+
+@nb.njit(cache=True, inline="always")
+def euler_from_quat_core(w, x, y, z):
+    """Z-Y-X Euler angles ``(roll, pitch, yaw)`` of the unit quaternion ``[w, x, y, z]``."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+@nb.njit(cache=True, inline="always")
+def rotmat_core(w, x, y, z):
+    """``R_WB`` of the unit quaternion ``[w, x, y, z]`` as 9 floats, row by row."""
+    return (
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def euler_rates_core(roll, pitch, w0, w1, w2):
+    """Euler-angle rates ``Psi^{-1}(roll, pitch) @ w_B`` of the body rate ``w_B = (w0, w1, w2)``."""
+    sf, cf = math.sin(roll), math.cos(roll)
+    ct, tt = math.cos(pitch), math.tan(pitch)
+    return w0 + sf * tt * w1 + cf * tt * w2, cf * w1 + -sf * w2, sf / ct * w1 + cf / ct * w2
+
+
+@nb.njit(cache=True)
+def _wrap_all(a, out):
+    for i in range(a.size):
+        out[i] = wrap_angle_core(a[i])
+
+
+@nb.njit(cache=True)
+def _euler_all(q, out):
+    for i in range(q.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = euler_from_quat_core(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+
+
+@nb.njit(cache=True)
+def _rotmat_all(q, out):
+    for i in range(q.shape[0]):
+        r = rotmat_core(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+        for k in range(9):
+            out[i, k // 3, k % 3] = r[k]
+
 
 
 def wrap_angle(angle_rad):
-    """Angle(s) wrapped into ``(-pi, pi]`` (floats or arrays)."""
-    wrapped = np.pi - np.remainder(np.pi - np.asarray(angle_rad, dtype=float), 2.0 * np.pi)
-    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+    """Angle(s) wrapped into ``(-pi, pi]`` (floats or arrays; :func:`wrap_angle_core`)."""
+    a = np.asarray(angle_rad, dtype=float)
+    out = np.empty(a.shape)
+    _wrap_all(np.ascontiguousarray(a).reshape(-1), out.reshape(-1))
+    return float(out) if out.ndim == 0 else out
 
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
@@ -75,18 +158,12 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``R_WB`` of a unit quaternion ``q_WB``, shape ``(..., 3, 3)``."""
+    """Rotation matrix ``R_WB`` of a unit quaternion ``q_WB``, shape ``(..., 3, 3)`` (:func:`rotmat_core`)."""
     q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    rows = [
-        [1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)],
-        [2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)],
-        [2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)],
-    ]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3, 3))
+    _rotmat_all(flat, out)
+    return out.reshape((*q.shape[:-1], 3, 3))
 
 
 def rotmat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
@@ -113,17 +190,17 @@ def quat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
-    """Z-Y-X Euler angles ``[roll, pitch, yaw]`` (rad) of a unit quaternion ``q_WB``.
+    """Z-Y-X Euler angles ``[roll, pitch, yaw]`` (rad) of a unit quaternion ``q_WB``
+    (:func:`euler_from_quat_core`).
 
     Pitch is in ``[-pi/2, pi/2]``; roll and yaw in ``(-pi, pi]``. At pitch = ±90° (gimbal lock)
     roll and yaw are not unique; the attitude itself is still well defined by ``q``.
     """
     q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3))
+    _euler_all(flat, out)
+    return out.reshape((*q.shape[:-1], 3))
 
 
 def quat_derivative(q: np.ndarray, w_B_radps: np.ndarray) -> np.ndarray:

@@ -27,12 +27,16 @@ from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat
 
 __all__ = [
     "STREAM_SIZE",
+    "SharedStreams",
     "entropy_words",
+    "keyed_streams",
     "next_double",
     "next_uint64",
     "seed_stream",
     "standard_normal",
+    "stream_of",
     "stream_state",
+    "store_stream",
 ]
 
 STREAM_SIZE = 4
@@ -271,3 +275,61 @@ def stream_state(seed: int, key: tuple[int, ...] = ()) -> np.ndarray:
     out = np.zeros(STREAM_SIZE, dtype=np.uint64)
     seed_stream(entropy_words(seed), np.array(key, dtype=np.uint64), out)
     return out
+
+
+def _words(entropy) -> np.ndarray:
+    """SeedSequence's entropy (an integer or a sequence of them) as 32-bit words."""
+    if isinstance(entropy, (int, np.integer)):
+        return entropy_words(int(entropy))
+    return np.concatenate([entropy_words(int(e)) for e in entropy]).astype(np.uint64)
+
+
+def keyed_streams(seed_seq: np.random.SeedSequence, keys) -> np.ndarray:
+    """The streams ``PCG64(SeedSequence(entropy, spawn_key=seed_seq.spawn_key + key))`` for every
+    ``key`` of ``keys``, as a ``(len(keys), STREAM_SIZE)`` array: the grandchildren
+    ``Generator.spawn`` would give, without making them."""
+    words = _words(seed_seq.entropy)
+    out = np.zeros((len(keys), STREAM_SIZE), dtype=np.uint64)
+    for i, key in enumerate(keys):
+        seed_stream(words, np.array((*seed_seq.spawn_key, *key), dtype=np.uint64), out[i])
+    return out
+
+
+def stream_of(generator: np.random.Generator) -> np.ndarray:
+    """A copy of a PCG64 Generator's current state as a stream (draws from it continue the
+    Generator's sequence; :func:`store_stream` writes them back)."""
+    state = generator.bit_generator.state
+    if state.get("bit_generator") != "PCG64":
+        raise TypeError(
+            "compiled parts draw from PCG64 streams: give a numpy.random.default_rng(...) Generator, "
+            f"not one on {state.get('bit_generator')}"
+        )
+    s, inc = state["state"]["state"], state["state"]["inc"]
+    return np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
+
+
+def store_stream(generator: np.random.Generator, stream: np.ndarray) -> None:
+    """Advance a PCG64 Generator to where the stream copied by :func:`stream_of` now is."""
+    state = generator.bit_generator.state
+    state["state"] = {
+        "state": (int(stream[S_STATE_HI]) << 64) | int(stream[S_STATE_LO]),
+        "inc": (int(stream[S_INC_HI]) << 64) | int(stream[S_INC_LO]),
+    }
+    generator.bit_generator.state = state
+
+
+class SharedStreams:
+    """Compiled draws from Python Generators: ``with SharedStreams(gens) as s:`` gives their states
+    as a ``(len(gens), STREAM_SIZE)`` array and, on the way out, advances each Generator by what was
+    drawn from its row, as if the draws had been made from the Generator itself."""
+
+    def __init__(self, generators) -> None:
+        self.generators = tuple(generators)
+
+    def __enter__(self) -> np.ndarray:
+        self.array = np.array([stream_of(g) for g in self.generators], dtype=np.uint64).reshape(-1, STREAM_SIZE)
+        return self.array
+
+    def __exit__(self, *exc) -> None:
+        for g, row in zip(self.generators, self.array, strict=True):
+            store_stream(g, row)

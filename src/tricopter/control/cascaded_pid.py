@@ -6,12 +6,16 @@
   turned into torque with the *nominal* inertia, ``tau = J a + w x J w``.
 * Altitude: PID on the height error with the derivative on the measured vertical speed, plus
   gravity feed-forward and tilt compensation: ``F = m (g + a_z) / (cos(roll) cos(pitch))``.
-* Allocation with :func:`tricopter.allocation.allocate` (attitude torques before collective) on
-  the nominal ``b`` and ``c``; the wrench the mixer could realise is fed back to every integrator
-  (back-calculation anti-windup).
+* Allocation with attitude torques before collective on the nominal ``b`` and ``c``; the wrench
+  the mixer could realise is fed back to every integrator (back-calculation anti-windup).
 
 Gains are in acceleration units (1/s, 1/s², ...) so one set suits vehicles of any size whose
 actuators are about as fast; the defaults are for 30-60 ms actuator lags.
+
+This file is also the pattern of a controller kind (``docs/controllers.md``): a parameter record
+and a state record, a compiled :func:`update` and :func:`reset`, and a Python class that builds
+the records (the simulation compiles its loop with :func:`update` in it,
+:mod:`tricopter.sim.kernels`).
 """
 
 from __future__ import annotations
@@ -19,16 +23,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from ..allocation import MixerModel
-from ..params import VehicleParams
-from ..references.setpoint import REF_RATE
-from ..rotation import euler_rate_matrix
-from .channels import I_ALT, MIN_TILT_COMPENSATION, ChannelMixer, altitude_limit_only, channel_errors
-from .pid_element import PIDElement
+from ..params import VehicleParams, new_record
+from .base import CompiledController, KindKernels
+from .channels import CHANNEL_MIXER, I_ALT, MIN_TILT_COMPENSATION, channel_command_into, channel_errors_into
+from .channels import channel_mixer_record
+from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
-__all__ = ["CascadedPID", "CascadedPIDGains"]
+__all__ = ["CASCADED_PID_PARAMS", "CASCADED_PID_STATE", "CascadedPID", "CascadedPIDGains", "reset", "update"]
 
 
 @dataclass(frozen=True)
@@ -56,7 +61,103 @@ class CascadedPIDGains:
     altitude_kd_per_s: float = 5.0
 
 
-class CascadedPID:
+CASCADED_PID_PARAMS = np.dtype(
+    [
+        ("mix", CHANNEL_MIXER),  # the nominal vehicle and its mixer
+        ("J_inv_per_kgm2", "f8", (3, 3)),  # nominal
+        ("attitude_kp_per_s", "f8", (3,)),
+        ("rate_pid", PID, (3,)),  # body-rate loops, output rad/s^2
+        ("altitude_pid", PID),  # output m/s^2
+    ],
+    align=True,
+)
+CASCADED_PID_STATE = np.dtype(
+    [
+        ("rate_pid", PID_STATE, (3,)),
+        ("altitude_pid", PID_STATE),
+        # scratch of an update (not state): errors, their rates, efforts, applied efforts
+        ("error", "f8", (4,)),
+        ("error_rate", "f8", (4,)),
+        ("effort", "f8", (4,)),
+        ("applied", "f8", (4,)),
+    ],
+    align=True,
+)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def update(t_s, y, ref, cp, cs, u, sig):
+    """One update: the command into ``u`` (4), the signals ``[tau_des (3), thrust_des, w_des (3),
+    saturated]`` into ``sig``; advances ``cs``.
+
+    Parameters
+    ----------
+    t_s : float
+        Time (s); unused.
+    y, ref : numpy.ndarray, shape (12,)
+        Measurement (MEAS layout) and reference (REF layout).
+    cp, cs : numpy.record
+        :data:`CASCADED_PID_PARAMS` and :data:`CASCADED_PID_STATE`.
+    u, sig : numpy.ndarray
+    """
+    err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
+    channel_errors_into(y, ref, err, rate)
+    roll, pitch = y[0], y[1]
+    w0, w1, w2 = y[3], y[4], y[5]
+    # w_des = Psi(euler) (kp_att e + eta_d_dot), Psi = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]
+    k = cp.attitude_kp_per_s
+    v0 = k[0] * err[0] + ref[4]
+    v1 = k[1] * err[1] + ref[5]
+    v2 = k[2] * err[2] + ref[6]
+    sf, cf = math.sin(roll), math.cos(roll)
+    st, ct = math.sin(pitch), math.cos(pitch)
+    wd0 = v0 + -st * v2
+    wd1 = cf * v1 + ct * sf * v2
+    wd2 = -sf * v1 + ct * cf * v2
+    a0 = pid_update(cp.rate_pid[0], cs.rate_pid[0], wd0 - w0, False, 0.0)
+    a1 = pid_update(cp.rate_pid[1], cs.rate_pid[1], wd1 - w1, False, 0.0)
+    a2 = pid_update(cp.rate_pid[2], cs.rate_pid[2], wd2 - w2, False, 0.0)
+    # altitude: D on the measured vertical speed, reference acceleration fed forward
+    a_z = pid_update(cp.altitude_pid, cs.altitude_pid, err[I_ALT], True, -rate[I_ALT]) + ref[8 + I_ALT]
+    m = cp.mix.mass_kg
+    J = cp.mix.J_kgm2
+    effort[0] = J[0, 0] * a0 + J[0, 1] * a1 + J[0, 2] * a2
+    effort[1] = J[1, 0] * a0 + J[1, 1] * a1 + J[1, 2] * a2
+    effort[2] = J[2, 0] * a0 + J[2, 1] * a1 + J[2, 2] * a2
+    effort[I_ALT] = m * a_z
+    b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
+    saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
+    # back-calculation with what the mixer could realise (a raised collective is no limit)
+    Ji = cp.J_inv_per_kgm2
+    for i in range(3):
+        acc_applied = Ji[i, 0] * applied[0] + Ji[i, 1] * applied[1] + Ji[i, 2] * applied[2]
+        pid_commit(cp.rate_pid[i], cs.rate_pid[i], saturated, acc_applied)
+    a_z_applied = min(applied[I_ALT], effort[I_ALT]) / m - ref[8 + I_ALT]
+    pid_commit(cp.altitude_pid, cs.altitude_pid, saturated, a_z_applied)
+
+    h0 = J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
+    h1 = J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
+    h2 = J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
+    tilt_comp = max(math.cos(roll) * math.cos(pitch), MIN_TILT_COMPENSATION)
+    sig[0] = effort[0] + (w1 * h2 - w2 * h1)
+    sig[1] = effort[1] + (w2 * h0 - w0 * h2)
+    sig[2] = effort[2] + (w0 * h1 - w1 * h0)
+    sig[3] = (m * cp.mix.gravity_mps2 + effort[I_ALT]) / tilt_comp
+    sig[4] = wd0
+    sig[5] = wd1
+    sig[6] = wd2
+    sig[7] = 1.0 if saturated else 0.0
+
+
+@nb.njit(cache=True)
+def reset(cp, cs):
+    """Every integrator zeroed."""
+    for i in range(3):
+        pid_reset(cs.rate_pid[i])
+    pid_reset(cs.altitude_pid)
+
+
+class CascadedPID(CompiledController):
     """Cascaded attitude and altitude PID through the mixer (the package's baseline).
 
     Parameters
@@ -68,6 +169,7 @@ class CascadedPID:
         Control rate.
     """
 
+    kernels = KindKernels(update, reset)
     signal_names: tuple[str, ...] = (
         "tau_des_x_Nm",
         "tau_des_y_Nm",
@@ -84,45 +186,15 @@ class CascadedPID:
         self.gains = gains
         self.rate_hz = float(rate_hz)
         dt = 1.0 / self.rate_hz
-        self.mix = ChannelMixer(model, MixerModel.from_vehicle(model))
-        self.rate_pids = [
-            PIDElement(
-                gains.rate_kp_per_s[i], gains.rate_ki_per_s2[i], gains.rate_kd[i], dt, gains.rate_derivative_filter_s
-            )
-            for i in range(3)
-        ]
-        self.altitude_pid = PIDElement(gains.altitude_kp_per_s2, gains.altitude_ki_per_s3, gains.altitude_kd_per_s, dt)
-        self._signals = np.zeros(len(self.signal_names))
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Zero every integrator (the controller is deterministic; ``rng`` is unused)."""
-        for pid in (*self.rate_pids, self.altitude_pid):
-            pid.reset()
-        self._signals[:] = 0.0
-
-    def update(self, t_s: float, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        g = self.gains
-        e = channel_errors(y, ref)
-        euler, w = e.euler_rad, e.w_B_radps
-        w_des = euler_rate_matrix(euler) @ (np.asarray(g.attitude_kp_per_s) * e.error[:3] + ref[REF_RATE][:3])
-        acc = np.array([pid.update(w_des[i] - w[i]) for i, pid in enumerate(self.rate_pids)])
-        # altitude: D on the measured vertical speed, reference acceleration fed forward
-        a_z = self.altitude_pid.update(e.error[I_ALT], measured_rate=-e.error_rate[I_ALT]) + e.ref_acc[I_ALT]
-        m = self.model.mass_kg
-        effort = np.array([*(self.model.J @ acc), m * a_z])
-        u, applied, saturated = self.mix.command(effort, e)
-        # back-calculation with what the mixer could realise (a raised collective is no limit)
-        acc_applied = self.model.J_inv @ applied[:3]
-        for i, pid in enumerate(self.rate_pids):
-            pid.commit(acc_applied[i] if saturated else None)
-        a_z_applied = altitude_limit_only(applied[I_ALT], effort[I_ALT]) / m - e.ref_acc[I_ALT]
-        self.altitude_pid.commit(a_z_applied if saturated else None)
-
-        gyro = np.cross(w, self.model.J @ w)
-        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), MIN_TILT_COMPENSATION)
-        thrust = (m * self.model.gravity_mps2 + effort[I_ALT]) / tilt_comp
-        self._signals[:] = [*(effort[:3] + gyro), thrust, *w_des, float(saturated)]
-        return u
-
-    def signals(self) -> np.ndarray:
-        return self._signals.copy()
+        g = gains
+        p = new_record(CASCADED_PID_PARAMS)
+        p.mix = channel_mixer_record(model, MixerModel.from_vehicle(model))
+        p.J_inv_per_kgm2[:] = model.J_inv
+        p.attitude_kp_per_s[:] = g.attitude_kp_per_s
+        for i in range(3):
+            p.rate_pid[i] = pid_record(g.rate_kp_per_s[i], g.rate_ki_per_s2[i], g.rate_kd[i], dt, g.rate_derivative_filter_s)
+        p.altitude_pid = pid_record(g.altitude_kp_per_s2, g.altitude_ki_per_s3, g.altitude_kd_per_s, dt)
+        self.params = p
+        self.state = new_record(CASCADED_PID_STATE)
+        self._init_buffers()
+        self.reset()

@@ -1,6 +1,10 @@
-"""What per-channel controllers (``pid``, ``lqg``, ``hinf``) share: the measured outputs
-``eta = [roll, pitch, yaw, altitude]`` and their rates, the errors against the reference, and the
-map from per-channel efforts (torques and a thrust correction) through the mixer and back.
+"""What per-channel controllers share: the measured outputs ``eta = [roll, pitch, yaw, altitude]``
+and their rates, the errors against the reference, and the map from per-channel efforts (torques
+and a thrust correction) through the mixer and back.
+
+Compiled once (:func:`channel_errors_into`, :func:`channel_command_into`) on a
+:data:`CHANNEL_MIXER` record; :class:`ChannelMixer` and :func:`channel_errors` call them for
+Python callers.
 """
 
 from __future__ import annotations
@@ -8,21 +12,52 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-from ..allocation import MixerModel, allocate
-from ..params import VehicleParams
-from ..references.setpoint import N_ETA, REF_ACC, REF_POS, REF_RATE
-from ..rotation import euler_rate_matrix_inv, wrap_angle
-from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
-from ..state import INPUT_SIZE, U_OMEGA, U_TILT
+from ..allocation import MIXER, MixerModel, allocate_core
+from ..params import VehicleParams, new_record
+from ..references.setpoint import N_ETA
+from ..rotation import euler_rates_core, wrap_angle_core
+from ..state import INPUT_SIZE
 
-__all__ = ["ChannelErrors", "ChannelMixer", "channel_errors"]
+__all__ = [
+    "CHANNEL_MIXER",
+    "I_ALT",
+    "MIN_TILT_COMPENSATION",
+    "ChannelErrors",
+    "ChannelMixer",
+    "altitude_limit_only",
+    "channel_command_into",
+    "channel_errors",
+    "channel_errors_into",
+    "channel_mixer_record",
+]
 
 I_YAW = 2
 I_ALT = 3
 MIN_TILT_COMPENSATION = 0.5
 """Floor of ``cos(roll) cos(pitch)`` in the collective's tilt compensation (at most x2)."""
+COLLECTIVE_BOOST = 2.0
+
+CHANNEL_MIXER = np.dtype(
+    [
+        ("mixer", MIXER),
+        ("mass_kg", "f8"),  # of the nominal vehicle
+        ("gravity_mps2", "f8"),
+        ("J_kgm2", "f8", (3, 3)),
+    ],
+    align=True,
+)
+
+
+def channel_mixer_record(model: VehicleParams, mixer: MixerModel) -> np.record:
+    """The :data:`CHANNEL_MIXER` record of a nominal vehicle and its mixer."""
+    rec = new_record(CHANNEL_MIXER)
+    rec.mixer = mixer.record
+    rec.mass_kg, rec.gravity_mps2 = model.mass_kg, model.gravity_mps2
+    rec.J_kgm2[:] = model.J
+    return rec
 
 
 def altitude_limit_only(applied: float, demanded: float) -> float:
@@ -32,6 +67,74 @@ def altitude_limit_only(applied: float, demanded: float) -> float:
     return min(applied, demanded)
 
 
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def channel_errors_into(y, ref, err, rate):
+    """Errors ``eta_d - eta`` into ``err`` and their rates into ``rate`` (4 each; angles in rad,
+    yaw wrapped to ±pi, altitude in m), from the measurement ``y`` (MEAS layout) and the reference
+    ``ref`` (REF layout). Euler rates are ``Psi^{-1}`` of the measured body rate."""
+    err[0] = ref[0] - y[0]
+    err[1] = ref[1] - y[1]
+    err[2] = wrap_angle_core(ref[2] - y[2])
+    err[3] = ref[3] - y[8]
+    r0, r1, r2 = euler_rates_core(y[0], y[1], y[3], y[4], y[5])
+    rate[0] = ref[4] - r0
+    rate[1] = ref[5] - r1
+    rate[2] = ref[6] - r2
+    rate[3] = ref[7] - y[11]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def channel_command_into(effort, y, cm, b, r, u_out, applied_out):
+    """Per-channel efforts -> wrench -> mixer -> actuator command, and the efforts it could apply.
+
+    The efforts are the body torques (N m, before the gyroscopic term ``w x J w``) and the
+    collective-thrust correction ``dF`` (N) added to the gravity feed-forward ``m g``; the
+    collective is ``(m g + dF) / (cos(roll) cos(pitch))``. The mixer gives the attitude torques
+    priority and may raise the collective by up to x2.
+
+    Parameters
+    ----------
+    effort : numpy.ndarray, shape (4,)
+    y : numpy.ndarray, shape (MEAS_SIZE,)
+        The measurement (attitude and body rate are used).
+    cm : numpy.record
+        :data:`CHANNEL_MIXER`.
+    b, r : float
+        The mixer's thrust and reaction coefficients (usually ``cm.mixer``'s).
+    u_out : numpy.ndarray, shape (4,)
+        Written with ``[omega1, omega2, omega3, tilt]``.
+    applied_out : numpy.ndarray, shape (4,)
+        Written with the efforts the mixer could realise.
+
+    Returns
+    -------
+    bool
+        Whether the mixer saturated.
+    """
+    J = cm.J_kgm2
+    wx, wy, wz = y[3], y[4], y[5]
+    hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
+    hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
+    hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
+    g0 = wy * hz - wz * hy
+    g1 = wz * hx - wx * hz
+    g2 = wx * hy - wy * hx
+    tilt_comp = max(math.cos(y[0]) * math.cos(y[1]), MIN_TILT_COMPENSATION)
+    weight = cm.mass_kg * cm.gravity_mps2
+    wd3 = (weight + effort[3]) / tilt_comp
+    res = allocate_core(effort[0] + g0, effort[1] + g1, effort[2] + g2, wd3, b, r, cm.mixer, True, COLLECTIVE_BOOST)
+    applied_out[0] = res[8] - g0
+    applied_out[1] = res[9] - g1
+    applied_out[2] = res[10] - g2
+    applied_out[3] = res[11] * tilt_comp - weight
+    u_out[0] = res[0]
+    u_out[1] = res[1]
+    u_out[2] = res[2]
+    u_out[3] = res[3]
+    return res[12]
+
+
+# -- Python --------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ChannelErrors:
     """Errors ``eta_d - eta`` and their rates per channel, plus the reference acceleration.
@@ -51,26 +154,26 @@ class ChannelErrors:
     w_B_radps: np.ndarray
 
 
+@nb.njit(cache=True)
+def _errors(y, ref, err, rate):
+    channel_errors_into(y, ref, err, rate)
+
+
 def channel_errors(y: np.ndarray, ref: np.ndarray) -> ChannelErrors:
     """Per-channel errors from the measurement ``y`` (MEAS layout) and the reference (REF layout)."""
-    euler = y[MEAS_EULER]
-    w_B = y[MEAS_W_B]
-    err = np.empty(N_ETA)
-    err[:3] = ref[REF_POS][:3] - euler
-    err[I_YAW] = wrap_angle(err[I_YAW])
-    err[I_ALT] = ref[REF_POS][I_ALT] - y[MEAS_P_W][2]
-    rate = np.empty(N_ETA)
-    rate[:3] = ref[REF_RATE][:3] - euler_rate_matrix_inv(euler) @ w_B
-    rate[I_ALT] = ref[REF_RATE][I_ALT] - y[MEAS_V_W][2]
-    return ChannelErrors(err, rate, ref[REF_ACC].copy(), euler.copy(), w_B.copy())
+    y, ref = np.ascontiguousarray(y, dtype=float), np.ascontiguousarray(ref, dtype=float)
+    err, rate = np.empty(N_ETA), np.empty(N_ETA)
+    _errors(y, ref, err, rate)
+    return ChannelErrors(err, rate, ref[2 * N_ETA :].copy(), y[0:3].copy(), y[3:6].copy())
+
+
+@nb.njit(cache=True)
+def _command(effort, y, cm, b, r, u, applied):
+    return channel_command_into(effort, y, cm, b, r, u, applied)
 
 
 class ChannelMixer:
-    """Per-channel efforts -> wrench -> mixer -> actuator command, and the efforts it could apply.
-
-    The efforts are the body torques (N m, before the gyroscopic term) and the collective-thrust
-    correction ``dF`` (N) added to the gravity feed-forward ``m g``; the collective is
-    ``(m g + dF) / (cos(roll) cos(pitch))``.
+    """Per-channel efforts -> wrench -> mixer -> actuator command (:func:`channel_command_into`).
 
     Parameters
     ----------
@@ -83,21 +186,12 @@ class ChannelMixer:
     def __init__(self, model: VehicleParams, mixer: MixerModel):
         self.model = model
         self.mixer = mixer
+        self.record = channel_mixer_record(model, mixer)
 
-    def command(self, effort: np.ndarray, errors: ChannelErrors) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Actuator command, the efforts the mixer could realise, and whether it saturated."""
-        m, J = self.model, self.model.J
-        w = errors.w_B_radps
-        gyro = np.cross(w, J @ w)
-        euler = errors.euler_rad
-        tilt_comp = max(math.cos(euler[0]) * math.cos(euler[1]), MIN_TILT_COMPENSATION)
-        weight = m.mass_kg * m.gravity_mps2
-        wrench = np.array([*(effort[:3] + gyro), (weight + effort[I_ALT]) / tilt_comp])
-        alloc = allocate(wrench, self.mixer)
-        applied = np.empty(N_ETA)
-        applied[:3] = alloc.wrench_applied[:3] - gyro
-        applied[I_ALT] = alloc.wrench_applied[3] * tilt_comp - weight
-        u = np.empty(INPUT_SIZE)
-        u[U_OMEGA] = alloc.omega_radps
-        u[U_TILT] = alloc.tilt_rad
-        return u, applied, alloc.saturated
+    def command(self, effort: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Actuator command, the efforts the mixer could realise, and whether it saturated, for the
+        efforts ``effort`` at the measurement ``y``."""
+        u, applied = np.empty(INPUT_SIZE), np.empty(N_ETA)
+        b, r = self.mixer.thrust_coeff_Ns2prad2, self.mixer.reaction_ratio_Nms2prad2
+        saturated = _command(np.asarray(effort, dtype=float), np.asarray(y, dtype=float), self.record, b, r, u, applied)
+        return u, applied, bool(saturated)

@@ -1,88 +1,103 @@
-"""A discrete PID element with a filtered derivative and back-calculation anti-windup."""
+"""A discrete PID element with a filtered derivative and back-calculation anti-windup.
+
+``u = kp e + I + D`` with ``dI/dt = ki e + (u_applied - u) / T_t`` (back-calculation). The
+derivative acts on ``-measurement`` when a measured rate is given (no derivative kick on set-point
+steps), otherwise on the error through a first-order filter of time constant
+``derivative_filter_s`` (backward Euler).
+
+Compiled once on a :data:`PID` parameter record and a :data:`PID_STATE` record
+(:func:`pid_update`, :func:`pid_commit`), which the controllers embed one per channel.
+"""
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["PIDElement"]
+import numba as nb
+import numpy as np
+
+from ..params import new_record
+
+__all__ = ["PID", "PID_STATE", "pid_commit", "pid_record", "pid_reset", "pid_update"]
+
+PID = np.dtype(
+    [
+        ("kp", "f8"),
+        ("ki", "f8"),
+        ("kd", "f8"),
+        ("dt_s", "f8"),
+        ("derivative_filter_s", "f8"),  # 0: the raw difference
+        ("tracking_time_s", "f8"),  # anti-windup time constant T_t (inf: no tracking)
+    ],
+    align=True,
+)
+PID_STATE = np.dtype(
+    [
+        ("integral", "f8"),
+        ("derivative", "f8"),
+        ("previous_error", "f8"),
+        ("has_previous", "?"),
+        ("output", "f8"),  # of the last update, before any saturation downstream
+        ("pending_error", "f8"),  # the error the next commit integrates
+    ],
+    align=True,
+)
 
 
-class PIDElement:
-    """``u = kp e + I + D`` with ``dI/dt = ki e + (u_applied - u) / T_t`` (back-calculation).
+def pid_record(
+    kp: float, ki: float, kd: float, dt_s: float, derivative_filter_s: float = 0.0, tracking_time_s: float | None = None
+) -> np.record:
+    """A :data:`PID` record. ``tracking_time_s`` defaults to ``sqrt(Ti Td)`` with ``Ti = kp/ki`` and
+    ``Td = kd/kp`` when both exist, else ``Ti``; infinite (no tracking) when ``ki = 0`` or
+    ``kp = 0`` (give it explicitly for a pure-I loop)."""
+    if tracking_time_s is None:
+        if ki > 0.0 and kp > 0.0:
+            ti = kp / ki
+            tracking_time_s = math.sqrt(ti * kd / kp) if kd > 0.0 else ti
+        else:
+            tracking_time_s = math.inf
+    rec = new_record(PID)
+    rec.kp, rec.ki, rec.kd, rec.dt_s = float(kp), float(ki), float(kd), float(dt_s)
+    rec.derivative_filter_s, rec.tracking_time_s = float(derivative_filter_s), float(tracking_time_s)
+    return rec
 
-    The derivative acts on ``-measurement`` when a measured rate is passed to :meth:`update`
-    (no derivative kick on set-point steps), otherwise on the error through a first-order filter
-    of time constant ``derivative_filter_s`` (backward Euler).
 
-    Parameters
-    ----------
-    kp, ki, kd : float
-        Gains (output units per error unit, per error unit-second, per error unit/s).
-    dt_s : float
-        Sample interval (s).
-    derivative_filter_s : float
-        Time constant of the derivative filter (s); 0 uses the raw difference.
-    tracking_time_s : float, optional
-        Anti-windup time constant ``T_t``. Default: ``sqrt(Ti Td)`` with ``Ti = kp/ki`` and
-        ``Td = kd/kp`` when both exist, else ``Ti``; infinite (no tracking) when ``ki = 0`` or
-        ``kp = 0`` (pass ``tracking_time_s`` explicitly for a pure-I loop).
+@nb.njit(cache=True, inline="always")
+def pid_reset(s):
+    """Zero the integral and derivative memories."""
+    s.integral = 0.0
+    s.derivative = 0.0
+    s.previous_error = 0.0
+    s.has_previous = False
+    s.output = 0.0
+    s.pending_error = 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def pid_update(p, s, error, has_rate, measured_rate):
+    """The output for this sample (before any saturation downstream).
+
+    ``error`` is reference minus measurement; with ``has_rate`` the D term is
+    ``-kd * measured_rate``, else the filtered difference of the error.
     """
+    if has_rate:
+        s.derivative = -p.kd * measured_rate
+    elif p.kd != 0.0:
+        raw = (error - s.previous_error) / p.dt_s if s.has_previous else 0.0
+        alpha = p.dt_s / (p.derivative_filter_s + p.dt_s)
+        s.derivative += alpha * (p.kd * raw - s.derivative)
+    s.previous_error = error
+    s.has_previous = True
+    s.pending_error = error
+    s.output = p.kp * error + s.integral + s.derivative
+    return s.output
 
-    def __init__(
-        self,
-        kp: float,
-        ki: float,
-        kd: float,
-        dt_s: float,
-        derivative_filter_s: float = 0.0,
-        tracking_time_s: float | None = None,
-    ):
-        self.kp, self.ki, self.kd, self.dt_s = float(kp), float(ki), float(kd), float(dt_s)
-        self.derivative_filter_s = float(derivative_filter_s)
-        if tracking_time_s is None:
-            if ki > 0.0 and kp > 0.0:
-                ti = kp / ki
-                tracking_time_s = math.sqrt(ti * kd / kp) if kd > 0.0 else ti
-            else:
-                tracking_time_s = math.inf
-        self.tracking_time_s = float(tracking_time_s)
-        self.reset()
 
-    def reset(self) -> None:
-        """Zero the integral and derivative memories."""
-        self.integral = 0.0
-        self.derivative = 0.0
-        self._previous: float | None = None
-        self._output = 0.0
-        self._pending_error = 0.0
-
-    def update(self, error: float, measured_rate: float | None = None) -> float:
-        """Output for this sample (before any saturation downstream).
-
-        Parameters
-        ----------
-        error : float
-            Reference minus measurement.
-        measured_rate : float, optional
-            Measured rate of the controlled quantity; when given the D term is ``-kd * rate``.
-        """
-        if measured_rate is not None:
-            self.derivative = -self.kd * measured_rate
-        elif self.kd != 0.0:
-            raw = 0.0 if self._previous is None else (error - self._previous) / self.dt_s
-            alpha = self.dt_s / (self.derivative_filter_s + self.dt_s)
-            self.derivative += alpha * (self.kd * raw - self.derivative)
-        self._previous = error
-        self._pending_error = error
-        self._output = self.kp * error + self.integral + self.derivative
-        return self._output
-
-    def commit(self, applied: float | None = None) -> None:
-        """Advance the integral with this sample's error and the applied (saturated) output.
-
-        Call once after :meth:`update`; ``applied=None`` means the output was not limited.
-        """
-        back = 0.0
-        if applied is not None and math.isfinite(self.tracking_time_s):
-            back = (applied - self._output) / self.tracking_time_s
-        self.integral += self.dt_s * (self.ki * self._pending_error + back)
+@nb.njit(cache=True, inline="always")
+def pid_commit(p, s, has_applied, applied):
+    """Advance the integral with this sample's error and, when the output was limited
+    (``has_applied``), the back-calculation towards the ``applied`` output. Once per update."""
+    back = 0.0
+    if has_applied and math.isfinite(p.tracking_time_s):
+        back = (applied - s.output) / p.tracking_time_s
+    s.integral += p.dt_s * (p.ki * s.pending_error + back)

@@ -1,7 +1,6 @@
 """Disturbances: body wrench windows, pushes and wind, combinable."""
 
 from .models import (
-    Disturbance,
     DisturbanceSet,
     DrydenWind,
     GustWind,
@@ -12,7 +11,6 @@ from .models import (
 )
 
 __all__ = [
-    "Disturbance",
     "DisturbanceSet",
     "DrydenWind",
     "GustWind",

@@ -5,6 +5,11 @@ angle that tilts the total thrust against the tail's side force ``f3 sin(tilt)``
 the rig takes the side force, so the trim there is level. :func:`spec_trim` is the closed form of
 spec §2.8, which ignores both the side force and the pitch part of the tail's reaction torque; the
 two are reported side by side by ``tricopter trim``.
+
+The equations are the plant's own derivative (:func:`~tricopter.dynamics.plant.derivatives_into`)
+at the equilibrium, solved by a compiled Newton method from the spec's closed form
+(:func:`trim_core`, which a batch runs for every sampled vehicle inside one compiled call); should
+it not converge, SciPy's ``root`` solves the same residual.
 """
 
 from __future__ import annotations
@@ -12,16 +17,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
-from scipy.optimize import root
 
 from .._schema import shown_beyond
 from ..errors import ParameterError, ValidationIssue
 from ..params import VehicleParams
-from ..state import I_V_Z, INPUT_SIZE, N_ROTORS, U_OMEGA, U_TILT, W_B, make_state
-from .plant import Mount, derivatives
+from ..state import I_P_Z, I_TILT, I_V_Z, INPUT_SIZE, OMEGA, Q_WB, STATE_SIZE, U_OMEGA, U_TILT, W_B, make_state
+from .plant import Mount, derivatives_into
 
-__all__ = ["SpecTrim", "TrimResult", "spec_trim", "trim"]
+__all__ = ["SpecTrim", "TrimResult", "spec_trim", "spec_trim_core", "trim", "trim_core"]
+
+_Q, _W, _OM, _TL, _PZ, _VZ = Q_WB.start, W_B.start, OMEGA.start, I_TILT, I_P_Z, I_V_Z
+_MAX_ITER = 60
 
 
 @dataclass(frozen=True)
@@ -65,15 +73,119 @@ class TrimResult:
     spec: SpecTrim
 
 
+@nb.njit(cache=True)
+def spec_trim_core(p):
+    """Spec §2.8 for the VEHICLE record ``p``: ``f1 = f2 = l1 m g / (2 (l1 + l3))``,
+    ``f3 cos a = l3 m g / (l1 + l3)``, ``tan a = -c/l1``; returns ``(w1, w2, w3, tilt)``."""
+    k = p.thrust_coeff_Ns2prad2
+    weight = p.mass_kg * p.gravity_mps2
+    f12 = p.l1_tail_m * weight / (2.0 * (p.l1_tail_m + p.l3_front_m))
+    tilt = -math.atan(p.reaction_coeff_m / p.l1_tail_m)
+    f3 = p.l3_front_m * weight / (p.l1_tail_m + p.l3_front_m) / math.cos(tilt)
+    return math.sqrt(f12 / k), math.sqrt(f12 / k), math.sqrt(f3 / k), tilt
+
+
 def spec_trim(params: VehicleParams) -> SpecTrim:
-    """Spec §2.8: ``f1 = f2 = l1 m g / (2 (l1 + l3))``, ``f3 cos a = l3 m g / (l1 + l3)``, ``tan a = -c/l1``."""
-    g = params.geometry
-    k = params.rotor.thrust_coeff_Ns2prad2
-    weight = params.mass_kg * params.gravity_mps2
-    f12 = g.l1_tail_m * weight / (2.0 * (g.l1_tail_m + g.l3_front_m))
-    tilt = -np.arctan(params.rotor.reaction_coeff_m / g.l1_tail_m)
-    f3 = g.l3_front_m * weight / (g.l1_tail_m + g.l3_front_m) / np.cos(tilt)
-    return SpecTrim(omega_radps=np.sqrt(np.array([f12, f12, f3]) / k), tilt_rad=float(tilt))
+    """Spec §2.8's closed-form hover (:func:`spec_trim_core`)."""
+    w1, w2, w3, tilt = spec_trim_core(params.record)
+    return SpecTrim(omega_radps=np.array([w1, w2, w3]), tilt_rad=float(tilt))
+
+
+@nb.njit(cache=True, inline="always")
+def _fill(z, scale, free, altitude, x, u):
+    """The equilibrium candidate ``z = [w / scale (3), tilt, (roll)]`` as a state and command."""
+    for i in range(STATE_SIZE):
+        x[i] = 0.0
+    roll = z[4] if free else 0.0
+    x[_PZ] = altitude
+    x[_Q] = math.cos(0.5 * roll)
+    x[_Q + 1] = math.sin(0.5 * roll)
+    for i in range(3):
+        x[_OM + i] = z[i] * scale
+        u[i] = z[i] * scale
+    x[_TL] = z[3]
+    u[3] = z[3]
+
+
+@nb.njit(cache=True)
+def _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, out):
+    """The equations: the horizontal (free flight) and vertical accelerations and the angular
+    accelerations scaled to forces (``xdot_w J_ii / (m g)``); the x balance holds at zero pitch."""
+    _fill(z, scale, free, altitude, x, u)
+    derivatives_into(x, u, p, ext, mount, xdot)
+    weight = p.mass_kg * p.gravity_mps2
+    k = 0
+    if free:
+        out[k] = xdot[_VZ - 1]
+        k += 1
+    out[k] = xdot[_VZ]
+    k += 1
+    for i in range(3):
+        out[k + i] = xdot[_W + i] * p.J_kgm2[i, i] / weight
+
+
+@nb.njit(cache=True)
+def _newton(z, scale, free, altitude, p, mount):
+    """Newton's method with a central-difference Jacobian, in place on ``z``; returns the 2-norm
+    of the whole state derivative at the result."""
+    n = z.shape[0]
+    x = np.zeros(STATE_SIZE)
+    u = np.zeros(INPUT_SIZE)
+    ext = np.zeros(9)
+    xdot = np.zeros(STATE_SIZE)
+    r = np.zeros(n)
+    rp = np.zeros(n)
+    rm = np.zeros(n)
+    jac = np.zeros((n, n))
+    zt = np.zeros(n)
+    for _ in range(_MAX_ITER):
+        _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, r)
+        if np.max(np.abs(r)) < 1e-15:
+            break
+        for j in range(n):
+            h = 1e-6 * max(1.0, abs(z[j]))
+            for i in range(n):
+                zt[i] = z[i]
+            zt[j] = z[j] + h
+            _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rp)
+            zt[j] = z[j] - h
+            _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rm)
+            for i in range(n):
+                jac[i, j] = (rp[i] - rm[i]) / (2.0 * h)
+        step = np.linalg.solve(jac, r)
+        for i in range(n):
+            z[i] -= step[i]
+        if np.max(np.abs(step)) < 1e-15:
+            break
+    _fill(z, scale, free, altitude, x, u)
+    derivatives_into(x, u, p, ext, mount, xdot)
+    return math.sqrt(np.sum(xdot * xdot))
+
+
+@nb.njit(cache=True)
+def trim_core(p, mount, altitude_m):
+    """The hover of the VEHICLE record ``p`` by Newton from the spec's trim.
+
+    Returns
+    -------
+    tuple
+        ``(ok, w1, w2, w3, tilt, roll, residual_norm)``: ``ok`` when it converged (residual
+        <= 1e-9) inside every actuator limit.
+    """
+    free = mount == 0
+    w1, w2, w3, tilt0 = spec_trim_core(p)
+    scale = 1e-3 * max(w1, max(w2, w3))
+    z = np.zeros(5 if free else 4)
+    z[0], z[1], z[2], z[3] = w1 / scale, w2 / scale, w3 / scale, tilt0
+    residual = _newton(z, scale, free, altitude_m, p, mount)
+    omega_ok = True
+    for i in range(3):
+        w = z[i] * scale
+        if not (p.speed_min_radps <= w <= p.speed_max_radps):
+            omega_ok = False
+    ok = residual <= 1e-9 and omega_ok and abs(z[3]) <= p.tilt_max_rad
+    roll = z[4] if free else 0.0
+    return ok, z[0] * scale, z[1] * scale, z[2] * scale, z[3], roll, residual
 
 
 def _state(omega: np.ndarray, tilt: float, roll: float, altitude_m: float) -> np.ndarray:
@@ -110,11 +222,30 @@ def _check_trim(params: VehicleParams, omega: np.ndarray, tilt: float, residual:
                 f" deg of tilt, beyond the limit of ±{limit_deg:g} deg",
             )
         )
-    # the residual is the test (the solver's own flag also fails when xtol is merely unreachable)
     if not problems and residual > 1e-6:
         problems.append(ValidationIssue("", f"hover trim did not converge (residual {residual:.3g})"))
     if problems:
         raise ParameterError(problems, source=f"vehicle {params.name!r}")
+
+
+def _scipy_trim(params: VehicleParams, mount: Mount, altitude_m: float) -> tuple[np.ndarray, float, float]:
+    """SciPy's ``root`` on the same residual, for the rare vehicle Newton does not converge on."""
+    from scipy.optimize import root
+
+    p = params.record
+    w1, w2, w3, tilt0 = spec_trim_core(p)
+    scale = 1e-3 * max(w1, w2, w3)
+    free = mount == Mount.FREE
+    x, u, ext, xdot = np.zeros(STATE_SIZE), np.zeros(INPUT_SIZE), np.zeros(9), np.zeros(STATE_SIZE)
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        out = np.zeros(z.size)
+        _residual(np.asarray(z, dtype=float), scale, free, float(altitude_m), p, int(mount), x, u, ext, xdot, out)
+        return out
+
+    z0 = np.array([w1 / scale, w2 / scale, w3 / scale, tilt0, *([0.0] if free else [])])
+    z = root(residual, z0, method="hybr", options={"xtol": 1e-15}).x
+    return z[:3] * scale, float(z[3]), float(z[4]) if free else 0.0
 
 
 def trim(params: VehicleParams, mount: Mount = Mount.FREE, altitude_m: float = 1.0) -> TrimResult:
@@ -133,37 +264,29 @@ def trim(params: VehicleParams, mount: Mount = Mount.FREE, altitude_m: float = 1
     Returns
     -------
     TrimResult
+
+    Raises
+    ------
+    ParameterError
+        When the vehicle cannot hover within its actuator limits.
     """
-    spec = spec_trim(params)
-    scale = 1e-3 * spec.omega_radps.max()  # solve with speeds of order one
-    free = mount == Mount.FREE
-
-    def unpack(z: np.ndarray) -> tuple[np.ndarray, float, float]:
-        return z[:N_ROTORS] * scale, float(z[N_ROTORS]), float(z[N_ROTORS + 1]) if free else 0.0
-
-    # horizontal x balance holds identically at zero pitch; the rest are the equations
-    lin_rows = [I_V_Z - 1, I_V_Z] if free else [I_V_Z]
-    torque_scale = params.J.diagonal() / (params.mass_kg * params.gravity_mps2)
-
-    def residual(z: np.ndarray) -> np.ndarray:
-        omega, tilt, roll = unpack(z)
-        xdot = derivatives(_state(omega, tilt, roll, altitude_m), _command(omega, tilt), params, mount=mount)
-        return np.concatenate([xdot[lin_rows], xdot[W_B] * torque_scale])
-
-    z0 = np.concatenate([spec.omega_radps / scale, [spec.tilt_rad], [0.0] if free else []])
-    sol = root(residual, z0, method="hybr", options={"xtol": 1e-15})
-    omega, tilt, roll = unpack(sol.x)
-    state = _state(omega, tilt, roll, altitude_m)
-    command = _command(omega, tilt)
-    res = float(np.linalg.norm(derivatives(state, command, params, mount=mount)))
-    _check_trim(params, omega, tilt, res)
+    ok, w1, w2, w3, tilt, roll, _ = trim_core(params.record, int(mount), float(altitude_m))
+    omega = np.array([w1, w2, w3])
+    if not ok:
+        omega, tilt, roll = _scipy_trim(params, mount, altitude_m)
+    state = _state(omega, float(tilt), float(roll), altitude_m)
+    command = _command(omega, float(tilt))
+    xdot = np.empty(STATE_SIZE)
+    derivatives_into(state, command, params.record, np.zeros(9), int(mount), xdot)
+    res = float(np.linalg.norm(xdot))
+    _check_trim(params, omega, float(tilt), res)
     return TrimResult(
         omega_radps=omega,
-        tilt_rad=tilt,
-        roll_rad=roll,
+        tilt_rad=float(tilt),
+        roll_rad=float(roll),
         state=state,
         command=command,
         residual_norm=res,
         mount=mount,
-        spec=spec,
+        spec=spec_trim(params),
     )

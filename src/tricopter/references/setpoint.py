@@ -9,6 +9,9 @@ derivatives are given in closed form, so controllers that use ``eta_d_dot`` and 
 (Jin & Xian eq. 16) see consistent values. With ``T = 0`` steps are instantaneous and the
 derivatives are zero. Yaw set points are not wrapped: a step from 170° to −170° turns the long
 way round (320°); give the turn as steps that go the short way.
+
+The per-sample math is compiled once (:func:`reference_into`, on a :data:`REFERENCE` record);
+:class:`SetpointSchedule` builds the record and evaluates it for Python callers.
 """
 
 from __future__ import annotations
@@ -16,15 +19,42 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-__all__ = ["N_ETA", "REF_ACC", "REF_NAMES", "REF_POS", "REF_RATE", "REF_SIZE", "ReferenceStep", "SetpointSchedule"]
+from ..params import new_record
+
+__all__ = [
+    "MAX_STEPS",
+    "N_ETA",
+    "REFERENCE",
+    "REF_ACC",
+    "REF_NAMES",
+    "REF_POS",
+    "REF_RATE",
+    "REF_SIZE",
+    "ReferenceStep",
+    "SetpointSchedule",
+    "reference_into",
+]
 
 N_ETA = 4
 REF_POS = slice(0, N_ETA)
 REF_RATE = slice(N_ETA, 2 * N_ETA)
 REF_ACC = slice(2 * N_ETA, 3 * N_ETA)
 REF_SIZE = 3 * N_ETA
+MAX_STEPS = 64
+"""Steps a schedule may hold."""
+REFERENCE = np.dtype(
+    [
+        ("smoothing_s", "f8"),  # prefilter time constant T (0: raw steps)
+        ("initial", "f8", (N_ETA,)),  # set point from t = 0
+        ("n_steps", "i8"),
+        ("step_time_s", "f8", (MAX_STEPS,)),  # in time order
+        ("step_change", "f8", (MAX_STEPS, N_ETA)),  # the jump of eta at each step
+    ],
+    align=True,
+)
 REF_NAMES: tuple[str, ...] = (
     "ref_roll_rad",
     "ref_pitch_rad",
@@ -85,20 +115,61 @@ class SetpointSchedule:
         """The steps as ``(time_s, change of eta)``, in time order."""
         return [(t, j.copy()) for t, j in self._jumps]
 
+    @property
+    def record(self) -> np.record:
+        """The schedule as compiled code reads it (:data:`REFERENCE`)."""
+        if len(self._jumps) > MAX_STEPS:
+            raise ValueError(f"a schedule holds at most {MAX_STEPS} steps, got {len(self._jumps)}")
+        rec = new_record(REFERENCE)
+        rec.smoothing_s = self.smoothing_s
+        rec.initial[:] = self.initial
+        rec.n_steps = len(self._jumps)
+        for k, (t0, jump) in enumerate(self._jumps):
+            rec.step_time_s[k] = t0
+            rec.step_change[k] = jump
+        return rec
+
     def __call__(self, t_s: float) -> np.ndarray:
         """Reference vector ``[eta_d, eta_d_dot, eta_d_ddot]`` at ``t_s``, shape ``(REF_SIZE,)``."""
         out = np.zeros(REF_SIZE)
-        out[REF_POS] = self.initial
-        T = self.smoothing_s
-        for t0, jump in self._jumps:
-            if t_s < t0:
-                break
-            if T <= 0.0:
-                out[REF_POS] += jump
-                continue
-            tau = (t_s - t0) / T
-            e = math.exp(-tau)
-            out[REF_POS] += jump * (1.0 - (1.0 + tau) * e)
-            out[REF_RATE] += jump * (tau * e / T)
-            out[REF_ACC] += jump * ((1.0 - tau) * e / (T * T))
+        reference_into(float(t_s), self.record, out)
         return out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def reference_into(t_s, rp, out):
+    """The reference vector ``[eta_d, eta_d_dot, eta_d_ddot]`` at ``t_s`` into ``out`` (REF layout).
+
+    Each step of size ``A`` at ``t0`` adds ``A (1 - (1 + tau) e^-tau)``, ``tau = (t - t0)/T``, and
+    its first and second derivatives (or the raw jump when ``T = 0``).
+
+    Parameters
+    ----------
+    t_s : float
+    rp : numpy.record
+        :data:`REFERENCE`.
+    out : numpy.ndarray, shape (REF_SIZE,)
+    """
+    for i in range(REF_SIZE):
+        out[i] = 0.0
+    for i in range(N_ETA):
+        out[i] = rp.initial[i]
+    T = rp.smoothing_s
+    for k in range(rp.n_steps):
+        t0 = rp.step_time_s[k]
+        if t_s < t0:
+            break
+        jump = rp.step_change[k]
+        if T <= 0.0:
+            for i in range(N_ETA):
+                out[i] += jump[i]
+            continue
+        tau = (t_s - t0) / T
+        e = math.exp(-tau)
+        c_pos = 1.0 - (1.0 + tau) * e
+        c_rate = tau * e / T
+        c_acc = (1.0 - tau) * e / (T * T)
+        for i in range(N_ETA):
+            out[i] += jump[i] * c_pos
+            out[N_ETA + i] += jump[i] * c_rate
+            out[2 * N_ETA + i] += jump[i] * c_acc

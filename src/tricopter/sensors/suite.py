@@ -1,11 +1,14 @@
-"""Sensor models: attitude (AHRS), gyro, altitude and vertical speed, horizontal position.
+"""The test-bed sensors: attitude (AHRS), gyro, altitude and vertical speed, horizontal position.
 
 Every error is white noise plus an optional first-order Gauss-Markov drift, sampled at the control
 rate. The defaults are those of the Jin & Xian test bed (spec §7): roll and pitch 0.15° white +
 0.20° drift, yaw 0.3° + 0.9° (drift correlation time 2 s), gyro 0.3°/s, altitude 5 mm and vertical
-speed 1 cm/s. Each sensor draws only from the Generator it is handed at :meth:`SensorSuite.reset`.
+speed 1 cm/s.
 
-The measurement vector (``MEAS_*`` slices):
+The per-sample math is compiled once (:func:`measure_into`, :func:`reset_sensors_into`) on a
+:data:`SENSOR_PARAMS` and a :data:`SENSOR_STATE` record and three random streams (attitude drift,
+gyro drift, white noise; :mod:`tricopter.streams`). :class:`SensorSuite` builds and holds them for
+Python callers. The measurement vector (``MEAS_*`` slices):
 
 ``[roll, pitch, yaw (rad), w_B (rad/s, 3), p_W (m, 3; z is the altitude), v_W (m/s, 3)]``
 """
@@ -15,10 +18,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-from ..rotation import euler_from_quat, wrap_angle
-from ..state import P_W, Q_WB, V_W, W_B
+from ..params import new_record
+from ..rotation import euler_from_quat_core, wrap_angle_core
+from ..state import P_W, Q_WB, STATE_SIZE, V_W, W_B
+from ..streams import SharedStreams, standard_normal
 from ..units import rad
 
 __all__ = [
@@ -28,9 +34,15 @@ __all__ = [
     "MEAS_SIZE",
     "MEAS_V_W",
     "MEAS_W_B",
+    "N_SENSOR_STREAMS",
+    "SENSOR_PARAMS",
+    "SENSOR_STATE",
     "GaussMarkov",
     "SensorConfig",
     "SensorSuite",
+    "gauss_markov_step_into",
+    "measure_into",
+    "reset_sensors_into",
 ]
 
 MEAS_EULER = slice(0, 3)
@@ -54,39 +66,77 @@ MEAS_NAMES: tuple[str, ...] = (
     "meas_v_W_z_mps",
 )
 
+N_SENSOR_STREAMS = 3
+"""Streams of a sensor suite: attitude drift, gyro drift, white noise (in this order)."""
 
-class GaussMarkov:
-    """First-order Gauss-Markov process, exactly discretised, started from its stationary law.
+SENSOR_PARAMS = np.dtype(
+    [
+        ("attitude_sigma_rad", "f8", (3,)),  # stationary std of the roll, pitch, yaw drifts
+        ("attitude_a", "f8"),  # exp(-dt/tau): the drift's factor per sample
+        ("attitude_drive_rad", "f8", (3,)),  # sigma sqrt(1 - a^2)
+        ("gyro_sigma_radps", "f8", (3,)),
+        ("gyro_a", "f8"),
+        ("gyro_drive_radps", "f8", (3,)),
+        ("white", "f8", (MEAS_SIZE,)),  # white-noise std of every measurement (MEAS layout)
+    ],
+    align=True,
+)
+SENSOR_STATE = np.dtype([("attitude_drift_rad", "f8", (3,)), ("gyro_drift_radps", "f8", (3,))], align=True)
+_Q, _W, _P, _V = Q_WB.start, W_B.start, P_W.start, V_W.start
+_YAW = I_MEAS_YAW
 
-    ``b[k+1] = a b[k] + sigma sqrt(1 - a^2) n[k]`` with ``a = exp(-dt/tau)``, so that the
-    standard deviation is ``sigma`` at every sample and the correlation time is ``tau``.
+
+@nb.njit(cache=True, inline="always")
+def gauss_markov_step_into(value, a, drive, stream):
+    """Advance a first-order Gauss-Markov process one sample, in place:
+    ``b[k+1] = a b[k] + drive n[k]``, one normal per channel from ``stream``."""
+    for i in range(value.shape[0]):
+        value[i] = a * value[i] + drive[i] * standard_normal(stream)
+
+
+@nb.njit(cache=True)
+def reset_sensors_into(sp, ss, streams):
+    """Draw the initial drifts from their stationary laws (3 normals from the attitude stream,
+    3 from the gyro stream)."""
+    for i in range(3):
+        ss.attitude_drift_rad[i] = sp.attitude_sigma_rad[i] * standard_normal(streams[0])
+    for i in range(3):
+        ss.gyro_drift_radps[i] = sp.gyro_sigma_radps[i] * standard_normal(streams[1])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def measure_into(x, sp, ss, streams, y):
+    """Sample every sensor at the true state ``x`` into ``y`` (MEAS layout); advances the drifts
+    by one period.
+
+    Draws, in this order, 3 normals from ``streams[0]`` (attitude drift), 3 from ``streams[1]``
+    (gyro drift) and 12 from ``streams[2]`` (white noise, MEAS order). The measured yaw is kept in
+    ``(-pi, pi]`` like the true one.
 
     Parameters
     ----------
-    sigma : numpy.ndarray, shape (n,)
-        Stationary standard deviation of each channel.
-    tau_s : float
-        Correlation time (s), > 0.
-    dt_s : float
-        Sample interval (s), > 0.
+    x : numpy.ndarray, shape (STATE_SIZE,)
+    sp, ss : numpy.record
+        :data:`SENSOR_PARAMS` and :data:`SENSOR_STATE` (updated).
+    streams : numpy.ndarray, shape (N_SENSOR_STREAMS, STREAM_SIZE)
+    y : numpy.ndarray, shape (MEAS_SIZE,)
     """
-
-    def __init__(self, sigma: np.ndarray, tau_s: float, dt_s: float):
-        self.sigma = np.asarray(sigma, dtype=float)
-        self.a = math.exp(-dt_s / tau_s)
-        self.drive = self.sigma * math.sqrt(1.0 - self.a * self.a)
-        self.value = np.zeros_like(self.sigma)
-        self._rng: np.random.Generator | None = None
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Draw the initial value from the stationary law; later draws use ``rng`` too."""
-        self._rng = rng
-        self.value = self.sigma * rng.standard_normal(self.sigma.shape)
-
-    def step(self) -> np.ndarray:
-        """Advance one sample and return the new value."""
-        self.value = self.a * self.value + self.drive * self._rng.standard_normal(self.sigma.shape)
-        return self.value
+    roll, pitch, yaw = euler_from_quat_core(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    att = ss.attitude_drift_rad
+    gauss_markov_step_into(att, sp.attitude_a, sp.attitude_drive_rad, streams[0])
+    y[0] = roll + att[0]
+    y[1] = pitch + att[1]
+    y[2] = yaw + att[2]
+    gyro = ss.gyro_drift_radps
+    gauss_markov_step_into(gyro, sp.gyro_a, sp.gyro_drive_radps, streams[1])
+    for i in range(3):
+        y[3 + i] = x[_W + i] + gyro[i]
+        y[6 + i] = x[_P + i]
+        y[9 + i] = x[_V + i]
+    white = sp.white
+    for i in range(MEAS_SIZE):
+        y[i] += white[i] * standard_normal(streams[2])
+    y[_YAW] = wrap_angle_core(y[_YAW])
 
 
 @dataclass(frozen=True)
@@ -122,8 +172,38 @@ class SensorConfig:
         return cls(**{name: 0.0 for name in cls.__dataclass_fields__ if not name.endswith("tau_s")})
 
 
+def sensor_params(config: SensorConfig, dt_s: float) -> np.record:
+    """The :data:`SENSOR_PARAMS` record of ``config`` sampled every ``dt_s`` (the control period):
+    exact discretisation of the drifts, ``a = exp(-dt/tau)`` and ``drive = sigma sqrt(1 - a^2)``."""
+    c = config
+    sp = new_record(SENSOR_PARAMS)
+    sp.attitude_sigma_rad[:] = (c.roll_pitch_drift_rad, c.roll_pitch_drift_rad, c.yaw_drift_rad)
+    sp.attitude_a = math.exp(-dt_s / c.attitude_drift_tau_s)
+    sp.attitude_drive_rad[:] = sp.attitude_sigma_rad * math.sqrt(1.0 - sp.attitude_a * sp.attitude_a)
+    sp.gyro_sigma_radps[:] = c.gyro_drift_radps
+    sp.gyro_a = math.exp(-dt_s / c.gyro_drift_tau_s)
+    sp.gyro_drive_radps[:] = sp.gyro_sigma_radps * math.sqrt(1.0 - sp.gyro_a * sp.gyro_a)
+    sp.white[:] = (
+        c.roll_pitch_white_rad,
+        c.roll_pitch_white_rad,
+        c.yaw_white_rad,
+        *(c.gyro_white_radps,) * 3,
+        c.horizontal_position_white_m,
+        c.horizontal_position_white_m,
+        c.altitude_white_m,
+        c.horizontal_velocity_white_mps,
+        c.horizontal_velocity_white_mps,
+        c.vertical_speed_white_mps,
+    )
+    return sp
+
+
+__all__.append("sensor_params")
+
+
 class SensorSuite:
-    """All sensors of the vehicle, sampled together once per control period.
+    """All sensors of the vehicle, sampled together once per control period (for Python callers;
+    simulations run :func:`measure_into` directly).
 
     Parameters
     ----------
@@ -133,35 +213,18 @@ class SensorSuite:
     """
 
     def __init__(self, config: SensorConfig, dt_s: float):
-        c = config
-        self.config = c
-        self.attitude_drift = GaussMarkov(
-            np.array([c.roll_pitch_drift_rad, c.roll_pitch_drift_rad, c.yaw_drift_rad]), c.attitude_drift_tau_s, dt_s
-        )
-        self.gyro_drift = GaussMarkov(np.full(3, c.gyro_drift_radps), c.gyro_drift_tau_s, dt_s)
-        self.white = np.array(
-            [
-                c.roll_pitch_white_rad,
-                c.roll_pitch_white_rad,
-                c.yaw_white_rad,
-                *(c.gyro_white_radps,) * 3,
-                c.horizontal_position_white_m,
-                c.horizontal_position_white_m,
-                c.altitude_white_m,
-                c.horizontal_velocity_white_mps,
-                c.horizontal_velocity_white_mps,
-                c.vertical_speed_white_mps,
-            ]
-        )
-        self._rng_att: np.random.Generator | None = None
-        self._rng_white: np.random.Generator | None = None
+        self.config = config
+        self.dt_s = float(dt_s)
+        self.params = sensor_params(config, dt_s)
+        self.state = new_record(SENSOR_STATE)
+        self._rngs: tuple[np.random.Generator, ...] | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
-        """Give every sensor its own stream spawned from ``rng`` and draw the initial drifts."""
-        att, gyro, white = rng.spawn(3)
-        self.attitude_drift.reset(att)
-        self.gyro_drift.reset(gyro)
-        self._rng_white = white
+        """Give the sensors three streams spawned from ``rng`` (attitude drift, gyro drift, white
+        noise) and draw the initial drifts."""
+        self._rngs = tuple(rng.spawn(N_SENSOR_STREAMS))
+        with SharedStreams(self._rngs) as streams:
+            reset_sensors_into(self.params, self.state, streams)
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """Sample every sensor at the true state ``x``; advances the drifts by one period.
@@ -170,12 +233,53 @@ class SensorSuite:
         -------
         numpy.ndarray, shape (MEAS_SIZE,)
         """
+        if self._rngs is None:
+            raise RuntimeError("reset the SensorSuite with a Generator before measuring")
         y = np.empty(MEAS_SIZE)
-        y[MEAS_EULER] = euler_from_quat(x[Q_WB]) + self.attitude_drift.step()
-        y[MEAS_W_B] = x[W_B] + self.gyro_drift.step()
-        y[MEAS_P_W] = x[P_W]
-        y[MEAS_V_W] = x[V_W]
-        y += self.white * self._rng_white.standard_normal(MEAS_SIZE)
-        # keep the measured yaw in (-pi, pi] like the true one
-        y[I_MEAS_YAW] = wrap_angle(y[I_MEAS_YAW])
+        with SharedStreams(self._rngs) as streams:
+            measure_into(np.ascontiguousarray(x, dtype=float).reshape(STATE_SIZE), self.params, self.state, streams, y)
         return y
+
+
+class GaussMarkov:
+    """First-order Gauss-Markov process, exactly discretised, started from its stationary law
+    (:func:`gauss_markov_step_into`, as the sensors' drifts run it).
+
+    ``b[k+1] = a b[k] + sigma sqrt(1 - a^2) n[k]`` with ``a = exp(-dt/tau)``, so that the
+    standard deviation is ``sigma`` at every sample and the correlation time is ``tau``.
+
+    Parameters
+    ----------
+    sigma : numpy.ndarray, shape (n,)
+        Stationary standard deviation of each channel.
+    tau_s : float
+        Correlation time (s), > 0.
+    dt_s : float
+        Sample interval (s), > 0.
+    """
+
+    def __init__(self, sigma: np.ndarray, tau_s: float, dt_s: float):
+        self.sigma = np.asarray(sigma, dtype=float)
+        self.a = math.exp(-dt_s / tau_s)
+        self.drive = self.sigma * math.sqrt(1.0 - self.a * self.a)
+        self.value = np.zeros_like(self.sigma)
+        self._rng: np.random.Generator | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the initial value from the stationary law; later draws use ``rng`` too."""
+        self._rng = rng
+        self.value = self.sigma * rng.standard_normal(self.sigma.shape)
+
+    def step(self) -> np.ndarray:
+        """Advance one sample and return the new value."""
+        with SharedStreams((self._rng,)) as streams:
+            value = self.value.copy()
+            _gm_step(value, self.a, self.drive, streams[0])
+        self.value = value
+        return self.value
+
+
+@nb.njit(cache=True)
+def _gm_step(value, a, drive, stream):
+    gauss_markov_step_into(value, a, drive, stream)
+

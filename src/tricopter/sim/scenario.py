@@ -536,12 +536,7 @@ def initial_state(scenario: Scenario, backend: str | None = None) -> np.ndarray:
     numba backend — ``backend``, default the scenario's — trims with the compiled solver, equal
     to ~1e-16)."""
     ic = scenario.initial
-    backend = scenario.backend if backend is None else backend
-    if ic.actuators == "trim" and backend == "numba":
-        from ..fast.trim import trim_fast
-
-        omega, tilt, _ = trim_fast(scenario.vehicle, scenario.mount)
-    elif ic.actuators == "trim":
+    if ic.actuators == "trim":
         op = trim(scenario.vehicle, scenario.mount)
         omega, tilt = op.omega_radps, op.tilt_rad
     else:
@@ -578,16 +573,7 @@ def run_scenario(
     """
     seed = scenario.seed if seed is None else int(seed)
     backend = scenario.backend if backend is None else backend
-    if backend == "numba":
-        from ..fast.run import simulate_fast as run
-
-        why = compiled_disturbance_issue(scenario.disturbance_specs)
-        if why:
-            raise ScenarioError([ValidationIssue("disturbances", why)], source=scenario.source)
-    elif backend == "python":
-        run = simulate
-    else:
-        raise ScenarioError([ValidationIssue("backend", f"must be one of {list(BACKENDS)}, got {backend!r}")])
+    run = simulate
     controller = build_controller(scenario) if controller is None else controller
     with one_blas_thread():  # the loop's 3x3 algebra gains nothing from BLAS threads, which only spin
         result = _fly(run, scenario, controller, seed, progress, stop, backend)
@@ -603,7 +589,7 @@ def _fly(run, scenario: Scenario, controller, seed: int, progress, stop, backend
     return run(
         scenario.vehicle,
         controller,
-        SensorSuite(scenario.sensors, 1.0 / scenario.sim.control_rate_hz),
+        scenario.sensors,
         build_disturbances(scenario.disturbance_specs),
         scenario.reference,
         initial_state(scenario, backend),

@@ -1,10 +1,16 @@
-"""The simulation loop: sensors -> controller (zero-order hold) -> RK4 plant, with termination.
+"""One run: the parts packed into a :data:`~tricopter.sim.loop.RUN` record and flown.
 
-One control period of ``1 / control_rate_hz`` holds the command while the plant takes
-``substeps`` RK4 steps of ``dt_s`` each; the disturbances are sampled at the start of every plant
-step and held over it. Everything is logged once per control period; the last row always holds the
-final state (at the end, or at the moment a termination condition fired), so a diverging run keeps
-everything up to that moment.
+A compiled controller kind flies with the whole loop compiled (its copy of
+:func:`~tricopter.sim.loop.advance_body`, advanced in chunks of about 1 % of the run for progress
+and Ctrl-C); any other object of the :class:`~tricopter.control.base.Controller` protocol is
+called once per control period between two compiled calls
+(:func:`~tricopter.sim.loop.measure_period`, :func:`~tricopter.sim.loop.fly_period`). Both go
+through the same plant, sensors, disturbances, reference and metrics, and give the same result for
+the same controller (``tests/test_protocol_loop.py``).
+
+Randomness: the run's Generator is spawned into three children as before issue 10 (sensors,
+disturbances, controller); the sensors' three streams and one stream per disturbance member are
+their children (:mod:`tricopter.streams`), and a Python controller is reset with the third child.
 """
 
 from __future__ import annotations
@@ -16,17 +22,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.base import Controller
-from ..disturbances.models import DisturbanceSet
-from ..dynamics.integrate import normalize_attitude, resolve_ground, rk4_step
-from ..dynamics.plant import Mount, saturate_command
-from ..params import VehicleParams
-from ..references.setpoint import REF_SIZE
-from ..sensors.suite import MEAS_SIZE, SensorSuite
-from ..state import EXT_SIZE, INPUT_SIZE, Q_WB, STATE_SIZE
+from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, reset_disturbances_into
+from ..dynamics.plant import Mount
+from ..params import VehicleParams, new_record
+from ..references.setpoint import SetpointSchedule
+from ..sensors.suite import N_SENSOR_STREAMS, SensorConfig, SensorSuite, reset_sensors_into, sensor_params
+from ..state import INPUT_SIZE, STATE_SIZE
+from ..streams import STREAM_SIZE, keyed_streams
+from .loop import (
+    COMPLETED,
+    GOING_ON,
+    LOG_ROW,
+    N_STREAMS,
+    REASONS,
+    RUN,
+    derive_run,
+    final_row,
+    fly_period,
+    measure_period,
+    rows_for,
+)
+from .online_metrics import MetricSpec, finalize, metrics_record
 from .results import SimResult
 
-__all__ = ["SimConfig", "Termination", "TerminationLimits", "simulate", "substeps_for"]
+__all__ = [
+    "SimConfig",
+    "Termination",
+    "TerminationLimits",
+    "pack_run",
+    "run_streams",
+    "simulate",
+    "substeps_for",
+]
 
 
 class Termination(enum.StrEnum):
@@ -87,21 +114,83 @@ def substeps_for(dt_s: float, control_rate_hz: float) -> int:
     return n
 
 
-def _tilt_exceeded(q: np.ndarray, max_tilt_rad: float) -> bool:
-    # scalar form of euler_from_quat: this runs after every plant step
-    w, x, y, z = q
-    sin_pitch = 2.0 * (w * y - z * x)
-    pitch = math.asin(max(-1.0, min(1.0, sin_pitch)))
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    return abs(roll) > max_tilt_rad or abs(pitch) > max_tilt_rad
+def run_streams(rng: np.random.Generator, n_disturbances: int) -> tuple[np.ndarray, np.random.Generator]:
+    """A run's random streams from its Generator, and the controller's Generator.
+
+    ``rng`` is spawned into three children (sensors, disturbances, controller): the sensors'
+    streams are the sensor child's children 0, 1, 2, member ``m``'s is the disturbance child's
+    child ``m``.
+
+    Returns
+    -------
+    streams : numpy.ndarray, shape (N_STREAMS, STREAM_SIZE)
+    controller_rng : numpy.random.Generator
+    """
+    sensors, disturbances, controller = rng.spawn(3)
+    out = np.zeros((N_STREAMS, STREAM_SIZE), dtype=np.uint64)
+    out[:N_SENSOR_STREAMS] = keyed_streams(sensors.bit_generator.seed_seq, [(j,) for j in range(N_SENSOR_STREAMS)])
+    if n_disturbances:
+        keys = [(m,) for m in range(n_disturbances)]
+        out[N_SENSOR_STREAMS : N_SENSOR_STREAMS + n_disturbances] = keyed_streams(
+            disturbances.bit_generator.seed_seq, keys
+        )
+    return out, controller
+
+
+def pack_run(
+    params: VehicleParams,
+    sensors: SensorConfig,
+    disturbances: DisturbanceSet,
+    reference: SetpointSchedule,
+    x0: np.ndarray,
+    config: SimConfig,
+    streams: np.ndarray,
+    *,
+    mount: Mount = Mount.FREE,
+    limits: TerminationLimits = TerminationLimits(),
+    metric_spec: MetricSpec | None = None,
+    signal_names: tuple[str, ...] = (),
+    strict_signals: bool = True,
+) -> np.record:
+    """A :data:`~tricopter.sim.loop.RUN` record of the parts, ready to fly: the sensors' drifts and
+    the disturbances' gust and turbulence states drawn from ``streams``.
+
+    Raises
+    ------
+    ValueError
+        Timing that does not divide, a run shorter than one period, or more than
+        ``MAX_DISTURBANCES`` disturbances.
+    """
+    n_sub = substeps_for(config.dt_s, config.control_rate_hz)
+    n_ctrl = round(config.duration_s * config.control_rate_hz)
+    if n_ctrl < 1:
+        raise ValueError(f"duration_s = {config.duration_s:g} is shorter than one control period")
+    run = new_record(RUN)
+    run.n_ctrl, run.t_ctrl_s, run.dt_s, run.n_sub = n_ctrl, 1.0 / config.control_rate_hz, float(config.dt_s), n_sub
+    run.mount = int(mount)
+    run.max_tilt_rad = limits.max_tilt_rad
+    run.ground_impact_speed_mps = limits.ground_impact_speed_mps
+    run.ground_z_m = limits.ground_z_m
+    run.vehicle = params.record
+    run.sensors = sensor_params(sensors, 1.0 / config.control_rate_hz)
+    run.n_disturbances = len(disturbances.members)
+    run.disturbances[:] = disturbances.records(config.dt_s, MAX_DISTURBANCES)
+    run.reference = reference.record
+    run.streams[:] = streams
+    run.metrics = metrics_record(metric_spec or MetricSpec(), tuple(signal_names), strict_signals)
+    run.x[:] = np.asarray(x0, dtype=float).reshape(STATE_SIZE)
+    reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
+    reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])
+    derive_run(run)
+    return run
 
 
 def simulate(
     params: VehicleParams,
-    controller: Controller,
-    sensors: SensorSuite,
+    controller,
+    sensors: SensorConfig | SensorSuite,
     disturbances: DisturbanceSet,
-    reference: Callable[[float], np.ndarray],
+    reference: SetpointSchedule,
     x0: np.ndarray,
     config: SimConfig,
     rng: np.random.Generator,
@@ -110,6 +199,8 @@ def simulate(
     limits: TerminationLimits = TerminationLimits(),
     progress: Callable[[float], None] | None = None,
     stop: Callable[[], bool] | None = None,
+    metric_spec: MetricSpec | None = None,
+    stride: int = 1,
 ) -> SimResult:
     """Run one closed-loop simulation.
 
@@ -117,119 +208,122 @@ def simulate(
     ----------
     params : VehicleParams
         The TRUE vehicle (the controller holds its own nominal model).
-    controller : Controller
-    sensors : SensorSuite
+    controller
+        A shipped controller kind (flown with the loop compiled) or any object of the
+        :class:`~tricopter.control.base.Controller` protocol (called once per period).
+    sensors : SensorConfig or SensorSuite
+        The noise levels (a suite's ``config``).
     disturbances : DisturbanceSet
-    reference : callable
-        ``reference(t_s)`` returns the ``REF_*`` vector.
+    reference : SetpointSchedule
     x0 : numpy.ndarray, shape (STATE_SIZE,)
     config : SimConfig
     rng : numpy.random.Generator
-        The run's only source of randomness; sensors, disturbances and controller each get a
-        stream spawned from it.
+        The run's only source of randomness (see the module docstring).
     mount : Mount
     limits : TerminationLimits
     progress : callable, optional
         Called with the fraction done (0..1) about a hundred times per run.
     stop : callable, optional
-        Polled before every control period after the first (see
-        :func:`~tricopter.sim.interrupt.stop_requests`); when it returns true the run ends there
-        with ``termination = "interrupted"``, its record kept up to that moment.
+        Polled between chunks (compiled kinds) or periods (Python controllers); when it returns true
+        the run ends there with ``termination = "interrupted"``, its record kept.
+    metric_spec : MetricSpec, optional
+        Online metrics; their values are in ``result.metrics["online"]``.
+    stride : int
+        Log every ``stride``-th control period (the final row always).
 
     Returns
     -------
     SimResult
     """
-    n_sub = substeps_for(config.dt_s, config.control_rate_hz)
+    from .kernels import advance_for
+
+    if not (isinstance(stride, int) and stride >= 1):
+        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
     if abs(controller.rate_hz - config.control_rate_hz) > 1e-9 * config.control_rate_hz:
         raise ValueError(f"controller rate {controller.rate_hz:g} Hz != control_rate_hz {config.control_rate_hz:g} Hz")
-    t_ctrl = 1.0 / config.control_rate_hz
-    n_ctrl = round(config.duration_s * config.control_rate_hz)
-    if n_ctrl < 1:
-        raise ValueError(f"duration_s = {config.duration_s:g} is shorter than one control period")
-    n_rows = n_ctrl + 1
-    n_sig = len(controller.signal_names)
-
-    t_log = np.empty(n_rows)
-    x_log = np.empty((n_rows, STATE_SIZE))
-    y_log = np.empty((n_rows, MEAS_SIZE))
-    r_log = np.empty((n_rows, REF_SIZE))
-    u_log = np.empty((n_rows, INPUT_SIZE))
-    ua_log = np.empty((n_rows, INPUT_SIZE))
-    e_log = np.empty((n_rows, EXT_SIZE))
-    s_log = np.empty((n_rows, n_sig))
-
-    rng_sensors, rng_dist, rng_ctrl = rng.spawn(3)
-    sensors.reset(rng_sensors)
-    disturbances.reset(rng_dist, config.dt_s)
-    controller.reset(rng_ctrl)
-
-    x = np.array(x0, dtype=float)
-    reason = Termination.COMPLETED
-    t_end = n_ctrl * t_ctrl
-    report_every = max(1, n_ctrl // 100)
-    row = 0
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(n_ctrl):
-            t = k * t_ctrl
-            if k and stop is not None and stop():
-                reason, t_end = Termination.INTERRUPTED, t
-                break
-            y = sensors.measure(x)
-            ref = reference(t)
-            u = np.asarray(controller.update(t, y, ref), dtype=float)
-            u_applied = saturate_command(u, params)
-            t_log[row], x_log[row], y_log[row], r_log[row] = t, x, y, ref
-            u_log[row], ua_log[row], s_log[row] = u, u_applied, controller.signals()
-            ext = disturbances.sample(t)
-            e_log[row] = ext
-            row += 1
-            if not np.all(np.isfinite(u)):
-                # the sample with the bad command is logged; the record ends at that instant
-                reason, t_end = Termination.NONFINITE_COMMAND, t
-                break
-            for j in range(n_sub):
-                if j:
-                    ext = disturbances.sample(t + j * config.dt_s)
-                x_new = rk4_step(x, u, params, config.dt_s, ext, mount)
-                t_now = t + (j + 1) * config.dt_s
-                if not np.all(np.isfinite(x_new)):
-                    x, reason, t_end = x_new, Termination.NONFINITE_STATE, t_now
-                    break
-                normalize_attitude(x_new)
-                x_new, contact = resolve_ground(x, x_new, limits.ground_z_m)
-                x = x_new
-                if contact.impact_speed_mps > limits.ground_impact_speed_mps:
-                    reason, t_end = Termination.GROUND_IMPACT, t_now
-                    break
-                if _tilt_exceeded(x[Q_WB], limits.max_tilt_rad):
-                    reason, t_end = Termination.ATTITUDE_LIMIT, t_now
-                    break
-            if reason is not Termination.COMPLETED:
-                break
-            if progress is not None and (k + 1) % report_every == 0:
-                progress((k + 1) / n_ctrl)
-
-    if reason is not Termination.NONFINITE_COMMAND:
-        # final row: the state at the end (or at termination) with its measurement and
-        # reference; the controller is not called again, so its command and signals are held
-        t_log[row], x_log[row] = t_end, x
-        y_log[row], r_log[row] = sensors.measure(x), reference(t_end)
-        u_log[row], ua_log[row], s_log[row] = u_log[row - 1], ua_log[row - 1], s_log[row - 1]
-        e_log[row] = disturbances.sample(t_end) if reason is Termination.COMPLETED else e_log[row - 1]
-        row += 1
+    sensor_config = sensors.config if isinstance(sensors, SensorSuite) else sensors
+    streams, controller_rng = run_streams(rng, len(disturbances.members))
+    names = tuple(controller.signal_names)
+    run = pack_run(
+        params,
+        sensor_config,
+        disturbances,
+        reference,
+        x0,
+        config,
+        streams,
+        mount=mount,
+        limits=limits,
+        metric_spec=metric_spec,
+        signal_names=names,
+    )
+    controller.reset(controller_rng)
+    n_ctrl = int(run.n_ctrl)
+    n_rows = rows_for(n_ctrl, stride)
+    log = np.zeros(n_rows, dtype=LOG_ROW)
+    sig_log = np.zeros((n_rows, len(names)))
+    sig = np.zeros(len(names))
+    advance = advance_for(controller)
+    fly = _fly_compiled if advance is not None else _fly_python
+    reason, t_end, row, interrupted = fly(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop)
     if progress is not None:
         progress(1.0)
-    return SimResult(
-        t_s=t_log[:row],
-        state=x_log[:row],
-        measurement=y_log[:row],
-        reference=r_log[:row],
-        command=u_log[:row],
-        applied=ua_log[:row],
-        external=e_log[:row],
-        signals=s_log[:row],
-        signal_names=tuple(controller.signal_names),
-        termination=reason.value,
+    log, sig_log = log[:row], sig_log[:row]
+    result = SimResult(
+        t_s=np.ascontiguousarray(log["t_s"]),
+        state=np.ascontiguousarray(log["state"]),
+        measurement=np.ascontiguousarray(log["measurement"]),
+        reference=np.ascontiguousarray(log["reference"]),
+        command=np.ascontiguousarray(log["command"]),
+        applied=np.ascontiguousarray(log["applied"]),
+        external=np.ascontiguousarray(log["external"]),
+        signals=np.ascontiguousarray(sig_log),
+        signal_names=names,
+        termination=Termination.INTERRUPTED.value if interrupted else REASONS[reason],
         t_end_s=float(t_end),
     )
+    if metric_spec is not None:
+        result = result.with_metadata(metrics={"online": finalize(metric_spec, run.metrics)})
+    return result
+
+
+def _fly_compiled(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop):
+    cp, cs = controller.params, controller.state
+    chunk = n_ctrl if progress is None and stop is None else max(1, n_ctrl // 100)
+    row, reason, t_end, k = 0, GOING_ON, 0.0, 0
+    while reason == GOING_ON:
+        if k and stop is not None and stop():
+            # the final row at the state reached: a run of k periods
+            reason, t_end, row = advance(run, cp, cs, sig, k, k, k, stride, log, sig_log, row)
+            return reason, t_end, row, True
+        k1 = min(n_ctrl, k + chunk)
+        reason, t_end, row = advance(run, cp, cs, sig, k, k1, n_ctrl, stride, log, sig_log, row)
+        k = k1
+        if progress is not None and reason == GOING_ON:
+            progress(k / n_ctrl)
+    return reason, t_end, row, False
+
+
+def _fly_python(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop):
+    report_every = max(1, n_ctrl // 100)
+    row, reason, t_end = 0, GOING_ON, n_ctrl * run.t_ctrl_s
+    for k in range(n_ctrl):
+        t = k * run.t_ctrl_s
+        if k and stop is not None and stop():
+            row = final_row(run, sig, COMPLETED, t, stride, log, sig_log, row)
+            return COMPLETED, t, row, True
+        measure_period(run, k)
+        u = np.asarray(controller.update(t, run.y.copy(), run.ref.copy()), dtype=float)
+        if u.shape != (INPUT_SIZE,):
+            raise ValueError(f"the controller's command must have shape ({INPUT_SIZE},), got {u.shape}")
+        run.u[:] = u
+        sig[:] = controller.signals()
+        reason, t_end, row = fly_period(run, sig, k, stride, log, sig_log, row)
+        if reason != GOING_ON:
+            break
+        if progress is not None and (k + 1) % report_every == 0:
+            progress((k + 1) / n_ctrl)
+    if reason == GOING_ON:
+        reason, t_end = COMPLETED, n_ctrl * run.t_ctrl_s
+    row = final_row(run, sig, reason, t_end, stride, log, sig_log, row)
+    return reason, t_end, row, False

@@ -54,7 +54,7 @@ def run_chunk(scenario, uncertain, metrics, seed: int, start: int, stop: int, wo
 
 def _remote_chunk(scenario, uncertain, metrics, seed: int, start: int, stop: int) -> tuple[str, pd.DataFrame]:
     """:func:`run_chunk` on a Dask worker (one thread), with the worker's source hash."""
-    from ..fast import CODE_HASH
+    from .._cache import CODE_HASH
 
     return CODE_HASH, run_chunk(scenario, uncertain, metrics, seed, start, stop, 1)
 
@@ -115,7 +115,7 @@ def _fly_dask(spec: SweepSpec, todo: Iterator[Chunk], client, saved: Callable[[C
     millions of runs does not queue millions of tasks."""
     from distributed import as_completed
 
-    from ..fast import CODE_HASH
+    from .._cache import CODE_HASH
 
     window = max(2, 2 * sum(client.nthreads().values()))
     chunk_of = {}

@@ -77,8 +77,8 @@ class SweepSpec:
         """Hash of everything that decides the rows except ``n_runs`` (run ``i`` does not depend on
         it, so a sweep can be extended): the file (uncertain factors in file order), the resolved
         scenarios (vehicle, nominal model, gains, sensors, disturbances, reference) and the source of
-        the package (:data:`tricopter.fast.CODE_HASH`). A resume must match it."""
-        from ..fast import CODE_HASH
+        the package (:data:`tricopter._cache.CODE_HASH`). A resume must match it."""
+        from .._cache import CODE_HASH
 
         table = {k: v for k, v in self.table.items() if k not in ("n_runs", "uncertain")}
         parts = {

@@ -1,0 +1,321 @@
+"""The simulation loop, compiled once: sensors -> controller (held over the period) -> plant.
+
+One control period of ``1 / control_rate_hz`` holds the command while the plant takes ``n_sub``
+RK4 steps of ``dt_s``; the disturbances are sampled at the start of every plant step and held over
+it. The run stops at the end, or when the command or the state is not finite, the vehicle hits
+the ground too fast, or the tilt passes its limit; everything is logged once per control period
+(every ``stride``-th), and the last row always holds the final state, so a diverging run keeps
+everything up to that moment.
+
+Everything a run needs and changes lives in one :data:`RUN` record (the true vehicle, the sensors,
+the disturbances, the reference, the random streams, the online metrics, the state and the
+scratch), so a run can be advanced in chunks (for progress bars and Ctrl-C) with exactly the
+result of one call, and a batch is an array of them. The controller is the one part that differs
+from kind to kind: :func:`advance_body` takes the kind's compiled ``update`` as its first argument,
+and each kind compiles its own copy through a three-line wrapper (see
+:mod:`tricopter.control.cascaded_pid`, and ``docs/controllers.md``)::
+
+    @nb.njit(cache=True, nogil=True)
+    def advance(run, cp, cs, sig, k0, k1, n_ctrl, stride, log, sig_log, row):
+        return advance_body(update, run, cp, cs, sig, k0, k1, n_ctrl, stride, log, sig_log, row)
+
+A Python controller (the :class:`~tricopter.control.base.Controller` protocol) runs through the same
+record, a period at a time: :func:`measure_period` gives it the measurement and reference,
+:func:`fly_period` applies its command (:mod:`tricopter.sim.simulator`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..disturbances.models import (
+    DISTURBANCE,
+    DISTURBANCE_STATE,
+    MAX_DISTURBANCES,
+    active_window,
+    sample_disturbances_into,
+)
+from ..dynamics.integrate import plant_step_into
+from ..params import VEHICLE
+from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
+from ..rotation import euler_from_quat_core
+from ..sensors.suite import MEAS_SIZE, N_SENSOR_STREAMS, SENSOR_PARAMS, SENSOR_STATE, measure_into
+from ..state import EXT_SIZE, INPUT_SIZE, Q_WB, STATE_SIZE
+from ..streams import STREAM_SIZE
+from .online_metrics import METRICS, fold_sample_into
+
+__all__ = [
+    "LOG_ROW",
+    "N_STREAMS",
+    "REASONS",
+    "RUN",
+    "advance_body",
+    "derive_run",
+    "final_row",
+    "fly_period",
+    "measure_period",
+    "rows_for",
+]
+
+REASONS: tuple[str, ...] = (
+    "completed",
+    "nonfinite_state",
+    "nonfinite_command",
+    "attitude_limit",
+    "ground_impact",
+    "interrupted",
+)
+"""Why a run ended, by the code the loop returns (-1 while it goes on)."""
+COMPLETED, NONFINITE_STATE, NONFINITE_COMMAND, ATTITUDE_LIMIT, GROUND_IMPACT, INTERRUPTED = range(6)
+GOING_ON = -1
+
+N_STREAMS = N_SENSOR_STREAMS + MAX_DISTURBANCES
+"""A run's random streams: the sensors' three, then one per disturbance member."""
+DISTURBANCE_STREAMS = N_SENSOR_STREAMS
+
+RUN = np.dtype(
+    [
+        # timing and termination
+        ("n_ctrl", "i8"),  # control periods of the whole run
+        ("t_ctrl_s", "f8"),
+        ("dt_s", "f8"),  # plant step
+        ("n_sub", "i8"),  # plant steps per control period
+        ("mount", "i8"),  # 0 free flight, 1 test bed
+        ("max_tilt_rad", "f8"),
+        ("ground_impact_speed_mps", "f8"),
+        ("ground_z_m", "f8"),
+        # derived once: sine and tangent of the tilt limit shrunk by 1e-9 (0 at >= 90 deg) for a
+        # cheap inside-the-limit test, and the span of the disturbances' windows
+        ("tilt_sin_safe", "f8"),
+        ("tilt_tan_safe", "f8"),
+        ("disturbance_from_s", "f8"),
+        ("disturbance_to_s", "f8"),
+        # the parts
+        ("vehicle", VEHICLE),  # the TRUE vehicle
+        ("sensors", SENSOR_PARAMS),
+        ("sensor_state", SENSOR_STATE),
+        ("n_disturbances", "i8"),
+        ("disturbances", DISTURBANCE, (MAX_DISTURBANCES,)),
+        ("disturbance_state", DISTURBANCE_STATE, (MAX_DISTURBANCES,)),
+        ("reference", REFERENCE),
+        ("streams", "u8", (N_STREAMS, STREAM_SIZE)),
+        ("metrics", METRICS),
+        # what changes from period to period
+        ("x", "f8", (STATE_SIZE,)),  # true state
+        ("u", "f8", (INPUT_SIZE,)),  # the controller's command, held
+        ("u_applied", "f8", (INPUT_SIZE,)),  # the command within the actuator limits
+        ("y", "f8", (MEAS_SIZE,)),
+        ("ref", "f8", (REF_SIZE,)),
+        ("ext", "f8", (EXT_SIZE,)),  # the disturbance input of the current plant step
+        ("ext_row", "f8", (EXT_SIZE,)),  # ... and of the period's first step (logged)
+        # scratch
+        ("x_new", "f8", (STATE_SIZE,)),
+        ("rk4", "f8", (5, STATE_SIZE)),
+    ],
+    align=True,
+)
+"""Everything one run needs and changes (see the module docstring)."""
+
+LOG_ROW = np.dtype(
+    [
+        ("t_s", "f8"),
+        ("state", "f8", (STATE_SIZE,)),
+        ("measurement", "f8", (MEAS_SIZE,)),
+        ("reference", "f8", (REF_SIZE,)),
+        ("command", "f8", (INPUT_SIZE,)),
+        ("applied", "f8", (INPUT_SIZE,)),
+        ("external", "f8", (EXT_SIZE,)),
+    ],
+    align=True,
+)
+"""One logged sample (the controller's signals go to a separate ``(rows, n_signals)`` array)."""
+
+_Q = Q_WB.start
+
+
+def rows_for(n_ctrl: int, stride: int) -> int:
+    """Log rows of a run of ``n_ctrl`` periods logged every ``stride`` (0: none)."""
+    return 0 if stride <= 0 else (n_ctrl - 1) // stride + 2
+
+
+@nb.njit(cache=True, inline="always")
+def _tilt_exceeded(x, max_tilt, sin_safe, tan_safe):
+    """``|roll| > max_tilt or |pitch| > max_tilt``; the ``asin``/``atan2`` are skipped when a cheap
+    test with a 1e-9 margin (``sin_safe``, ``tan_safe``: sine and tangent of the limit shrunk by
+    it, 0 when the limit is >= 90 deg) already shows both angles inside."""
+    w, qx, qy, qz = x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3]
+    sin_pitch = 2.0 * (w * qy - qz * qx)
+    num = 2.0 * (w * qx + qy * qz)
+    den = 1.0 - 2.0 * (qx * qx + qy * qy)
+    if abs(sin_pitch) < sin_safe and den > 0.0 and abs(num) < tan_safe * den:
+        return False
+    roll, pitch, _ = euler_from_quat_core(w, qx, qy, qz)
+    return abs(roll) > max_tilt or abs(pitch) > max_tilt
+
+
+@nb.njit(cache=True, inline="always")
+def _sample(run, t, lo, hi, ext):
+    """The disturbances at ``t`` (zero without drawing outside every member's window)."""
+    if t <= lo or t >= hi:
+        for i in range(EXT_SIZE):
+            ext[i] = 0.0
+    else:
+        sample_disturbances_into(
+            t, run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[DISTURBANCE_STREAMS:], ext
+        )
+
+
+@nb.njit(cache=True, inline="always")
+def _log(run, t, sig, stride, k, log, sig_log, row):
+    if stride > 0 and k % stride == 0:
+        r = log[row]
+        r.t_s = t
+        r.state[:] = run.x
+        r.measurement[:] = run.y
+        r.reference[:] = run.ref
+        r.command[:] = run.u
+        r.applied[:] = run.u_applied
+        r.external[:] = run.ext_row
+        sig_log[row, :] = sig
+        return row + 1
+    return row
+
+
+@nb.njit(cache=True, inline="always")
+def _saturate(run):
+    p = run.vehicle
+    for i in range(3):
+        run.u_applied[i] = min(max(run.u[i], p.speed_min_radps), p.speed_max_radps)
+    run.u_applied[3] = min(max(run.u[3], -p.tilt_max_rad), p.tilt_max_rad)
+
+
+@nb.njit(cache=True)
+def derive_run(run):
+    """Fill the derived fields of a packed run (after its limits and disturbances are set)."""
+    safe = run.max_tilt_rad * (1.0 - 1e-9)
+    run.tilt_sin_safe = math.sin(safe) if safe < 0.5 * math.pi else 0.0
+    run.tilt_tan_safe = math.tan(safe) if safe < 0.5 * math.pi else 0.0
+    run.disturbance_from_s, run.disturbance_to_s = active_window(run.n_disturbances, run.disturbances)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def measure_period(run, k):
+    """The measurement and reference at the start of period ``k`` into ``run.y`` and ``run.ref``."""
+    measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+    reference_into(k * run.t_ctrl_s, run.reference, run.ref)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def fly_period(run, sig, k, stride, log, sig_log, row):
+    """Period ``k`` with the command in ``run.u`` (after :func:`measure_period` and the controller):
+    log it, fold it into the metrics, and take the plant steps.
+
+    Returns
+    -------
+    reason : int
+        -1 while the run goes on, else an index of :data:`REASONS`.
+    t_end : float
+    row : int
+        Rows written so far.
+    """
+    t = k * run.t_ctrl_s
+    lo, hi = run.disturbance_from_s, run.disturbance_to_s
+    _saturate(run)
+    _sample(run, t, lo, hi, run.ext)
+    run.ext_row[:] = run.ext
+    row = _log(run, t, sig, stride, k, log, sig_log, row)
+    fold_sample_into(run.metrics, t, run.x, run.y, run.ref, sig)
+    for i in range(INPUT_SIZE):
+        if not math.isfinite(run.u[i]):
+            return NONFINITE_COMMAND, t, row
+    for j in range(run.n_sub):
+        if j:
+            _sample(run, t + j * run.dt_s, lo, hi, run.ext)
+        finite, impact = plant_step_into(
+            run.x, run.u, run.vehicle, run.ext, run.dt_s, run.mount, run.ground_z_m, run.x_new, run.rk4
+        )
+        t_now = t + (j + 1) * run.dt_s
+        if not finite:
+            return NONFINITE_STATE, t_now, row
+        if impact > run.ground_impact_speed_mps:
+            return GROUND_IMPACT, t_now, row
+        if _tilt_exceeded(run.x, run.max_tilt_rad, run.tilt_sin_safe, run.tilt_tan_safe):
+            return ATTITUDE_LIMIT, t_now, row
+    return GOING_ON, (k + 1) * run.t_ctrl_s, row
+
+
+@nb.njit(cache=True, error_model="numpy")
+def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
+    """The final row of a run that ended with ``reason`` at ``t_end``: the state there with its
+    measurement and reference; the command and signals held; the disturbance sampled at the end
+    only if the run completed. (A run that ended on a non-finite command has logged that command
+    as its last row already.) Returns the rows written."""
+    if reason == NONFINITE_COMMAND:
+        return row
+    measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+    reference_into(t_end, run.reference, run.ref)
+    if reason == COMPLETED:
+        members, states, streams = run.disturbances, run.disturbance_state, run.streams[DISTURBANCE_STREAMS:]
+        sample_disturbances_into(t_end, run.n_disturbances, members, states, streams, run.ext_row)
+    if stride > 0:
+        r = log[row]
+        r.t_s = t_end
+        r.state[:] = run.x
+        r.measurement[:] = run.y
+        r.reference[:] = run.ref
+        r.command[:] = run.u
+        r.applied[:] = run.u_applied
+        r.external[:] = run.ext_row
+        sig_log[row, :] = sig
+        row += 1
+    fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig)
+    return row
+
+
+@nb.njit(cache=True, inline="always")
+def advance_body(update, run, cp, cs, sig, k0, k1, n_ctrl, stride, log, sig_log, row):
+    """Run control periods ``k0 <= k < k1`` of a run of ``n_ctrl`` periods with the compiled
+    controller ``update(t_s, y, ref, cp, cs, u_out, sig_out)``, and write the final row when the
+    run ends (``advance_body(..., k, k, k, ...)`` ends a run at period ``k``).
+
+    Parameters
+    ----------
+    update : compiled function
+        The controller kind's update.
+    run : numpy.record
+        :data:`RUN`, advanced in place.
+    cp, cs : numpy.record
+        The controller's parameters and state (``cs`` advanced).
+    sig : numpy.ndarray
+        The controller's signals of its last update (held between updates).
+    k0, k1, n_ctrl : int
+    stride : int
+        Log every ``stride``-th period (0: no rows, but every sample still folds into the metrics).
+    log, sig_log : numpy.ndarray
+        :data:`LOG_ROW` rows and ``(rows, n_signals)`` signals, from row ``row`` on.
+    row : int
+
+    Returns
+    -------
+    reason : int
+        -1 while the run goes on, else an index of :data:`REASONS`.
+    t_end : float
+    row : int
+        Rows written so far.
+    """
+    reason = GOING_ON
+    t_end = n_ctrl * run.t_ctrl_s
+    for k in range(k0, k1):
+        measure_period(run, k)
+        update(k * run.t_ctrl_s, run.y, run.ref, cp, cs, run.u, sig)
+        reason, t_end, row = fly_period(run, sig, k, stride, log, sig_log, row)
+        if reason != GOING_ON:
+            break
+    if reason == GOING_ON and k1 >= n_ctrl:
+        reason, t_end = COMPLETED, n_ctrl * run.t_ctrl_s
+    if reason != GOING_ON:
+        row = final_row(run, sig, reason, t_end, stride, log, sig_log, row)
+    return reason, t_end, row
