@@ -11,7 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tricopter.allocation import MixerModel, phi_inverse, phi_matrix
-from tricopter.control.adaptive_st import AdaptiveSTGains, AdaptiveSuperTwisting, lyapunov_v0, smooth_projection
+from tricopter.control.adaptive_st import (
+    AdaptiveSTGains,
+    AdaptiveSuperTwisting,
+    adaptation_gradient,
+    lyapunov_v0,
+    smooth_projection,
+)
 from tricopter.dynamics import Mount, rk4_step, trim
 from tricopter.dynamics.integrate import normalize_attitude
 from tricopter.params import load_vehicle
@@ -69,18 +75,25 @@ def test_projection_never_pushes_the_estimate_away_from_a_true_b_inside():
 
 
 def test_gradient_is_the_derivative_of_v0():
-    """G_i = W_i dV0_i/ds_i (C18): N_i / (2 |s_i|^1/2) equals a finite difference of V0."""
+    """The controller's G_i = W_i dV0_i/ds_i (C18): its N_i / (2 |s_i|^1/2) equals a finite difference
+    of V0 (|s| > sigma^2, where the regularisation is inactive); with gradient = "paper" it is
+    W_i N_i, and the dead-zone zeroes the channels with |s_i| below it."""
     ctrl = AdaptiveSuperTwisting(JIN, GAINS, 500.0)
+    paper = AdaptiveSuperTwisting(JIN, replace(GAINS, gradient="paper"), 500.0)
+    dead = AdaptiveSuperTwisting(JIN, replace(GAINS, dead_zone=0.5), 500.0)
     rng = np.random.default_rng(1)
-    k1, k2, k3, k4 = ctrl.k1, ctrl.k2, ctrl.k3, ctrl.k4
+    k1, k2, k3, k4, w = ctrl.k1, ctrl.k2, ctrl.k3, ctrl.k4, ctrl.weights
     for _ in range(50):
         s = rng.uniform(0.05, 2.0, 4) * rng.choice([-1, 1], 4)
         v = rng.normal(size=4)
-        sq, sg = np.sqrt(np.abs(s)), np.sign(s)
-        n = (4 * k3 + k1**2) * sq * sg + 3 * k1 * k2 * s + 2 * (2 * k4 + k2**2) * sq**3 * sg - (2 * k2 * sq + k1) * v
         h = 1e-6
         dv0 = (lyapunov_v0(s + h, v, k1, k2, k3, k4) - lyapunov_v0(s - h, v, k1, k2, k3, k4)) / (2 * h)
-        np.testing.assert_allclose(n / (2 * sq), dv0, rtol=1e-6)
+        grad = adaptation_gradient(ctrl.params, s, v)
+        np.testing.assert_allclose(grad, w * dv0, rtol=1e-6)
+        np.testing.assert_allclose(adaptation_gradient(paper.params, s, v), 2.0 * np.sqrt(np.abs(s)) * grad, rtol=1e-12)
+        np.testing.assert_array_equal(adaptation_gradient(dead.params, s, v), np.where(np.abs(s) < 0.5, 0.0, grad))
+    # near s = 0 the regularised gradient stays finite
+    assert np.all(np.isfinite(adaptation_gradient(ctrl.params, np.zeros(4), np.ones(4))))
 
 
 def test_torque_reading_divides_attitude_gains_by_inertia():
@@ -107,6 +120,119 @@ def test_controller_does_not_use_the_models_b_or_c():
     for k in range(5):
         np.testing.assert_array_equal(a.update(k * 0.002, y, ref), b.update(k * 0.002, y, ref))
     np.testing.assert_array_equal(a.signals(), b.signals())
+
+
+def _option_inputs(n: int):
+    """Deterministic measurement/reference pairs; every 9th body rate is large enough to saturate."""
+    rng = np.random.default_rng(7)
+    out = []
+    for k in range(n):
+        y, ref = np.zeros(12), np.zeros(12)
+        y[:3] = rng.normal(0.0, 0.05, 3)
+        y[3:6] = rng.normal(0.0, 0.1, 3) * (20.0 if k % 9 == 0 else 1.0)
+        y[8], y[11] = rng.uniform(0.5, 1.5), rng.normal(0.0, 0.3)
+        ref[:4] = rng.normal(0.0, 0.03, 4)
+        ref[3] += 1.0
+        ref[4:] = rng.normal(0.0, 0.05, 8)
+        out.append((y, ref))
+    return out
+
+
+# Recorded from the compiled twin of before issue 10 (src/tricopter/fast/ctrl_adaptive_st.py, which
+# agreed with the readable controller to ~1e-12): after 200 samples of _option_inputs with
+# r_hat0 = 0.002, the last command, [v (4), b_hat, r_hat] and the number of saturated samples.
+# The golden runs (tests/test_golden.py) cover the default options only.
+OPTION_CASES = {  # options: (u, v, (b_hat, r_hat), saturated samples)
+    "default": (
+        {},
+        [1016.9771955525, 1410.40762094972, 2468.32491099906, 0.388870795713449],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.598436958431069, 0.00188096572389285),
+        77,
+    ),
+    "literal": (
+        {"gain_reading": "literal"},
+        [973.029661167117, 1039.4354579854, 2578.07848523599, 0.0618198912761135],
+        [-0.000657394885152522, 0.000768560671535395, -0.00212340903630973, -0.00168844504164006],
+        (0.598455274260686, 0.000444475518996694),
+        13,
+    ),
+    "paper": (
+        {"gradient": "paper"},
+        [1017.93338837483, 1411.73372899778, 2471.72052489956, 0.39098744200956],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.597300090957226, 0.00179853422710733),
+        77,
+    ),
+    "attitude": (
+        {"priority": "attitude"},
+        [1016.99031981899, 1410.42582250385, 2468.40369907912, 0.388963594802589],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.598421509425238, 0.00187758871479316),
+        77,
+    ),
+    "project_r": (
+        {"project_r": True, "r_min": 0.0019, "r_max": 0.003},
+        [1016.97719515212, 1410.40762039445, 2468.11663939222, 0.388458673959685],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.5984369591913, 0.00189574344307912),
+        77,
+    ),
+    "freeze": (
+        {"freeze_on_saturation": True},
+        [1016.19205328577, 1409.31873651714, 2466.90170896383, 0.389824169363443],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.59936225980431, 0.00184963375236743),
+        77,
+    ),
+    "dead_zone": (
+        {"dead_zone": 0.05},
+        [1016.88576343506, 1410.2808171671, 2468.00910749948, 0.388685061852128],
+        [-0.0438263256768349, 0.0284652100568665, -0.132713064769358, -0.00168844504164006],
+        (0.598544602458685, 0.00188796788811562),
+        77,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OPTION_CASES))
+def test_every_option_reproduces_the_recorded_twin(name):
+    options, u_want, v_want, estimates_want, n_saturated = OPTION_CASES[name]
+    ctrl = AdaptiveSuperTwisting(JIN, replace(GAINS, r_hat0=0.002, **options), 500.0)
+    saturated = 0
+    for k, (y, ref) in enumerate(_option_inputs(200)):
+        u = ctrl.update(k * 0.002, y, ref)
+        saturated += int(ctrl.signals()[-1])
+    np.testing.assert_allclose(u, u_want, rtol=1e-9)
+    np.testing.assert_allclose(ctrl.v, v_want, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose([ctrl.b_hat, ctrl.r_hat], estimates_want, rtol=1e-9)
+    assert saturated == n_saturated
+    if name == "project_r":  # kept within the boundary layer below r_min
+        assert ctrl.r_hat >= 0.0019 - 0.05 * (0.003 - 0.0019)
+
+
+def test_signals_are_the_values_that_made_the_command_and_reset_restarts():
+    ctrl = AdaptiveSuperTwisting(JIN, replace(GAINS, r_hat0=0.002), 500.0)
+    np.testing.assert_array_equal(ctrl.signals(), [0.0] * 8 + [0.6, 0.002, 0.0])
+    inputs = _option_inputs(20)
+    first = [ctrl.update(k * 0.002, y, ref) for k, (y, ref) in enumerate(inputs)]
+    before = (ctrl.v, ctrl.b_hat, ctrl.r_hat)
+    y, ref = inputs[0]
+    ctrl.update(0.0, y, ref)
+    sig = ctrl.signals()
+    np.testing.assert_array_equal(sig[4:8], before[0])  # v_k, b_hat_k, r_hat_k: before this sample's update
+    assert (sig[8], sig[9]) == (before[1], before[2])
+    assert ctrl.b_hat != before[1]
+    ctrl.reset()
+    assert (ctrl.b_hat, ctrl.r_hat) == (0.6, 0.002) and not ctrl.v.any()
+    again = [ctrl.update(k * 0.002, y, ref) for k, (y, ref) in enumerate(inputs)]
+    np.testing.assert_array_equal(again, first)
+
+
+def test_unknown_options_are_refused():
+    for field, value in (("gain_reading", "newton"), ("gradient", "steep"), ("priority", "yaw")):
+        with pytest.raises(ValueError, match=field):
+            AdaptiveSuperTwisting(JIN, replace(GAINS, **{field: value}), 500.0)
 
 
 def _ideal_run(rate_hz: float, duration_s: float):
@@ -159,7 +285,7 @@ def test_ideal_case_lyapunov_non_increasing_and_error_vanishes():
 @pytest.fixture(scope="module")
 def hover_runs():
     from tricopter.experiments.jin2017 import experiment_table, shorten
-    from tricopter.sim.scenario import run_scenario
+    from tricopter.sim.run import run_scenario
 
     out = {}
     for reading, duration_s in (("torque", 40.0), ("literal", 100.0)):

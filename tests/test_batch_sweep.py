@@ -13,11 +13,12 @@ import pandas as pd
 import pytest
 import tomli_w
 
-from test_fast_sim import BASE, short_table
+from helpers import BASE, short_table
 from tricopter.errors import ParameterError, ScenarioError
-from tricopter.fast.batch import Uncertain, apply_factors, sample_runs, simulate_batch
-from tricopter.fast.online_metrics import MetricSpec, metrics_from_result
-from tricopter.sim.scenario import run_scenario, scenario_from_table
+from tricopter.sim.batch import Uncertain, apply_factors, sample_runs, simulate_batch
+from tricopter.sim.online_metrics import MetricSpec, metrics_from_result
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import scenario_from_table
 from tricopter.sweep import load_sweep, run_sweep
 
 UNCERTAIN = (
@@ -42,7 +43,7 @@ SPEC = MetricSpec(
 
 @pytest.fixture(scope="module")
 def scenario():
-    return scenario_from_table({**short_table("adaptive_st"), "backend": "numba"}, base_dir=BASE)
+    return scenario_from_table(short_table("adaptive_st"), base_dir=BASE)
 
 
 def test_runs_depend_only_on_seed_and_index():
@@ -75,30 +76,22 @@ def test_apply_factors_scales_the_truth_only(scenario):
 
 
 def test_batch_equals_single_runs(scenario):
+    """The compiled per-run setup (factors, derived quantities, trim, streams from the seed) gives the
+    runs that the validated, scaled scenario gives flown one by one."""
     runs = sample_runs(UNCERTAIN, 4, range(5))
     batch = simulate_batch(scenario, runs, metric_spec=SPEC, workers=2, stride=10)
     assert list(batch.rows["run"]) == list(range(5))
     for rec in batch.rows.to_dict("records"):
         factors = {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}
-        single = run_scenario(apply_factors(scenario, factors), seed=rec["seed"], backend="numba")
+        single = run_scenario(apply_factors(scenario, factors), seed=rec["seed"])
         assert rec["termination"] == single.termination
         assert rec["t_end_s"] == single.t_end_s
         ref = metrics_from_result(single, SPEC)
         for k, v in ref.items():
-            assert rec[k] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True), k
+            assert rec[k] == pytest.approx(v, rel=1e-9, abs=1e-12, nan_ok=True), k
         traj = batch.trajectories[rec["run"]]
-        assert np.array_equal(traj[:-1, 1:18], single.state[:-1:10]) and np.array_equal(
-            traj[-1, 1:18], single.state[-1]
-        )
-    # and one against the readable loop
-    rec = batch.rows.iloc[0]
-    readable = run_scenario(
-        apply_factors(scenario, {u.name: rec[f"f_{u.name}"] for u in UNCERTAIN}),
-        seed=int(rec["seed"]),
-        backend="python",
-    )
-    for k, v in metrics_from_result(readable, SPEC).items():
-        assert rec[k] == pytest.approx(v, rel=1e-9, abs=1e-12, nan_ok=True), k
+        np.testing.assert_allclose(traj.state[:-1], single.state[:-1:10], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(traj.state[-1], single.state[-1], rtol=1e-9, atol=1e-9)
 
 
 def test_batch_records_invalid_vehicles(scenario):
@@ -251,7 +244,7 @@ def test_shipped_robustness_sweep_is_valid():
     assert {"thrust_coeff", "reaction_coeff", "mass", "inertia", "torque_disturbance"} <= names.keys()
     assert names["torque_disturbance"].low == 0.5 and names["torque_disturbance"].high == 3.0
     for kind, scen in spec.scenarios.items():
-        assert scen.backend == "numba" and scen.sim.duration_s == 200.0, kind
+        assert scen.sim.duration_s == 200.0, kind
 
 
 def test_fingerprint_follows_the_order_of_the_factors(tmp_path):

@@ -101,7 +101,7 @@ SCENARIO_CASES = [
     ("seed fraction", {"seed": 1.5}, ["seed must be an integer", "1.5"]),
     ("seed bool", {"seed": True}, ["seed", "boolean"]),
     ("mount", {"mount": "ceiling"}, ["mount must be one of 'free', 'testbed'", "'ceiling'"]),
-    ("backend", {"backend": "jax"}, ["backend must be one of 'python', 'numba'", "'jax'"]),
+    ("backend", {"backend": "numba"}, ["backend is no longer a key", "one compiled implementation"]),
     ("unknown top key", {"colour": "red"}, ["colour is not a known key"]),
     ("description not text", {"description": 3}, ["description must be a string"]),
     ("vehicle missing", {"vehicle": ...}, ["vehicle is required"]),
@@ -202,14 +202,18 @@ SCENARIO_CASES = [
         ["disturbances[0].sigma_mps[0] must be >= 0"],
     ),
     (
-        "too many random disturbances for numba",
+        "too many disturbances",
         {
-            "backend": "numba",
             "disturbances": [
-                {"type": "wrench_window", "start_s": 0.0, "end_s": 0.1, "gust_fraction": 0.5} for _ in range(5)
+                {"type": "wrench_window", "start_s": 0.0, "end_s": 0.1, "gust_fraction": 0.5} for _ in range(17)
             ],
         },
-        ["disturbances", "at most 4 random disturbances"],
+        ["disturbances at most 16 entries, got 17"],
+    ),
+    (
+        "too many steps",
+        {"reference.steps": [{"time_s": 0.001 * i, "altitude_m": 1.0} for i in range(65)]},
+        ["reference.steps at most 64 steps, got 65"],
     ),
     ("termination tilt", {"termination.max_tilt_deg": 0.0}, ["termination.max_tilt_deg must be in (0, 180]"]),
     ("termination unknown", {"termination.colour": 1}, ["termination.colour is not a known key"]),
@@ -339,21 +343,15 @@ def _nan_experiment(tmp: Path) -> str:
 OPTION_CASES = [
     ("run --seed negative", lambda t: ["run", _scenario(t), "--seed", "-3"], ["--seed (seed) must be an integer >= 0"]),
     ("run --seed text", lambda t: ["run", _scenario(t), "--seed", "x"], ["--seed: must be an integer, got 'x'"]),
-    ("run --backend", lambda t: ["run", _scenario(t), "--backend", "jax"], ["--backend", "invalid choice"]),
     (
-        "run --backend numba over its disturbance limit",
-        lambda t: [
-            "run",
-            _scenario(
-                t,
-                disturbances=[
-                    {"type": "wrench_window", "start_s": 0.0, "end_s": 0.1, "gust_fraction": 0.5} for _ in range(5)
-                ],
-            ),
-            "--backend",
-            "numba",
-        ],
-        ["at most 4 random disturbances"],
+        "run --backend",
+        lambda t: ["run", _scenario(t), "--backend", "numba"],
+        ["--backend was removed", "one compiled implementation"],
+    ),
+    (
+        "reproduce --backend",
+        lambda t: ["reproduce", "jin2017", "--out", "o", "--backend", "python"],
+        ["--backend was removed"],
     ),
     ("run --out empty", lambda t: ["run", _scenario(t), "--out", ""], ["--out must name a directory, got ''"]),
     (

@@ -172,26 +172,3 @@ def test_step_metrics_known_answers():
     (m,) = step_metrics(_alt_result(t, alt, ref), sched)
     assert m["steady_offset"] == pytest.approx(0.1, abs=1e-4)
     assert m["settling_s"] is None
-
-
-def test_experiment_on_the_compiled_backend_gives_the_same_metrics():
-    from tricopter.experiments.jin2017 import run_experiment
-
-    kwargs = {"show_progress": False, "duration_s": 3.0, "workers": 1}
-    readable_runs, readable = run_experiment(backend="python", **kwargs)
-    results, fast = run_experiment(backend="numba", **kwargs)
-    assert all(r.backend == "numba" for r in results.values())
-
-    def flat(d, prefix=""):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                yield from flat(v, f"{prefix}{k}.")
-            elif isinstance(v, float):
-                yield f"{prefix}{k}", v
-
-    a, b = dict(flat(readable)), dict(flat(fast))
-    assert a.keys() == b.keys() and len(a) >= 5  # 3 s: b_hat and r_hat metrics, end times
-    for k in a:
-        assert b[k] == pytest.approx(a[k], rel=1e-9, abs=1e-12), k
-    for name, r in results.items():
-        np.testing.assert_allclose(r.state, readable_runs[name].state, rtol=1e-9, atol=1e-12)

@@ -22,7 +22,7 @@ from tricopter.cli import main
 BASES = [
     SCENARIO,
     {**SCENARIO, "controller": {"kind": "adaptive_st"}},
-    {**SCENARIO, "controller": {"kind": "hinf"}, "backend": "numba"},
+    {**SCENARIO, "controller": {"kind": "hinf"}},
     {**SCENARIO, "controller": {"kind": "pid", "model": {"preset": "jin2017"}}},
     {
         **SCENARIO,

@@ -21,13 +21,19 @@ import pytest
 
 from tricopter.experiments import jin2017
 from tricopter.outputs import jsonable
-from tricopter.sim.scenario import run_scenario, scenario_from_table
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import scenario_from_table
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / "tests" / "golden"
 META = json.loads((GOLDEN / "runs.json").read_text())
 ARRAYS = ("t_s", "state", "measurement", "reference", "command", "applied", "external", "signals")
 RTOL = 1e-9
+# The LQG design linearizes the plant numerically; the single plant multiplies by the reciprocal of
+# the motor lag where the recorded (readable) plant divided by it, which moves the linearized lag
+# by 1 ulp, and python-control's dlqr turns that into ~1e-9 in the gains (its own accuracy is
+# ~1e-8): the recorded LQG runs are reproduced to 1e-8, every other case to 1e-9.
+RTOL_OF = {"short_lqg": 1e-8, "free_lqg": 1e-8}
 
 
 @pytest.fixture(scope="module")
@@ -36,28 +42,30 @@ def stored():
         return {k: data[k] for k in data.files}
 
 
-def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
-    """Equal to RTOL relative to each column's magnitude over the run."""
+def _close(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
+    """Equal to ``rtol`` relative to each column's magnitude over the run."""
     assert a.shape == b.shape, what
     if a.size == 0:
         return
     scale = np.maximum(np.abs(b).max(axis=0), 1e-12 * max(1.0, float(np.abs(b).max())))
     err = float((np.abs(a - b) / scale).max())
-    assert err <= RTOL, f"{what}: worst relative difference {err:.3e}"
+    assert err <= rtol, f"{what}: worst relative difference {err:.3e}"
 
 
 @pytest.mark.parametrize("name", sorted(META))
 def test_golden_run_is_reproduced(stored, name):
     case = META[name]
-    scenario = scenario_from_table(copy.deepcopy(case["table"]), base_dir=ROOT / "scenarios")
-    result = run_scenario(scenario, seed=case["seed"], backend="numba")
+    # the tables were recorded with the backend key of the time, which issue 10 removed
+    table = {k: v for k, v in copy.deepcopy(case["table"]).items() if k != "backend"}
+    scenario = scenario_from_table(table, base_dir=ROOT / "scenarios")
+    result = run_scenario(scenario, seed=case["seed"])
     assert result.termination == case["termination"]
     assert result.t_end_s == pytest.approx(case["t_end_s"], rel=1e-12)
     assert list(result.signal_names) == case["signal_names"]
     assert result.t_s.size == case["n_rows"]
     rows = stored[f"{name}/rows"]
     for a in ARRAYS:
-        _close(getattr(result, a)[rows], stored[f"{name}/{a}"], f"{name} {a}")
+        _close(getattr(result, a)[rows], stored[f"{name}/{a}"], f"{name} {a}", RTOL_OF.get(name, RTOL))
     if "experiment_metrics" in case:
         _same_numbers(jsonable(jin2017.experiment_metrics(result)), case["experiment_metrics"], name)
 

@@ -1,9 +1,11 @@
 """H∞ baseline: generalized plant, synthesis, margins checked independently, stability with the
-mixer's b mismatch, the implemented controller against its discrete design, anti-windup,
+mixer's b mismatch, the compiled controller (its records, its update against the discrete design
+and against the documented anti-windup law, channels of other orders, the order limit), anti-windup,
 configuration reading, and a closed-loop hover on the jin2017 test bed."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import tomllib
@@ -16,21 +18,17 @@ import pytest
 from tricopter._schema import TableReader
 from tricopter.analysis.metrics import tracking_errors
 from tricopter.control import hinf
-from tricopter.control.hinf import (
-    CHANNELS,
-    HinfConfig,
-    HinfController,
-    HinfWeights,
-    design_hinf,
-    design_to_dict,
-    format_design,
-    generalized_plant,
-)
+from tricopter.control.channels import ChannelMixer, channel_errors
+from tricopter.control.hinf import HINF_MAX_ORDER, HinfController
+from tricopter.control.hinf_config import CHANNELS, HinfConfig, HinfWeights
+from tricopter.control.hinf_design import design_hinf, generalized_plant
+from tricopter.control.hinf_report import design_to_dict, format_design
 from tricopter.errors import ParameterError
 from tricopter.params import load_vehicle
 from tricopter.references.setpoint import REF_SIZE
 from tricopter.sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_SIZE, MEAS_V_W, MEAS_W_B
-from tricopter.sim.scenario import run_scenario, scenario_from_table
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import scenario_from_table
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 500.0
@@ -300,6 +298,170 @@ def test_antiwindup_releases_the_near_integrator_after_saturation(design, jin, a
         assert sig[-1, 3] > 3.0
 
 
+def _with_channels(c: HinfController, systems, **config_changes) -> HinfController:
+    """``c``'s controller with other discrete channel controllers (and configuration changes)."""
+    d = c.design
+    channels = tuple(dataclasses.replace(ch, controller_discrete=k) for ch, k in zip(d.channels, systems, strict=True))
+    config = dataclasses.replace(c.config, **config_changes)
+    return HinfController(c.model, config, c.rate_hz, design=dataclasses.replace(d, channels=channels))
+
+
+def _other_orders(c: HinfController) -> tuple[control.StateSpace, ...]:
+    """Channels of orders 5, 4, 2, 1: roll with an extra (unobservable) state, pitch as designed,
+    yaw a 2-state oscillatory controller (no slow real mode: no back-calculation), altitude 1 state."""
+    d = c.design
+    dt = 1.0 / c.rate_hz
+    roll = d.channels[0].controller_discrete
+    A = np.block([[np.asarray(roll.A), np.zeros((4, 1))], [np.zeros((1, 4)), np.full((1, 1), 0.3)]])
+    B = np.vstack([np.asarray(roll.B), [[0.2, -0.1]]])
+    C = np.hstack([np.asarray(roll.C), [[0.0]]])
+    roll5 = control.ss(A, B, C, np.asarray(roll.D), dt)
+    yaw2 = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[1.0, 0.1], [0.0, 0.05]], [[0.05, 0.02]], [[0.5, 0.05]], dt)
+    alt1 = control.ss([[0.9995]], [[0.02, 0.004]], [[40.0]], [[3.0, 1.2]], dt)
+    return roll5, d.channels[1].controller_discrete, yaw2, alt1
+
+
+def test_records_hold_the_slow_mode_form_and_the_back_calculation_gains(design, jin):
+    """Per channel: the first state is the slow real mode, decoupled from the others; ``L`` acts on
+    it alone with ``l = (lambda_s - exp(-dt/T_t)) / c_s``; the realization is the discrete design's."""
+    T_t = 0.05
+    ctrl = HinfController(jin, HinfConfig(antiwindup_tracking_s=T_t), RATE_HZ, design=design)
+    rho = math.exp(-1.0 / RATE_HZ / T_t)
+    T = 1.0 / RATE_HZ
+    for ch, rec in zip(design.channels, ctrl.params.channel, strict=True):
+        n = int(rec.n_states)
+        assert n == ch.controller_discrete.nstates == 4, ch.name
+        A, B, C, D, L = rec.A[:n, :n], rec.B[:n], rec.C[:n], rec.D, rec.L[:n]
+        # nothing outside the used block
+        assert not rec.A[n:].any() and not rec.A[:, n:].any() and not rec.B[n:].any() and not rec.C[n:].any()
+        lam = A[0, 0]
+        assert lam == pytest.approx(max(np.linalg.eigvals(np.asarray(ch.controller_discrete.A)).real), rel=1e-12)
+        assert 0.999 < lam < 1.0, ch.name  # the near-integrator of W1
+        np.testing.assert_allclose(A[0, 1:], 0.0, atol=1e-9 * np.abs(A).max())
+        np.testing.assert_allclose(A[1:, 0], 0.0, atol=1e-9 * np.abs(A).max())
+        assert L[0] == pytest.approx((lam - rho) / C[0], rel=1e-12) and not L[1:].any(), ch.name
+        assert not rec.L[n:].any()
+        # the same transfer function as the design's discrete controller
+        ss = control.ss(A, B, C.reshape(1, n), D.reshape(1, 2), T)
+        z = np.exp(1j * np.array([0.1, 5.0, 300.0]) * T)
+        np.testing.assert_allclose(_freqresp(ss, z), _freqresp(ch.controller_discrete, z), rtol=1e-9)
+    off = HinfController(jin, HinfConfig(antiwindup=False), RATE_HZ, design=design)
+    assert not off.params.channel["L"].any()
+    np.testing.assert_array_equal(off.params.channel["A"], ctrl.params.channel["A"])
+
+
+def test_channels_of_other_orders_equal_their_discrete_controllers(design, jin):
+    """Orders 5, 4, 2, 1 in one controller: each channel's effort == python-control's simulation of
+    its discrete controller (unsaturated), and only the channels with a slow real mode get an ``L``."""
+    base = HinfController(jin, HinfConfig(), RATE_HZ, design=design)
+    systems = _other_orders(base)
+    ctrl = _with_channels(base, systems)
+    assert list(ctrl.params.channel["n_states"]) == [5, 4, 2, 1]
+    L = ctrl.params.channel["L"]
+    assert L[[0, 1, 3]].any(axis=1).all() and not L[2].any()
+    ctrl.reset()
+    rng = np.random.default_rng(5)
+    n = 300
+    roll, p = 0.02 * rng.standard_normal(n), 0.1 * rng.standard_normal(n)
+    h, vz = 1.0 + 0.01 * rng.standard_normal(n), 0.02 * rng.standard_normal(n)
+    ref = np.zeros(REF_SIZE)
+    ref[3] = 1.0
+    ref[2] = 0.01  # a small yaw error for the 2-state yaw controller
+    out = np.empty((n, len(ctrl.signal_names)))
+    for k in range(n):
+        ctrl.update(k / RATE_HZ, _level_measurement(roll[k], p[k], h[k], vz[k]), ref)
+        out[k] = ctrl.signals()
+    assert not out[:, 4].any()
+    t = np.arange(n) / RATE_HZ
+    zeros = np.zeros(n)
+    inputs = ([-roll, -p], [zeros, zeros], [np.full(n, 0.01), zeros], [1.0 - h, -vz])
+    for col, (sys, e) in enumerate(zip(systems, inputs, strict=True)):
+        expected = control.forced_response(sys, t, np.array(e)).outputs
+        np.testing.assert_allclose(out[:, col], np.squeeze(expected), rtol=1e-9, atol=1e-12, err_msg=CHANNELS[col])
+
+
+@pytest.mark.parametrize("orders", ["designed", "5_4_2_1"])
+def test_each_update_follows_the_documented_law(design, jin, orders):
+    """Every update of a run that saturates the mixer now and then, against the equations
+    written with NumPy from the records: ``effort = C x + D [e, e_rate]`` per channel, the mixer's
+    command, and ``x+ = A x + B [e, e_rate] + L delta`` while saturated (``delta`` = realised -
+    demanded effort, only a cut for the altitude channel)."""
+    ctrl = HinfController(jin, HinfConfig(antiwindup_tracking_s=0.02), RATE_HZ, design=design)
+    if orders != "designed":
+        ctrl = _with_channels(ctrl, _other_orders(ctrl), antiwindup_tracking_s=0.02)
+    mixer = ChannelMixer(jin, ctrl.mixer)
+    rng = np.random.default_rng(11)
+    ref = np.zeros(REF_SIZE)
+    ref[3] = 1.0
+    n_saturated, n = 0, 600
+    for k in range(n):
+        if k % 100 == 0:  # steps that saturate the mixer for a while
+            ref[:4] = [rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4), rng.uniform(-1.0, 1.0), rng.uniform(0.0, 3.0)]
+        y = _level_measurement(0.05 * rng.standard_normal(), 0.3 * rng.standard_normal(), 1.0, 0.1)
+        y[MEAS_EULER.start + 1] = 0.05 * rng.standard_normal()
+        x = ctrl.state.x.copy()
+        u = ctrl.update(k / RATE_HZ, y, ref)
+        sig = ctrl.signals()
+        errors = channel_errors(y, ref)
+        effort = np.empty(4)
+        x_next = np.zeros_like(x)
+        u_mix, applied, saturated = mixer.command(sig[:4], y)
+        delta = applied - sig[:4]
+        delta[3] = min(delta[3], 0.0)
+        for ch, rec in enumerate(ctrl.params.channel):
+            m = int(rec.n_states)
+            e = np.array([errors.error[ch], errors.error_rate[ch]])
+            effort[ch] = rec.C[:m] @ x[ch, :m] + rec.D @ e
+            x_next[ch, :m] = rec.A[:m, :m] @ x[ch, :m] + rec.B[:m] @ e + (rec.L[:m] * delta[ch] if saturated else 0.0)
+        np.testing.assert_allclose(sig[:4], effort, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(u, u_mix)
+        assert sig[4] == float(saturated)
+        scale = np.maximum(np.abs(x), np.abs(x_next)).max(axis=1, keepdims=True) + 1e-9
+        np.testing.assert_allclose(ctrl.state.x / scale, x_next / scale, rtol=0.0, atol=1e-12)
+        n_saturated += saturated
+    assert n_saturated >= 50, n_saturated
+    if orders == "designed":  # both regimes, many times each (the made-up channels keep the mixer saturated)
+        assert n - n_saturated >= 50, n_saturated
+    # reset: back to the start of a run
+    ctrl.reset()
+    assert not ctrl.state.x.any()
+
+
+def test_a_channel_beyond_the_record_size_is_refused(design, jin):
+    base = HinfController(jin, HinfConfig(), RATE_HZ, design=design)
+    dt = 1.0 / RATE_HZ
+    big = HINF_MAX_ORDER + 1
+    too_many = control.ss(0.5 * np.eye(big), np.ones((big, 2)), np.ones((1, big)), np.zeros((1, 2)), dt)
+    systems = [ch.controller_discrete for ch in base.design.channels]
+    with pytest.raises(ValueError, match=rf"yaw channel.*{big} states.*HINF_MAX_ORDER = {HINF_MAX_ORDER}"):
+        _with_channels(base, [*systems[:2], too_many, *systems[3:]])
+    one_input = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt)
+    with pytest.raises(ValueError, match=r"roll channel.*\[error, error rate\]"):
+        _with_channels(base, [one_input, *systems[1:]])
+    # the designs themselves fit with room to spare
+    assert max(ch.controller_discrete.nstates for ch in design.channels) < HINF_MAX_ORDER
+
+
+def test_the_python_protocol_flies_the_same_run(jin):
+    """The class's ``update`` is the compiled one: a run flown a period at a time through the
+    protocol (a plain wrapper) equals the compiled loop's."""
+    table = tomllib.loads((ROOT / "scenarios" / "hover_pid.toml").read_text())
+    table["duration_s"] = 1.0
+    table["controller"] = {"kind": "hinf", "model": {"preset": "jin2017"}}
+    s = scenario_from_table(table, base_dir=ROOT / "scenarios")
+    ctrl = HinfController(s.controller_model, HinfConfig(), s.sim.control_rate_hz)
+
+    class Wrapped:
+        rate_hz, signal_names = ctrl.rate_hz, ctrl.signal_names
+        reset, update, signals = ctrl.reset, ctrl.update, ctrl.signals
+
+    compiled = run_scenario(s, seed=1, controller=ctrl)
+    protocol = run_scenario(s, seed=1, controller=Wrapped())
+    for a in ("state", "command", "signals"):
+        np.testing.assert_array_equal(getattr(protocol, a), getattr(compiled, a), err_msg=a)
+    assert np.abs(compiled.signals[:, :4]).max() > 0.0
+
+
 def test_hover_on_the_testbed(jin):
     """jin2017 on the test bed with its sensor noise, from (5, -4, 8) deg at 0.7 m to hover at 1 m:
     roll and pitch within 1.5 deg and altitude within 5 cm after 5 s, true state. The mixer's
@@ -379,6 +541,16 @@ def test_python_api_validates_too():
         HinfWeights(effort_corner_radps=10.0, effort_rolloff_radps=5.0)
     with pytest.raises(ParameterError, match="integrator_shift_radps"):
         HinfConfig(integrator_shift_radps=0.0)
+
+
+def test_public_names_are_importable_from_hinf():
+    from tricopter.control.hinf import HinfConfig as Config
+    from tricopter.control.hinf import design_hinf as design
+    from tricopter.control.hinf import design_to_dict as to_dict
+    from tricopter.control.hinf import format_design as report
+
+    assert (Config, design, to_dict, report) == (HinfConfig, design_hinf, design_to_dict, format_design)
+    assert hinf.HinfWeights is HinfWeights and hinf.generalized_plant is generalized_plant
 
 
 def test_kind_builds_the_controller(jin):

@@ -23,10 +23,12 @@ from tricopter.cli import main
 from tricopter.errors import OutputError, ResultsError
 from tricopter.outputs import check_output_dir
 from tricopter.sim.results import SimResult
-from tricopter.sim.scenario import load_scenario, run_scenario
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 HOVER = ROOT / "scenarios" / "hover_pid.toml"
+EXPERIMENT = ROOT / "scenarios" / "jin2017_experiment.toml"
 ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 
 
@@ -90,7 +92,7 @@ def test_a_finished_run_that_cannot_be_saved_goes_to_a_temporary_directory(tmp_p
 
     monkeypatch.setattr(SimResult, "save", failing)
     scenario = ROOT / "scenarios" / "wind_testbed_pid.toml"
-    code = main(["run", str(scenario), "--out", str(out), "--quiet", "--backend", "numba", "--no-figures"])
+    code = main(["run", str(scenario), "--out", str(out), "--quiet", "--no-figures"])
     err = capsys.readouterr().err
     assert code == 1, err
     assert f"cannot write to {out}: permission denied; the results are in " in err
@@ -98,7 +100,7 @@ def test_a_finished_run_that_cannot_be_saved_goes_to_a_temporary_directory(tmp_p
     try:
         saved = SimResult.load(kept)
         assert saved.termination == "completed" and saved.t_end_s == pytest.approx(saved.t_s[-1])
-        fresh = run_scenario(load_scenario(scenario), backend="numba")
+        fresh = run_scenario(load_scenario(scenario))
         np.testing.assert_array_equal(saved.state, fresh.state)
     finally:
         shutil.rmtree(kept)
@@ -177,18 +179,41 @@ def test_plot_points_into_a_reproduction(tmp_path, results_dir, capsys):
 
 
 # -- interrupted runs -----------------------------------------------------------------------------
-@pytest.mark.parametrize("backend", ["python", "numba"])
-def test_a_stopped_run_keeps_exactly_what_it_flew(backend):
+class _PlainPython:
+    """A Python object of the Controller protocol (not a compiled kind) around a compiled one."""
+
+    def __init__(self, inner):
+        self.inner, self.rate_hz, self.signal_names = inner, inner.rate_hz, inner.signal_names
+
+    def reset(self, rng):
+        self.inner.reset(rng)
+
+    def update(self, t_s, y, ref):
+        return self.inner.update(t_s, y, ref)
+
+    def signals(self):
+        return self.inner.signals()
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python controller"])
+def test_a_stopped_run_keeps_exactly_what_it_flew(loop):
+    from tricopter.sim.run import build_controller
+
     s = load_scenario(ROOT / "scenarios" / "wind_testbed_pid.toml")
     s = dataclasses.replace(s, sim=dataclasses.replace(s.sim, duration_s=4.0), metrics_from_s=0.0)
-    full = run_scenario(s, backend=backend)
+
+    def controller():
+        c = build_controller(s)
+        return c if loop == "compiled" else _PlainPython(c)
+
+    full = run_scenario(s, controller=controller())
     polls = [0]
 
-    def stop() -> bool:
+    def stop() -> bool:  # polled per chunk of 1 % (compiled) or per period (a Python controller)
         polls[0] += 1
-        return polls[0] > 1200 if backend == "python" else polls[0] > 37
+        return polls[0] > (1200 if loop == "python controller" else 37)
 
-    cut = run_scenario(s, backend=backend, stop=stop)
+    cut = run_scenario(s, controller=controller(), stop=stop)
     assert cut.termination == "interrupted" and 0.0 < cut.t_end_s < full.t_end_s
     n = cut.t_s.size - 1  # every row but the final one is a row of the full run
     np.testing.assert_array_equal(cut.state[:n], full.state[:n])
@@ -196,6 +221,15 @@ def test_a_stopped_run_keeps_exactly_what_it_flew(backend):
     assert cut.t_s[-1] == cut.t_end_s
     i = int(np.searchsorted(full.t_s, cut.t_end_s))
     np.testing.assert_allclose(cut.state[-1], full.state[i], rtol=0, atol=0)
+
+
+def _long(tmp_path: Path, source: Path, duration_s: float) -> Path:
+    """``source`` flown ``duration_s`` (long enough to interrupt a compiled run by hand)."""
+    text = source.read_text()
+    lines = [f"duration_s = {duration_s}" if line.startswith("duration_s") else line for line in text.splitlines()]
+    out = tmp_path / source.name
+    out.write_text("\n".join(lines) + "\n")
+    return out
 
 
 def _wait_for_line(proc: subprocess.Popen, needle: str, timeout_s: float = 120.0) -> str:
@@ -214,7 +248,7 @@ def _wait_for_line(proc: subprocess.Popen, needle: str, timeout_s: float = 120.0
 def test_ctrl_c_on_run_saves_the_run_so_far(tmp_path):
     out = tmp_path / "o"
     proc = subprocess.Popen(
-        _cli("run", str(HOVER), "--out", str(out), "--no-figures", "--backend", "python"),
+        _cli("run", str(_long(tmp_path, HOVER, 3000.0)), "--out", str(out), "--no-figures"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -227,14 +261,14 @@ def test_ctrl_c_on_run_saves_the_run_so_far(tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted at t = " in err and f"saved in {out}" in err
     saved = SimResult.load(out)
-    assert saved.termination == "interrupted" and 6.0 <= saved.t_end_s < 30.0
+    assert saved.termination == "interrupted" and 600.0 <= saved.t_end_s < 3000.0
     assert saved.t_s[-1] == pytest.approx(saved.t_end_s)
 
 
 def test_ctrl_c_on_reproduce_stops_both_processes_cleanly(tmp_path):
     out = tmp_path / "o"
     proc = subprocess.Popen(
-        _cli("reproduce", "jin2017", "--out", str(out), "--duration", "30", "--backend", "python"),
+        _cli("reproduce", "jin2017", "--out", str(out), "--scenario", str(_long(tmp_path, EXPERIMENT, 4000.0))),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

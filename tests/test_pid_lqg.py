@@ -1,4 +1,5 @@
-"""Per-channel PID and LQG on the nonlinear tilt tricopter (Yang et al. designs carried over)."""
+"""Per-channel PID and LQG on the nonlinear tilt tricopter (Yang et al. designs carried over), flown by
+their single compiled implementation."""
 
 from __future__ import annotations
 
@@ -7,10 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import tricopter.control.lqg as lqg
 from tricopter.control.lqg import LQGController, LQGGains, design_channels
+from tricopter.control.pid import ChannelPID, ChannelPIDGains
+from tricopter.control.registry import CONTROLLER_KINDS
+from tricopter.errors import ParameterError
 from tricopter.params import load_vehicle, read_toml
 from tricopter.references.setpoint import SetpointSchedule
-from tricopter.sim.scenario import run_scenario, scenario_from_table
+from tricopter.sim.kernels import advance_for
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import scenario_from_table
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -82,4 +89,90 @@ def test_lqg_observer_takes_the_applied_effort():
     ctrl.update(0.0, y, ref)
     assert ctrl.signals()[-1] == 1.0
     demanded_alt = ctrl.signals()[3]
-    assert ctrl.u_prev[3] < 0.9 * demanded_alt
+    assert ctrl.state.u_prev[3] < 0.9 * demanded_alt
+    # the integrator holds while the mixer saturates
+    np.testing.assert_array_equal(ctrl.state.xi, 0.0)
+
+
+def test_lqg_record_holds_the_design():
+    p = load_vehicle("yang2013")
+    ctrl = LQGController(p, LQGGains(), 500.0)
+    assert ctrl.params.dt_s == pytest.approx(1.0 / 500.0)
+    for i, d in enumerate(ctrl.channels):
+        ch = ctrl.params.channel[i]
+        assert ch.b == d.b
+        np.testing.assert_array_equal(ch.A, d.A)
+        np.testing.assert_array_equal(ch.B, d.B[:, 0])
+        np.testing.assert_array_equal(ch.C, d.C)
+        np.testing.assert_array_equal(ch.L, d.L)
+        np.testing.assert_array_equal(ch.K, d.K[0])
+
+
+def test_lqg_refuses_a_design_of_another_size(monkeypatch):
+    real = lqg.design_channels
+
+    def bigger(model, gains, rate_hz):
+        out = real(model, gains, rate_hz)
+        d = out[2]
+        out[2] = lqg.ChannelDesign(d.b, d.lag_s, np.eye(4), d.B, d.C, d.K, d.L, d.closed_loop_poles)
+        return out
+
+    monkeypatch.setattr(lqg, "design_channels", bigger)
+    with pytest.raises(ParameterError, match=r"yaw channel: A has shape \(4, 4\)"):
+        LQGController(load_vehicle("yang2013"), LQGGains(), 500.0)
+
+
+def test_lqg_first_update_starts_the_estimate_from_the_measurement():
+    ctrl = LQGController(load_vehicle("yang2013"), LQGGains(), 500.0)
+    y = np.zeros(12)
+    y[0], y[3], y[8] = 0.05, 0.2, 2.0
+    ref = SetpointSchedule((0.0, 0.0, 0.0, 2.0))(0.0)
+    assert ctrl.state.first
+    ctrl.update(0.0, y, ref)
+    assert not ctrl.state.first
+    assert ctrl.state.x_hat[0, 0] == pytest.approx(0.05)  # y - r of roll
+    assert ctrl.state.x_hat[0, 1] == pytest.approx(0.2)
+    assert ctrl.state.x_hat[0, 2] == 0.0
+    ctrl.update(0.002, y, ref)
+    ctrl.reset(np.random.default_rng(0))
+    assert ctrl.state.first
+    np.testing.assert_array_equal(ctrl.state.x_hat, 0.0)
+    np.testing.assert_array_equal(ctrl.state.xi, 0.0)
+    np.testing.assert_array_equal(ctrl.state.u_prev, 0.0)
+
+
+def test_pid_back_calculation_only_with_anti_windup():
+    """While the mixer saturates, the integrator is driven towards the applied effort with
+    anti-windup, and integrates the bare error without it."""
+    p = load_vehicle("yang2013")
+    y = np.zeros(12)
+    y[8] = 2.0
+    ref = SetpointSchedule((0.0, 0.0, 0.0, 40.0))(0.0)
+    integral = {}
+    for aw in (True, False):
+        ctrl = ChannelPID(p, ChannelPIDGains(anti_windup=aw), 500.0)
+        ctrl.update(0.0, y, ref)
+        assert ctrl.signals()[-1] == 1.0
+        integral[aw] = ctrl.state.pid[3].integral
+        pid = ctrl.params.pid[3]
+        assert ctrl.signals()[3] == pytest.approx(pid.kp * 38.0)
+    assert integral[False] == pytest.approx(ctrl.params.pid[3].dt_s * ctrl.params.pid[3].ki * 38.0)
+    assert integral[True] < integral[False]
+
+
+def test_pid_effort_is_scaled_by_the_nominal_inertia():
+    p = load_vehicle("yang2013")
+    ctrl = ChannelPID(p, ChannelPIDGains(), 500.0)
+    np.testing.assert_array_equal(ctrl.params.inertia, [*np.diag(p.J), p.mass_kg])
+    for i, pid in enumerate(ctrl.params.pid):
+        assert pid.dt_s == pytest.approx(1.0 / 500.0)
+        assert pid.kp > 0 and pid.ki > 0 and pid.kd > 0, i
+
+
+@pytest.mark.parametrize("kind", ["pid", "lqg"])
+def test_kind_is_registered_and_flies_compiled(kind):
+    ctrl = CONTROLLER_KINDS[kind].build(
+        {"pid": ChannelPIDGains(), "lqg": LQGGains()}[kind], load_vehicle("yang2013"), 500.0
+    )
+    assert isinstance(ctrl, {"pid": ChannelPID, "lqg": LQGController}[kind])
+    assert advance_for(ctrl) is not None

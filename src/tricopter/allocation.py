@@ -355,7 +355,8 @@ def _feasible(u0, u1, u2, u3, m):
     """Whether ``u`` is inside every actuator limit (then allocation is the plain inverse)."""
     lo, hi = m.speed_min_radps**2, m.speed_max_radps**2
     w3sq = math.hypot(u2, u3)
-    return lo <= u0 <= hi and lo <= u1 <= hi and u3 > 0.0 and abs(u2) <= math.tan(m.tilt_max_rad) * u3 and lo <= w3sq <= hi
+    tilt_ok = abs(u2) <= math.tan(m.tilt_max_rad) * u3
+    return lo <= u0 <= hi and lo <= u1 <= hi and u3 > 0.0 and tilt_ok and lo <= w3sq <= hi
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -52,10 +52,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .outputs import check_output_dir, save_with_fallback
     from .sim.interrupt import stop_requests
     from .sim.progress import progress_bar
-    from .sim.scenario import load_scenario, run_scenario
+    from .sim.run import run_scenario
+    from .sim.scenario import load_scenario
 
     scenario = load_scenario(
-        args.file, _overrides(seed=("--seed", args.seed), backend=("--backend", args.backend))
+        args.file, _overrides(seed=("--seed", args.seed))
     )
     out = check_output_dir(args.out if args.out is not None else Path("out") / Path(args.file).stem)
     total_s = scenario.sim.duration_s
@@ -73,7 +74,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             problem = problem or f"cannot write the figures to {where}: {exc.strerror or exc}"
     print(
         f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s "
-        f"(seed {result.seed}, {result.backend} backend)"
+        f"(seed {result.seed})"
     )
     print(_metrics_table(result.metrics["tracking"], result.metrics["from_s"]))
     print(
@@ -210,7 +211,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-_JIN_ONLY = ("seed", "controllers", "scenario", "duration", "backend")
+_JIN_ONLY = ("seed", "controllers", "scenario", "duration")
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -262,7 +263,6 @@ def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
         Path(args.scenario) if args.scenario else None,
         seed=args.seed,
         duration_s=args.duration,
-        backend=args.backend,
         notify=lambda text: _note(f"note: {text}"),
     )
     duration = scenarios[controllers[0]].sim.duration_s
@@ -328,9 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_integer, help="override the scenario's seed (an integer >= 0)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--backend", choices=("python", "numba"), help="override the scenario's backend (readable or compiled loop)"
-    )
+    _removed_backend_option(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("validate", help="check scenario and sweep files; every problem with its key path (exit 2)")
@@ -352,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_number, help="shorten the experiment (s)")
     p.add_argument("--workers", type=_bounded(int, 0, strict=True, upper=64), default=2, help="parallel processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--backend", choices=("python", "numba"), help="jin2017: override the scenario's backend")
+    _removed_backend_option(p)
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("linearize", help="hover linear models (12- and 10-state) and per-channel transfer functions")
@@ -382,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="Monte Carlo over uncertain factors (runs.parquet, summary, figures)")
-    p.add_argument("file", help="sweep TOML file (see docs/fast.md)")
+    p.add_argument("file", help="sweep TOML file (see docs/simulation.md)")
     p.add_argument("--out", required=True, help="output directory (an interrupted sweep resumes there)")
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (default: this machine)")
     p.add_argument("--workers", type=_positive_int, help="cores on this machine (default: all it may use)")
@@ -396,6 +394,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="where to write the figures (default: DIR)")
     p.set_defaults(func=_cmd_plot)
     return parser
+
+
+class _RemovedBackend(argparse.Action):
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(
+            f"{option_string} was removed: the readable (python) and compiled (numba) backends were replaced by one "
+            "compiled implementation that every run uses; leave the option out"
+        )
+
+
+def _removed_backend_option(p: argparse.ArgumentParser) -> None:
+    """``--backend`` gives a clear error naming what replaced it (hidden from the help)."""
+    p.add_argument("--backend", action=_RemovedBackend, help=argparse.SUPPRESS)
 
 
 def _bounded(kind: type, lower: float, strict: bool, upper: float | None = None):

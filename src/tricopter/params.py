@@ -34,6 +34,7 @@ __all__ = [
     "VehicleParams",
     "load_vehicle",
     "new_record",
+    "new_records",
     "preset_table",
     "vehicle_from_table",
     "vehicle_record",
@@ -237,6 +238,12 @@ def new_record(dtype: np.dtype) -> np.record:
     and in compiled code alike; it is a view into a one-element array, so compiled code that is
     handed it updates it in place."""
     return np.zeros(1, dtype=dtype).view(np.recarray)[0]
+
+
+def new_records(dtype: np.dtype, n: int) -> np.recarray:
+    """``n`` zeroed records of ``dtype`` whose elements read and write fields by name in Python and
+    in compiled code alike (a ``numpy.recarray``)."""
+    return np.zeros(n, dtype=dtype).view(np.recarray)
 
 
 def vehicle_record(params: VehicleParams) -> np.record:

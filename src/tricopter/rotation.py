@@ -25,12 +25,15 @@ import numpy as np
 
 __all__ = [
     "enu_to_ned",
-    "euler_from_quat_core",
-    "euler_rates_core",
     "euler_from_quat",
+    "euler_from_quat_core",
     "euler_rate_matrix",
+    "euler_rate_matrix_core",
     "euler_rate_matrix_dot",
+    "euler_rate_matrix_dot_core",
     "euler_rate_matrix_inv",
+    "euler_rate_matrix_inv_core",
+    "euler_rates_core",
     "ned_to_enu",
     "quat_conjugate",
     "quat_derivative",
@@ -91,12 +94,52 @@ def rotmat_core(w, x, y, z):
     )
 
 
+# Psi, Psi^-1 and Psi_dot are written once, as the 9 entries (row by row) of a scalar core. The
+# cores use np.sin/np.cos/np.tan, which compiled are libm's (the same as math.*), so that the NumPy
+# functions below can evaluate the very same source on arrays (``core.py_func``) with NumPy's own
+# trigonometry: NumPy's tan differs from libm's by an ulp for some arguments, and the design code
+# (linearization) keeps the values it had.
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def euler_rate_matrix_core(roll, pitch):
+    """``Psi(roll, pitch)`` (``w_B = Psi @ euler_dot``, Jin & Xian eq. 3) as 9 values, row by row."""
+    sf, cf = np.sin(roll), np.cos(roll)
+    st, ct = np.sin(pitch), np.cos(pitch)
+    return 1.0, 0.0, -st, 0.0, cf, ct * sf, 0.0, -sf, ct * cf
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def euler_rate_matrix_inv_core(roll, pitch):
+    """``Psi^{-1}(roll, pitch)`` as 9 values, row by row (singular at pitch = ±90°)."""
+    sf, cf = np.sin(roll), np.cos(roll)
+    ct, tt = np.cos(pitch), np.tan(pitch)
+    return 1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def euler_rate_matrix_dot_core(roll, pitch, roll_rate, pitch_rate):
+    """``Psi_dot``, the time derivative of ``Psi`` along the Euler rates, as 9 values, row by row
+    (it does not depend on yaw or its rate)."""
+    sf, cf = np.sin(roll), np.cos(roll)
+    st, ct = np.sin(pitch), np.cos(pitch)
+    return (
+        0.0,
+        0.0,
+        -ct * pitch_rate,
+        0.0,
+        -sf * roll_rate,
+        -st * sf * pitch_rate + ct * cf * roll_rate,
+        0.0,
+        -cf * roll_rate,
+        -st * cf * pitch_rate - ct * sf * roll_rate,
+    )
+
+
 @nb.njit(cache=True, inline="always")
 def euler_rates_core(roll, pitch, w0, w1, w2):
-    """Euler-angle rates ``Psi^{-1}(roll, pitch) @ w_B`` of the body rate ``w_B = (w0, w1, w2)``."""
-    sf, cf = math.sin(roll), math.cos(roll)
-    ct, tt = math.cos(pitch), math.tan(pitch)
-    return w0 + sf * tt * w1 + cf * tt * w2, cf * w1 + -sf * w2, sf / ct * w1 + cf / ct * w2
+    """Euler-angle rates ``Psi^{-1}(roll, pitch) @ w_B`` of the body rate ``w_B = (w0, w1, w2)``
+    (:func:`euler_rate_matrix_inv_core` applied, its constant ones and zeros left out)."""
+    _, m01, m02, _, m11, m12, _, m21, m22 = euler_rate_matrix_inv_core(roll, pitch)
+    return w0 + m01 * w1 + m02 * w2, m11 * w1 + m12 * w2, m21 * w1 + m22 * w2
 
 
 @nb.njit(cache=True)
@@ -218,57 +261,33 @@ def quat_from_axis_angle(axis: np.ndarray, angle_rad: float) -> np.ndarray:
     return np.concatenate([[np.cos(half)], np.sin(half) * a])
 
 
+def _matrix_of(entries, shape) -> np.ndarray:
+    """The ``(*shape, 3, 3)`` stack of 9 row-major entries (arrays or constants)."""
+    full = [np.broadcast_to(np.asarray(e, dtype=float), shape) for e in entries]
+    return np.stack(full, axis=-1).reshape((*shape, 3, 3))
+
+
 def euler_rate_matrix(euler_rad: np.ndarray) -> np.ndarray:
-    """``Psi(euler)`` with ``w_B = Psi @ euler_dot`` (Jin & Xian eq. 3), shape ``(..., 3, 3)``."""
+    """``Psi(euler)`` with ``w_B = Psi @ euler_dot`` (Jin & Xian eq. 3), shape ``(..., 3, 3)``
+    (:func:`euler_rate_matrix_core`)."""
     e = np.asarray(euler_rad, dtype=float)
-    phi, theta = e[..., 0], e[..., 1]
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
-    zero, one = np.zeros_like(phi), np.ones_like(phi)
-    return np.stack(
-        [
-            np.stack([one, zero, -st], axis=-1),
-            np.stack([zero, cf, ct * sf], axis=-1),
-            np.stack([zero, -sf, ct * cf], axis=-1),
-        ],
-        axis=-2,
-    )
+    return _matrix_of(euler_rate_matrix_core.py_func(e[..., 0], e[..., 1]), e.shape[:-1])
 
 
 def euler_rate_matrix_inv(euler_rad: np.ndarray) -> np.ndarray:
-    """``Psi^{-1}(euler)``: ``euler_dot = Psi^{-1} @ w_B``. Singular at pitch = ±90°."""
+    """``Psi^{-1}(euler)``: ``euler_dot = Psi^{-1} @ w_B``. Singular at pitch = ±90°
+    (:func:`euler_rate_matrix_inv_core`)."""
     e = np.asarray(euler_rad, dtype=float)
-    phi, theta = e[..., 0], e[..., 1]
-    sf, cf = np.sin(phi), np.cos(phi)
-    ct, tt = np.cos(theta), np.tan(theta)
-    zero, one = np.zeros_like(phi), np.ones_like(phi)
-    return np.stack(
-        [
-            np.stack([one, sf * tt, cf * tt], axis=-1),
-            np.stack([zero, cf, -sf], axis=-1),
-            np.stack([zero, sf / ct, cf / ct], axis=-1),
-        ],
-        axis=-2,
-    )
+    return _matrix_of(euler_rate_matrix_inv_core.py_func(e[..., 0], e[..., 1]), e.shape[:-1])
 
 
 def euler_rate_matrix_dot(euler_rad: np.ndarray, euler_dot_radps: np.ndarray) -> np.ndarray:
-    """Time derivative of ``Psi`` along ``euler_dot`` (Jin & Xian spec §2.1)."""
+    """Time derivative of ``Psi`` along ``euler_dot`` (Jin & Xian spec §2.1,
+    :func:`euler_rate_matrix_dot_core`)."""
     e = np.asarray(euler_rad, dtype=float)
     ed = np.asarray(euler_dot_radps, dtype=float)
-    phi, theta = e[..., 0], e[..., 1]
-    dphi, dtheta = ed[..., 0], ed[..., 1]
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
-    zero = np.zeros_like(phi)
-    return np.stack(
-        [
-            np.stack([zero, zero, -ct * dtheta], axis=-1),
-            np.stack([zero, -sf * dphi, -st * sf * dtheta + ct * cf * dphi], axis=-1),
-            np.stack([zero, -cf * dphi, -st * cf * dtheta - ct * sf * dphi], axis=-1),
-        ],
-        axis=-2,
-    )
+    entries = euler_rate_matrix_dot_core.py_func(e[..., 0], e[..., 1], ed[..., 0], ed[..., 1])
+    return _matrix_of(entries, np.broadcast_shapes(e.shape[:-1], ed.shape[:-1]))
 
 
 # --- Conversions to other conventions -------------------------------------------------------

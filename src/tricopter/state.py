@@ -1,7 +1,7 @@
 """The one flat state layout shared by every part of the package.
 
 The truth plant's state is a float64 vector of length :data:`STATE_SIZE` (a batch adds leading
-axes). Every module, readable or compiled, addresses it through the slices defined here, never
+axes). Every module, Python or compiled, addresses it through the slices defined here, never
 through literal indices.
 
 =========  =====  ============================================  =========

@@ -34,9 +34,9 @@ __all__ = [
     "next_uint64",
     "seed_stream",
     "standard_normal",
+    "store_stream",
     "stream_of",
     "stream_state",
-    "store_stream",
 ]
 
 STREAM_SIZE = 4

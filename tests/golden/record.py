@@ -20,10 +20,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from test_fast_sim import ARRAYS, BASE, KINDS, free_flight_table, short_table  # noqa: E402
+from helpers import ARRAYS, BASE, KINDS, free_flight_table, short_table  # noqa: E402
 from tricopter.experiments import jin2017  # noqa: E402
 from tricopter.outputs import jsonable  # noqa: E402
-from tricopter.sim.scenario import run_scenario, scenario_from_table  # noqa: E402
+from tricopter.sim.run import run_scenario  # noqa: E402
+from tricopter.sim.scenario import scenario_from_table  # noqa: E402
 
 
 def cases() -> dict[str, tuple[dict, int | None, int]]:
@@ -36,7 +37,7 @@ def cases() -> dict[str, tuple[dict, int | None, int]]:
     t["disturbances"][1]["torque_B_Nm"] = [8.0, 0.0, 0.0]
     out["termination_hinf"] = (t, None, 10)
     for kind in jin2017.CONTROLLERS:
-        out[f"experiment_{kind}"] = ({**jin2017.experiment_table(kind), "backend": "numba"}, 2017, 500)
+        out[f"experiment_{kind}"] = (jin2017.experiment_table(kind), 2017, 500)
     return out
 
 
@@ -50,7 +51,7 @@ def main() -> None:
     meta: dict[str, dict] = {}
     for name, (table, seed, every) in cases().items():
         s = scenario_from_table(copy.deepcopy(table), base_dir=BASE)
-        r = run_scenario(s, seed=seed, backend="numba")
+        r = run_scenario(s, seed=seed)
         rows = decimate(r.t_s.size, every)
         for a in ARRAYS:
             arrays[f"{name}/{a}"] = getattr(r, a)[rows]

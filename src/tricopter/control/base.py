@@ -64,10 +64,12 @@ class KindKernels:
         The kind's copy of :func:`tricopter.sim.loop.advance_body` with ``update`` compiled in: a
         user's own kind defines it beside its update (``docs/controllers.md``); the shipped kinds'
         are in :mod:`tricopter.sim.kernels`.
+    batch : compiled function, optional
+        The kind's copy of :func:`tricopter.sim.batch_loop.batch_body` (batches and sweeps).
     """
 
-    def __init__(self, update, reset, advance=None):
-        self.update, self.reset, self.advance = update, reset, advance
+    def __init__(self, update, reset, advance=None, batch=None):
+        self.update, self.reset, self.advance, self.batch = update, reset, advance, batch
 
 
 class CompiledController:

@@ -29,8 +29,14 @@ import numpy as np
 from ..allocation import MixerModel
 from ..params import VehicleParams, new_record
 from .base import CompiledController, KindKernels
-from .channels import CHANNEL_MIXER, I_ALT, MIN_TILT_COMPENSATION, channel_command_into, channel_errors_into
-from .channels import channel_mixer_record
+from .channels import (
+    CHANNEL_MIXER,
+    I_ALT,
+    MIN_TILT_COMPENSATION,
+    channel_command_into,
+    channel_errors_into,
+    channel_mixer_record,
+)
 from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
 __all__ = ["CASCADED_PID_PARAMS", "CASCADED_PID_STATE", "CascadedPID", "CascadedPIDGains", "reset", "update"]
@@ -192,7 +198,8 @@ class CascadedPID(CompiledController):
         p.J_inv_per_kgm2[:] = model.J_inv
         p.attitude_kp_per_s[:] = g.attitude_kp_per_s
         for i in range(3):
-            p.rate_pid[i] = pid_record(g.rate_kp_per_s[i], g.rate_ki_per_s2[i], g.rate_kd[i], dt, g.rate_derivative_filter_s)
+            kp, ki, kd = g.rate_kp_per_s[i], g.rate_ki_per_s2[i], g.rate_kd[i]
+            p.rate_pid[i] = pid_record(kp, ki, kd, dt, g.rate_derivative_filter_s)
         p.altitude_pid = pid_record(g.altitude_kp_per_s2, g.altitude_ki_per_s3, g.altitude_kd_per_s, dt)
         self.params = p
         self.state = new_record(CASCADED_PID_STATE)

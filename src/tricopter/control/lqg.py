@@ -12,12 +12,17 @@ discretised (zero-order hold) at the control rate and augmented with the integra
 * Observer: ``dlqe`` with the process noise at the input and the measurement noise of the nominal
   sensor levels; it is fed the APPLIED effort (what the mixer could realise), so saturation does
   not corrupt the estimate, and the integrator is frozen while the mixer saturates.
+
+The design stays in python-control and fills the parameter record once (:class:`LQGController`);
+the per-sample estimator and feedback are compiled (:func:`update`, :func:`reset`) on the
+:data:`LQG_PARAMS` and :data:`LQG_STATE` records.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from .._lazy import lazy_import
@@ -25,17 +30,32 @@ from .._schema import TableReader
 from ..allocation import MixerModel
 from ..dynamics.linearize import EulerLayout, linearize
 from ..dynamics.plant import Mount
-from ..params import VehicleParams
-from ..references.setpoint import N_ETA
+from ..errors import ParameterError
+from ..params import VehicleParams, new_record
+from ..references.setpoint import N_ETA, REF_ACC
 from ..state import N_ROTORS
-from .channels import ChannelMixer, channel_errors
+from .base import CompiledController, KindKernels
+from .channels import CHANNEL_MIXER, channel_command_into, channel_errors_into, channel_mixer_record
 from .kinds import POSITIVE, ControllerKind, read_gains
 
 control = lazy_import("control")  # python-control: loaded when first used
 
-__all__ = ["LQG_KIND", "ChannelDesign", "LQGController", "LQGGains", "design_channels"]
+__all__ = [
+    "LQG_CHANNEL",
+    "LQG_KIND",
+    "LQG_PARAMS",
+    "LQG_STATE",
+    "ChannelDesign",
+    "LQGController",
+    "LQGGains",
+    "design_channels",
+    "reset",
+    "update",
+]
 
 _FORCE_Z, _TORQUE = 2, slice(3, 6)
+_ACC = REF_ACC.start
+_CHANNEL_NAMES = ("roll", "pitch", "yaw", "altitude")
 
 
 @dataclass(frozen=True)
@@ -121,7 +141,131 @@ def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> li
     return out
 
 
-class LQGController:
+LQG_CHANNEL = np.dtype(
+    [
+        ("b", "f8"),  # effort -> acceleration: 1/J_i (1/(kg m^2)), 1/m (1/kg) for altitude
+        ("A", "f8", (3, 3)),  # discrete model of x = [y, y_dot, a] (zero-order hold)
+        ("B", "f8", (3,)),
+        ("C", "f8", (2, 3)),  # measured [y, y_dot]
+        ("L", "f8", (3, 2)),  # Kalman gain
+        ("K", "f8", (4,)),  # LQR gain on [x_hat, xi]
+    ],
+    align=True,
+)
+LQG_PARAMS = np.dtype(
+    [
+        ("mix", CHANNEL_MIXER),  # the nominal vehicle and its mixer
+        ("dt_s", "f8"),
+        ("channel", LQG_CHANNEL, (N_ETA,)),  # roll, pitch, yaw, altitude
+    ],
+    align=True,
+)
+LQG_STATE = np.dtype(
+    [
+        ("x_hat", "f8", (N_ETA, 3)),  # estimate of [y - r, y_dot - r_dot, a] per channel
+        ("xi", "f8", (N_ETA,)),  # integral of y - r
+        ("u_prev", "f8", (N_ETA,)),  # the effort the mixer applied at the last update (observer input)
+        ("first", "?"),  # the next update initialises the estimate from the measurement
+        # scratch of an update (not state): errors, their rates, efforts, applied efforts
+        ("error", "f8", (N_ETA,)),
+        ("error_rate", "f8", (N_ETA,)),
+        ("effort", "f8", (N_ETA,)),
+        ("applied", "f8", (N_ETA,)),
+    ],
+    align=True,
+)
+_SHAPES = {"A": (3, 3), "B": (3, 1), "C": (2, 3), "L": (3, 2), "K": (1, 4)}
+
+
+@nb.njit(cache=True, error_model="numpy")
+def update(t_s, y, ref, cp, cs, u, sig):
+    """One update: the command into ``u`` (4), the signals ``[u_roll, u_pitch, u_yaw, u_alt,
+    saturated]`` (the efforts) into ``sig``; advances ``cs``.
+
+    Per channel, in error coordinates (the output is ``y - r = -error``): the Kalman update
+    ``x_hat = p + L (m - C p)`` of the prior ``p = A x_hat + B u_prev``, then the effort
+    ``-K [x_hat, xi] + r_ddot / b``.
+
+    Parameters
+    ----------
+    t_s : float
+        Time (s); unused.
+    y, ref : numpy.ndarray, shape (12,)
+        Measurement (MEAS layout) and reference (REF layout).
+    cp, cs : numpy.record
+        :data:`LQG_PARAMS` and :data:`LQG_STATE`.
+    u, sig : numpy.ndarray
+    """
+    err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
+    channel_errors_into(y, ref, err, rate)
+    first = cs.first
+    for i in range(N_ETA):
+        ch = cp.channel[i]
+        x = cs.x_hat[i]
+        m0 = -err[i]
+        m1 = -rate[i]
+        if first:
+            x[0] = m0
+            x[1] = m1
+            x[2] = 0.0
+        else:
+            A, B, C, L = ch.A, ch.B, ch.C, ch.L
+            u_prev = cs.u_prev[i]
+            p0 = (A[0, 0] * x[0] + A[0, 1] * x[1] + A[0, 2] * x[2]) + B[0] * u_prev
+            p1 = (A[1, 0] * x[0] + A[1, 1] * x[1] + A[1, 2] * x[2]) + B[1] * u_prev
+            p2 = (A[2, 0] * x[0] + A[2, 1] * x[1] + A[2, 2] * x[2]) + B[2] * u_prev
+            v0 = m0 - (C[0, 0] * p0 + C[0, 1] * p1 + C[0, 2] * p2)  # innovation
+            v1 = m1 - (C[1, 0] * p0 + C[1, 1] * p1 + C[1, 2] * p2)
+            x[0] = p0 + (L[0, 0] * v0 + L[0, 1] * v1)
+            x[1] = p1 + (L[1, 0] * v0 + L[1, 1] * v1)
+            x[2] = p2 + (L[2, 0] * v0 + L[2, 1] * v1)
+        K = ch.K
+        kx = K[0] * x[0] + K[1] * x[1] + K[2] * x[2] + K[3] * cs.xi[i]
+        effort[i] = -kx + ref[_ACC + i] / ch.b
+    cs.first = False
+    b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
+    saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
+    # the observer takes what the mixer could apply; the integrator holds while saturated
+    for i in range(N_ETA):
+        cs.u_prev[i] = applied[i]
+    if not saturated:
+        dt = cp.dt_s
+        for i in range(N_ETA):
+            cs.xi[i] += dt * -err[i]
+    for i in range(N_ETA):
+        sig[i] = effort[i]
+    sig[N_ETA] = 1.0 if saturated else 0.0
+
+
+@nb.njit(cache=True)
+def reset(cp, cs):
+    """Estimates, integrators and the held effort zeroed; the next update starts the estimate."""
+    for i in range(N_ETA):
+        for j in range(3):
+            cs.x_hat[i, j] = 0.0
+        cs.xi[i] = 0.0
+        cs.u_prev[i] = 0.0
+    cs.first = True
+
+
+def _channel_record(rec: np.record, name: str, ch: ChannelDesign) -> None:
+    """Fill an :data:`LQG_CHANNEL` record from a design, refusing matrices of another size."""
+    for field_name, shape in _SHAPES.items():
+        got = np.shape(getattr(ch, field_name))
+        if got != shape:
+            raise ParameterError(
+                f"lqg {name} channel: {field_name} has shape {got}; the compiled controller holds a "
+                f"3-state channel model ({field_name} of shape {shape})"
+            )
+    rec.b = ch.b
+    rec.A[:] = ch.A
+    rec.B[:] = np.asarray(ch.B)[:, 0]
+    rec.C[:] = ch.C
+    rec.L[:] = ch.L
+    rec.K[:] = np.asarray(ch.K)[0]
+
+
+class LQGController(CompiledController):
     """Per-channel LQG with integral action (see the module docstring).
 
     Parameters
@@ -130,50 +274,28 @@ class LQGController:
         The nominal vehicle: linearized for the design, and used by the mixer.
     gains : LQGGains
     rate_hz : float
+
+    Attributes
+    ----------
+    channels : list of ChannelDesign
+        The design (roll, pitch, yaw, altitude) the parameter record holds.
     """
 
+    kernels = KindKernels(update, reset)
     signal_names: tuple[str, ...] = ("u_roll", "u_pitch", "u_yaw", "u_alt", "saturated")
 
     def __init__(self, model: VehicleParams, gains: LQGGains, rate_hz: float):
         self.model, self.gains, self.rate_hz = model, gains, float(rate_hz)
-        self.dt = 1.0 / self.rate_hz
         self.channels = design_channels(model, gains, self.rate_hz)
-        self.mix = ChannelMixer(model, MixerModel.from_vehicle(model))
-        self.reset(np.random.default_rng(0))
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Zero estimates and integrators (deterministic; ``rng`` is unused)."""
-        self.x_hat = [np.zeros(3) for _ in self.channels]
-        self.xi = np.zeros(N_ETA)
-        self.u_prev = np.zeros(N_ETA)
-        self._first = True
-        self._signals = np.zeros(len(self.signal_names))
-
-    def update(self, t_s: float, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        e = channel_errors(y, ref)
-        effort = np.empty(N_ETA)
-        for i, ch in enumerate(self.channels):
-            # work in error coordinates: the channel's output is y - r = -error
-            meas = np.array([-e.error[i], -e.error_rate[i]])
-            if self._first:
-                self.x_hat[i] = np.array([meas[0], meas[1], 0.0])
-            else:
-                prior = ch.A @ self.x_hat[i] + ch.B[:, 0] * self.u_prev[i]
-                self.x_hat[i] = prior + ch.L @ (meas - ch.C @ prior)
-            xa = np.concatenate([self.x_hat[i], [self.xi[i]]])
-            effort[i] = -(ch.K @ xa)[0] + e.ref_acc[i] / ch.b
-        self._first = False
-        u, applied, saturated = self.mix.command(effort, e)
-        # the observer takes what the mixer could apply; the integrator holds while saturated
-        self.u_prev = applied
-        if not saturated:
-            self.xi += self.dt * np.array([-e.error[i] for i in range(N_ETA)])
-        self._signals[:N_ETA] = effort
-        self._signals[N_ETA] = float(saturated)
-        return u
-
-    def signals(self) -> np.ndarray:
-        return self._signals.copy()
+        p = new_record(LQG_PARAMS)
+        p.mix = channel_mixer_record(model, MixerModel.from_vehicle(model))
+        p.dt_s = 1.0 / self.rate_hz
+        for i, (name, ch) in enumerate(zip(_CHANNEL_NAMES, self.channels, strict=True)):
+            _channel_record(p.channel[i], name, ch)
+        self.params = p
+        self.state = new_record(LQG_STATE)
+        self._init_buffers()
+        self.reset()
 
 
 def _read(reader: TableReader) -> LQGGains | None:

@@ -6,23 +6,30 @@ the mixer could actually realise. The PID output is an acceleration; it is scale
 inertia (mass for altitude) into a torque (thrust correction). Default gains place the poles of
 the ideal loop on ``1/s²`` at ``(s + w/2)(s² + 1.8 w s + w²)`` for the requested 2 % settling time
 (the tuned design of the Yang reproduction, ``experiments.yang2013.tuned_pid_gains``).
+
+Compiled once (:func:`update`, :func:`reset`) on a :data:`CHANNEL_PID_PARAMS` record and a
+:data:`CHANNEL_PID_STATE` record; :class:`ChannelPID` builds them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from .._schema import TableReader
 from ..allocation import MixerModel
-from ..params import VehicleParams
-from ..references.setpoint import N_ETA
-from .channels import I_ALT, ChannelMixer, altitude_limit_only, channel_errors
+from ..params import VehicleParams, new_record
+from ..references.setpoint import N_ETA, REF_ACC
+from .base import CompiledController, KindKernels
+from .channels import CHANNEL_MIXER, I_ALT, channel_command_into, channel_errors_into, channel_mixer_record
 from .kinds import POSITIVE, ControllerKind, read_gains
-from .pid_element import PIDElement
+from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
-__all__ = ["PID_KIND", "ChannelPID", "ChannelPIDGains"]
+__all__ = ["CHANNEL_PID_PARAMS", "CHANNEL_PID_STATE", "PID_KIND", "ChannelPID", "ChannelPIDGains", "reset", "update"]
+
+_ACC = REF_ACC.start
 
 
 @dataclass(frozen=True)
@@ -46,7 +53,71 @@ class ChannelPIDGains:
     anti_windup: bool = True
 
 
-class ChannelPID:
+CHANNEL_PID_PARAMS = np.dtype(
+    [
+        ("mix", CHANNEL_MIXER),  # the nominal vehicle and its mixer
+        ("inertia", "f8", (N_ETA,)),  # effort per acceleration: J_xx, J_yy, J_zz (kg m^2), mass (kg); nominal
+        ("anti_windup", "?"),  # back-calculation with the applied effort
+        ("pid", PID, (N_ETA,)),  # roll, pitch, yaw, altitude; output rad/s^2 (m/s^2)
+    ],
+    align=True,
+)
+CHANNEL_PID_STATE = np.dtype(
+    [
+        ("pid", PID_STATE, (N_ETA,)),
+        # scratch of an update (not state): errors, their rates, efforts, applied efforts
+        ("error", "f8", (N_ETA,)),
+        ("error_rate", "f8", (N_ETA,)),
+        ("effort", "f8", (N_ETA,)),
+        ("applied", "f8", (N_ETA,)),
+    ],
+    align=True,
+)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def update(t_s, y, ref, cp, cs, u, sig):
+    """One update: the command into ``u`` (4), the signals ``[acc_roll, acc_pitch, acc_yaw,
+    acc_alt, saturated]`` into ``sig``; advances ``cs``.
+
+    Parameters
+    ----------
+    t_s : float
+        Time (s); unused.
+    y, ref : numpy.ndarray, shape (12,)
+        Measurement (MEAS layout) and reference (REF layout).
+    cp, cs : numpy.record
+        :data:`CHANNEL_PID_PARAMS` and :data:`CHANNEL_PID_STATE`.
+    u, sig : numpy.ndarray
+    """
+    err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
+    channel_errors_into(y, ref, err, rate)
+    inertia = cp.inertia
+    for i in range(N_ETA):
+        # D on the measured rate; the reference acceleration fed forward
+        acc = pid_update(cp.pid[i], cs.pid[i], err[i], True, -rate[i])
+        acc += ref[_ACC + i]
+        sig[i] = acc
+        effort[i] = acc * inertia[i]
+    b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
+    saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
+    # a raised collective is no limit of the altitude channel (altitude_limit_only)
+    applied[I_ALT] = min(applied[I_ALT], effort[I_ALT])
+    limited = saturated and cp.anti_windup
+    for i in range(N_ETA):
+        acc_applied = applied[i] / inertia[i] - ref[_ACC + i] if limited else 0.0
+        pid_commit(cp.pid[i], cs.pid[i], limited, acc_applied)
+    sig[N_ETA] = 1.0 if saturated else 0.0
+
+
+@nb.njit(cache=True)
+def reset(cp, cs):
+    """Every integrator zeroed."""
+    for i in range(N_ETA):
+        pid_reset(cs.pid[i])
+
+
+class ChannelPID(CompiledController):
     """Per-channel PID controller.
 
     Parameters
@@ -57,41 +128,25 @@ class ChannelPID:
     rate_hz : float
     """
 
+    kernels = KindKernels(update, reset)
     signal_names: tuple[str, ...] = ("acc_roll", "acc_pitch", "acc_yaw", "acc_alt", "saturated")
 
     def __init__(self, model: VehicleParams, gains: ChannelPIDGains, rate_hz: float):
-        from ..experiments.yang2013 import tuned_pid_gains
+        from .pid_design import tuned_pid_gains  # imports python-control: only when built
 
         self.model, self.gains, self.rate_hz = model, gains, float(rate_hz)
         dt = 1.0 / self.rate_hz
-        self.scale = np.array([*np.diag(model.J), model.mass_kg])
-        self.pids = []
-        for ts in gains.settling_s:
+        p = new_record(CHANNEL_PID_PARAMS)
+        p.mix = channel_mixer_record(model, MixerModel.from_vehicle(model))
+        p.inertia[:] = [*np.diag(model.J), model.mass_kg]
+        p.anti_windup = bool(gains.anti_windup)
+        for i, ts in enumerate(gains.settling_s):
             g = tuned_pid_gains(1.0, 2, ts, gains.derivative_filter_ratio)
-            self.pids.append(PIDElement(g.kp, g.ki, g.kd, dt, g.kd / (g.filter_ratio * g.kp)))
-        self.mix = ChannelMixer(model, MixerModel.from_vehicle(model))
-        self._signals = np.zeros(len(self.signal_names))
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Zero the integrators (deterministic; ``rng`` is unused)."""
-        for pid in self.pids:
-            pid.reset()
-
-    def update(self, t_s: float, y: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        e = channel_errors(y, ref)
-        acc = np.array([pid.update(e.error[i], measured_rate=-e.error_rate[i]) for i, pid in enumerate(self.pids)])
-        acc += e.ref_acc
-        effort = acc * self.scale
-        u, applied, saturated = self.mix.command(effort, e)
-        applied[I_ALT] = altitude_limit_only(applied[I_ALT], effort[I_ALT])
-        for i, pid in enumerate(self.pids):
-            pid.commit(applied[i] / self.scale[i] - e.ref_acc[i] if saturated and self.gains.anti_windup else None)
-        self._signals[:N_ETA] = acc
-        self._signals[N_ETA] = float(saturated)
-        return u
-
-    def signals(self) -> np.ndarray:
-        return self._signals.copy()
+            p.pid[i] = pid_record(g.kp, g.ki, g.kd, dt, g.kd / (g.filter_ratio * g.kp))
+        self.params = p
+        self.state = new_record(CHANNEL_PID_STATE)
+        self._init_buffers()
+        self.reset()
 
 
 def _read(reader: TableReader) -> ChannelPIDGains | None:

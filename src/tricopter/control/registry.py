@@ -7,8 +7,12 @@ built from the controller's NOMINAL vehicle model only: the true vehicle never r
 from __future__ import annotations
 
 from .._schema import TableReader
+from .adaptive_st import ADAPTIVE_ST_KIND
 from .cascaded_pid import CascadedPID, CascadedPIDGains
+from .hinf import HINF_KIND
 from .kinds import ControllerKind, read_gains
+from .lqg import LQG_KIND
+from .pid import PID_KIND
 
 __all__ = ["CONTROLLER_KINDS", "ControllerKind", "read_gains", "register"]
 
@@ -31,4 +35,7 @@ register(
         build=lambda gains, model, rate_hz: CascadedPID(model, gains, rate_hz),
     )
 )
-# PORTING: register(ADAPTIVE_ST_KIND), register(PID_KIND), register(LQG_KIND), register(HINF_KIND)
+register(ADAPTIVE_ST_KIND)
+register(PID_KIND)
+register(LQG_KIND)
+register(HINF_KIND)

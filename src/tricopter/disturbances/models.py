@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 from scipy.linalg import expm, solve_discrete_lyapunov
 
-from ..params import new_record
+from ..params import new_record, new_records
 from ..state import EXT_FORCE_B, EXT_SIZE, EXT_TORQUE_B, EXT_WIND_W
 from ..streams import SharedStreams, standard_normal
 
@@ -243,8 +243,9 @@ class _Member:
         """Start over with randomness from ``rng``, to be sampled every ``dt_s``."""
         self._rng = rng
         self._record = self.record(dt_s)
-        self._members = np.array([self._record], dtype=DISTURBANCE)
-        self._states = np.zeros(1, dtype=DISTURBANCE_STATE)
+        self._members = new_records(DISTURBANCE, 1)
+        self._members[0] = self._record
+        self._states = new_records(DISTURBANCE_STATE, 1)
         with SharedStreams((rng,)) as streams:
             reset_disturbances_into(1, self._members, self._states, streams)
 
@@ -432,22 +433,20 @@ class DisturbanceSet:
         size = len(self.members) if size is None else size
         if len(self.members) > size:
             raise ValueError(f"a run holds at most {size} disturbances, this set has {len(self.members)}")
-        out = np.zeros(size, dtype=DISTURBANCE)
+        out = new_records(DISTURBANCE, size)
         for m, member in enumerate(self.members):
             out[m] = member.record(dt_s)
         return out
 
     def reset(self, rng: np.random.Generator, dt_s: float) -> None:
-        """Spawn one independent stream per member from ``rng`` (member ``i`` gets child ``i``)."""
-        self._rngs = tuple(rng.spawn(len(self.members)))
-        self._records = self.records(dt_s)
-        self._states = np.zeros(len(self.members), dtype=DISTURBANCE_STATE)
-        with SharedStreams(self._rngs) as streams:
-            reset_disturbances_into(len(self.members), self._records, self._states, streams)
+        """Spawn one independent stream per member from ``rng`` (member ``i`` gets child ``i``) and
+        reset each member with it (a simulation run seeds the same streams inside its record)."""
+        for member, child in zip(self.members, rng.spawn(len(self.members)), strict=True):
+            member.reset(child, dt_s)
 
     def sample(self, t_s: float) -> np.ndarray:
-        """Sum of the members' external inputs at ``t_s``."""
+        """Sum of the members' external inputs at ``t_s`` (in member order, as the run's loop adds them)."""
         ext = np.zeros(EXT_SIZE)
-        with SharedStreams(self._rngs) as streams:
-            sample_disturbances_into(float(t_s), len(self.members), self._records, self._states, streams, ext)
+        for member in self.members:
+            ext += member.sample(t_s)
         return ext

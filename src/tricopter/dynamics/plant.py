@@ -259,7 +259,8 @@ def rotor_wrench(omega_radps: np.ndarray, tilt_rad: float, params: VehicleParams
     -------
     force_B_N, torque_B_Nm : numpy.ndarray, shape (3,)
     """
-    w = _rotor_wrench(float(omega_radps[0]), float(omega_radps[1]), float(omega_radps[2]), float(tilt_rad), params.record)
+    o1, o2, o3 = (float(w) for w in omega_radps[:3])
+    w = _rotor_wrench(o1, o2, o3, float(tilt_rad), params.record)
     return np.array(w[:3]), np.array(w[3:])
 
 

@@ -28,7 +28,8 @@ from ..params import read_toml
 from ..sim.interrupt import stop_requests
 from ..sim.progress import percent_lines
 from ..sim.results import SimResult
-from ..sim.scenario import run_scenario, scenario_from_table, with_controller
+from ..sim.run import run_scenario
+from ..sim.scenario import scenario_from_table, with_controller
 
 __all__ = [
     "CONTROLLERS",
@@ -231,12 +232,11 @@ def experiment_scenarios(
     *,
     seed: int | None = None,
     duration_s: float | None = None,
-    backend: str | None = None,
     notify=None,
 ) -> dict[str, Any]:
     """The validated scenario of each controller: the file checked as written first, then with
-    ``seed``, ``duration_s`` and ``backend`` as the command-line options ``--seed``,
-    ``--duration`` and ``--backend`` (same ranges; problems name the option). A shortened
+    ``seed`` and ``duration_s`` as the command-line options ``--seed`` and ``--duration`` (same
+    ranges; problems name the option). A shortened
     experiment leaves out the disturbances and steps that would start after its end, and says so
     through ``notify(text)``."""
     path = Path(scenario_path or _default_scenario_path())
@@ -247,8 +247,6 @@ def experiment_scenarios(
         overrides["seed"] = ("--seed", seed)
     if duration_s is not None:
         overrides["duration_s"] = ("--duration", duration_s)
-    if backend is not None:
-        overrides["backend"] = ("--backend", backend)
     out = {}
     for c in controllers:
         t = with_controller(copy.deepcopy(table), c)
@@ -268,7 +266,6 @@ def run_experiment(
     workers: int = 2,
     show_progress: bool = True,
     duration_s: float | None = None,
-    backend: str | None = None,
     notify: Callable[[str], None] | None = None,
     scenarios: dict[str, Any] | None = None,
 ) -> tuple[dict[str, SimResult], dict[str, Any]]:
@@ -286,13 +283,11 @@ def run_experiment(
     show_progress : bool
     duration_s : float, optional
         Shorten the experiment (for quick looks and tests).
-    backend : {"python", "numba"}, optional
-        Overrides the scenario's backend (the compiled one gives the same numbers ~40x sooner).
     notify : callable, optional
         Told what a shortened experiment leaves out.
     scenarios : dict of str to Scenario, optional
         Already validated by :func:`experiment_scenarios` (then ``controllers``, ``scenario_path``,
-        ``seed``, ``duration_s`` and ``backend`` are not used).
+        ``seed`` and ``duration_s`` are not used).
 
     Returns
     -------
@@ -302,7 +297,7 @@ def run_experiment(
     """
     if scenarios is None:
         scenarios = experiment_scenarios(
-            controllers, scenario_path, seed=seed, duration_s=duration_s, backend=backend, notify=notify
+            controllers, scenario_path, seed=seed, duration_s=duration_s, notify=notify
         )
     controllers = tuple(scenarios)
     runs = _fly([(c, scenarios[c], show_progress) for c in controllers], workers)

@@ -1,7 +1,8 @@
 """Scenarios, the simulation loop and results."""
 
 from .results import SimResult
-from .scenario import Scenario, load_scenario, run_scenario, scenario_from_table
+from .run import build_controller, initial_state, run_scenario
+from .scenario import Scenario, load_scenario, scenario_from_table
 from .simulator import SimConfig, Termination, TerminationLimits, simulate
 
 __all__ = [
@@ -10,6 +11,8 @@ __all__ = [
     "SimResult",
     "Termination",
     "TerminationLimits",
+    "build_controller",
+    "initial_state",
     "load_scenario",
     "run_scenario",
     "scenario_from_table",

@@ -49,7 +49,7 @@ WINDOW_STATS = np.dtype(
     [
         ("max_abs", "f8"),  # of the true error
         ("sum_sq", "f8"),
-        ("sum", "f8"),
+        ("sum_e", "f8"),  # of the true error
         ("n", "f8"),  # samples in the window
         ("max_abs_meas", "f8"),  # of the measured error
         ("sum_sq_meas", "f8"),
@@ -159,7 +159,7 @@ def _fold(m, c, e, em, t):
             if ae > s.max_abs:
                 s.max_abs = ae
             s.sum_sq += e * e
-            s.sum += e
+            s.sum_e += e
             s.n += 1.0
             if aem > s.max_abs_meas:
                 s.max_abs_meas = aem
@@ -218,7 +218,7 @@ def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
             has = n > 0
             out[f"{w}.{ch}.max_abs"] = float(s["max_abs"]) if has else math.nan
             out[f"{w}.{ch}.rms"] = math.sqrt(s["sum_sq"] / n) if has else math.nan
-            out[f"{w}.{ch}.mean"] = float(s["sum"] / n) if has else math.nan
+            out[f"{w}.{ch}.mean"] = float(s["sum_e"] / n) if has else math.nan
             out[f"{w}.{ch}.max_abs_meas"] = float(s["max_abs_meas"]) if has else math.nan
             out[f"{w}.{ch}.rms_meas"] = math.sqrt(s["sum_sq_meas"] / n) if has else math.nan
     for k, ev in enumerate(spec.events):

@@ -53,8 +53,6 @@ class SimResult:
         The scenario as resolved (for the summary).
     metrics : dict
     version : str
-    backend : str
-        ``"python"`` or ``"numba"`` (which loop produced it).
     """
 
     t_s: np.ndarray
@@ -72,7 +70,6 @@ class SimResult:
     scenario: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     version: str = ""
-    backend: str = "python"
 
     def with_metadata(self, **changes: Any) -> SimResult:
         """A copy with some metadata fields replaced."""
@@ -112,7 +109,6 @@ class SimResult:
             "n_samples": int(self.t_s.size),
             "seed": self.seed,
             "version": self.version,
-            "backend": self.backend,
             "signal_names": list(self.signal_names),
             "metrics": self.metrics,
             "scenario": self.scenario,
@@ -188,7 +184,6 @@ class SimResult:
             scenario=summary["scenario"],
             metrics=summary["metrics"],
             version=summary["version"],
-            backend=summary.get("backend", "python"),
         )
 
 

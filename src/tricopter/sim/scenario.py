@@ -2,7 +2,8 @@
 
 See ``docs/scenarios.md`` for every key. :func:`load_scenario` validates the whole file and
 raises one :class:`~tricopter.errors.ScenarioError` listing every problem with its key path, the
-value and the allowed range. :func:`run_scenario` builds the parts and runs :func:`simulate`.
+value and the allowed range. Reading a scenario is not running it: :mod:`tricopter.sim.run` builds
+the parts and flies them.
 """
 
 from __future__ import annotations
@@ -13,38 +14,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .. import __version__
 from .._schema import TableReader, merge_tables
-from .._threads import one_blas_thread
-from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS
-from ..disturbances.models import DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
+from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
 from ..dynamics.plant import Mount
 from ..dynamics.trim import trim
 from ..errors import ParameterError, ScenarioError, ValidationIssue
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
-from ..references.setpoint import ReferenceStep, SetpointSchedule
-from ..sensors.suite import SensorConfig, SensorSuite
-from ..state import make_state
+from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
+from ..sensors.suite import SensorConfig
 from ..units import rad
-from .results import SimResult
-from .simulator import SimConfig, TerminationLimits, simulate, substeps_for
+from .simulator import SimConfig, TerminationLimits, substeps_for
 
 __all__ = [
-    "BACKENDS",
     "MAX_CONTROL_RATE_HZ",
     "Scenario",
-    "build_controller",
+    "build_disturbances",
     "load_scenario",
-    "run_scenario",
     "scenario_from_table",
     "with_controller",
 ]
 
 _MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
-BACKENDS = ("python", "numba")
 MAX_CONTROL_RATE_HZ = 1e5
 """Fastest control rate a scenario (or ``tricopter design --rate-hz``) may ask for."""
 _DISTURBANCE_TYPES = ("wrench_window", "push", "wind_steady", "wind_gust", "wind_dryden")
@@ -86,9 +77,6 @@ class Scenario:
         The validated ``[[disturbances]]`` tables (built afresh for every run).
     limits : TerminationLimits
     metrics_from_s : float
-    backend : {"python", "numba"}
-        ``"python"``: the readable loop (:func:`~tricopter.sim.simulate`); ``"numba"``: the compiled
-        one (:func:`~tricopter.fast.simulate_fast`), equal to rounding and about 300x faster.
     table : dict
         The file as parsed (recorded in ``summary.json``).
     source : str
@@ -107,7 +95,6 @@ class Scenario:
     disturbance_specs: tuple[dict[str, Any], ...]
     limits: TerminationLimits
     metrics_from_s: float
-    backend: str = "python"
     table: dict[str, Any] = field(default_factory=dict)
     source: str = ""
 
@@ -178,7 +165,10 @@ def _read_reference(r: TableReader, end: tuple[float | None, str]) -> SetpointSc
     )
     smoothing = r.number("smoothing_s", 0.0, ge=0.0)
     steps = []
-    for s in r.tables("steps"):
+    step_tables = r.tables("steps")
+    if len(step_tables) > MAX_STEPS:
+        r.add_issue("steps", f"at most {MAX_STEPS} steps, got {len(step_tables)}")
+    for s in step_tables:
         time_s = s.number("time_s", ge=0.0)
         _ends_before(s, "time_s", time_s, end, "a step")
         eta = (
@@ -377,7 +367,13 @@ def scenario_from_table(
     rate = r.number("control_rate_hz", 500.0, gt=0.0, le=MAX_CONTROL_RATE_HZ)
     seed = r.integer("seed", 0, ge=0)
     mount_name = r.string("mount", "free", choices=tuple(_MOUNTS))
-    backend = r.string("backend", "python", choices=BACKENDS)
+    if r.has("backend"):
+        r.raw("backend")
+        r.add_issue(
+            "backend",
+            "is no longer a key: the readable (python) and compiled (numba) backends were replaced by one "
+            f"compiled implementation that every run uses; remove it (got {table.get('backend')!r})",
+        )
     if dt is not None and rate is not None:
         try:
             substeps_for(dt, rate)
@@ -457,8 +453,10 @@ def scenario_from_table(
             message = f"must be in [-{tmax:g}, {tmax:g}], got {math.degrees(initial.tilt_rad):g}"
             issues.append(ValidationIssue("initial.tilt_deg", message))
 
-    if backend == "numba" and None not in disturbances and (why := compiled_disturbance_issue(disturbances)):
-        issues.append(ValidationIssue("disturbances", why))
+    if len(disturbances) > MAX_DISTURBANCES:
+        issues.append(
+            ValidationIssue("disturbances", f"at most {MAX_DISTURBANCES} entries, got {len(disturbances)}")
+        )
     if issues:
         raise ScenarioError(issues, source=source)
     return Scenario(
@@ -475,7 +473,6 @@ def scenario_from_table(
         disturbance_specs=tuple(disturbances),
         limits=TerminationLimits(max_tilt_rad=float(rad(max_tilt)), ground_impact_speed_mps=impact, ground_z_m=ground),
         metrics_from_s=from_s,
-        backend=backend,
         table=copy.deepcopy(table),
         source=source,
     )
@@ -494,25 +491,6 @@ def with_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
     return out
 
 
-def compiled_disturbance_issue(specs) -> str | None:
-    """Why the numba backend cannot fly these disturbance specs (None when it can)."""
-    from ..fast.environment import MAX_DISTURBANCES, MAX_RANDOM_DISTURBANCES
-
-    if len(specs) > MAX_DISTURBANCES:
-        return f'backend "numba" takes at most {MAX_DISTURBANCES} disturbances, got {len(specs)}'
-    random = [
-        i
-        for i, d in enumerate(specs)
-        if d["type"] == "wind_dryden" or (d["type"] == "wrench_window" and d.get("gust_fraction", 0.0) > 0.0)
-    ]
-    if len(random) > MAX_RANDOM_DISTURBANCES:
-        return (
-            f'backend "numba" takes at most {MAX_RANDOM_DISTURBANCES} random disturbances (wrench_window with '
-            f"gust_fraction > 0, wind_dryden), got {len(random)} (entries {random})"
-        )
-    return None
-
-
 def load_scenario(path: str | Path, overrides: dict[str, tuple[str, Any]] | None = None) -> Scenario:
     """Read and validate a scenario file (relative vehicle files resolve from its directory).
 
@@ -520,83 +498,3 @@ def load_scenario(path: str | Path, overrides: dict[str, tuple[str, Any]] | None
     :func:`scenario_from_table`)."""
     p = Path(path)
     return scenario_from_table(read_toml(p), base_dir=p.parent, source=str(path), overrides=overrides)
-
-
-# -- running -------------------------------------------------------------------------------------
-
-
-def build_controller(scenario: Scenario):
-    """The scenario's controller, built from its nominal model only."""
-    kind = CONTROLLER_KINDS[scenario.controller_kind]
-    return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
-
-
-def initial_state(scenario: Scenario, backend: str | None = None) -> np.ndarray:
-    """The initial true state (actuators at the TRUE plant's trim unless given explicitly; the
-    numba backend — ``backend``, default the scenario's — trims with the compiled solver, equal
-    to ~1e-16)."""
-    ic = scenario.initial
-    if ic.actuators == "trim":
-        op = trim(scenario.vehicle, scenario.mount)
-        omega, tilt = op.omega_radps, op.tilt_rad
-    else:
-        omega, tilt = np.asarray(ic.omega_radps), ic.tilt_rad
-    vel = np.array(ic.velocity_mps)
-    if scenario.mount == Mount.TESTBED:
-        vel[:2] = 0.0
-    return make_state(ic.position_m, vel, ic.euler_rad, ic.body_rate_radps, omega, tilt)
-
-
-def run_scenario(
-    scenario: Scenario,
-    *,
-    seed: int | None = None,
-    progress=None,
-    controller=None,
-    backend: str | None = None,
-    stop=None,
-) -> SimResult:
-    """Run a scenario; ``seed`` overrides the file's seed, ``backend`` the file's backend.
-
-    ``progress`` is called with the fraction done; ``stop`` is polled during the run and ends it
-    early (``termination = "interrupted"``) when true (see
-    :func:`~tricopter.sim.interrupt.stop_requests`).
-
-    ``controller`` replaces the scenario's own (any object of the Controller protocol, e.g. one
-    built beforehand so that its design time is not counted, or a test's); by default it is
-    built from the scenario's nominal model.
-
-    Returns
-    -------
-    SimResult
-        With ``seed``, ``scenario`` (the parsed file), ``metrics`` and ``version`` filled in.
-    """
-    seed = scenario.seed if seed is None else int(seed)
-    backend = scenario.backend if backend is None else backend
-    run = simulate
-    controller = build_controller(scenario) if controller is None else controller
-    with one_blas_thread():  # the loop's 3x3 algebra gains nothing from BLAS threads, which only spin
-        result = _fly(run, scenario, controller, seed, progress, stop, backend)
-    metrics = {"from_s": scenario.metrics_from_s, "tracking": tracking_metrics(result, scenario.metrics_from_s)}
-    if scenario.reference.jumps:
-        metrics["steps"] = step_metrics(result, scenario.reference)
-    return result.with_metadata(
-        seed=seed, scenario=scenario.table, metrics=metrics, version=__version__, backend=backend
-    )
-
-
-def _fly(run, scenario: Scenario, controller, seed: int, progress, stop, backend: str) -> SimResult:
-    return run(
-        scenario.vehicle,
-        controller,
-        scenario.sensors,
-        build_disturbances(scenario.disturbance_specs),
-        scenario.reference,
-        initial_state(scenario, backend),
-        scenario.sim,
-        np.random.default_rng(seed),
-        mount=scenario.mount,
-        limits=scenario.limits,
-        progress=progress,
-        stop=stop,
-    )

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, reset_disturbances_into
 from ..dynamics.plant import Mount
-from ..params import VehicleParams, new_record
+from ..params import VehicleParams, new_record, new_records
 from ..references.setpoint import SetpointSchedule
 from ..sensors.suite import N_SENSOR_STREAMS, SensorConfig, SensorSuite, reset_sensors_into, sensor_params
 from ..state import INPUT_SIZE, STATE_SIZE
@@ -260,7 +260,7 @@ def simulate(
     controller.reset(controller_rng)
     n_ctrl = int(run.n_ctrl)
     n_rows = rows_for(n_ctrl, stride)
-    log = np.zeros(n_rows, dtype=LOG_ROW)
+    log = new_records(LOG_ROW, n_rows)
     sig_log = np.zeros((n_rows, len(names)))
     sig = np.zeros(len(names))
     advance = advance_for(controller)

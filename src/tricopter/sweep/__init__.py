@@ -12,7 +12,7 @@ Outputs (:mod:`~tricopter.sweep.summary`): ``runs.parquet`` (one row per control
 sampled factors, seed, termination, metrics, success), ``summary.json`` / ``summary.md`` (success
 rate and percentiles per controller), ``metrics.png`` and ``failure_<controller>.png``.
 
-See ``docs/fast.md`` for the file format.
+See ``docs/simulation.md`` for the file format.
 """
 
 from .runner import RUNS_FILE, SUMMARY_JSON, SUMMARY_MD, connect_scheduler, run_chunk, run_sweep

@@ -22,8 +22,8 @@ import pandas as pd
 
 from .._threads import usable_cores
 from ..errors import Interrupted, TricopterError
-from ..fast.batch import sample_runs, simulate_batch
 from ..outputs import check_output_dir, jsonable, write_text_atomic
+from ..sim.batch import sample_runs, simulate_batch
 from ..sim.progress import progress_bar
 from .spec import SweepSpec
 from .store import (

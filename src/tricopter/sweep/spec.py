@@ -1,10 +1,10 @@
 """Sweep files: what a Monte Carlo robustness study flies, validated before anything runs.
 
 A sweep file (TOML) names a scenario, the controllers to compare, the number of runs, a seed, the
-uncertain factors (:data:`tricopter.fast.batch.UNCERTAIN`) with their distributions, the online
+uncertain factors (:data:`tricopter.sim.batch.UNCERTAIN`) with their distributions, the online
 metrics (windows, events, recovery bands, signals) and the success bounds. :func:`load_sweep`
 checks all of it (and every scenario it resolves to) and reports every problem with its key path,
-value and range. See ``docs/fast.md`` for the format.
+value and range. See ``docs/simulation.md`` for the format.
 """
 
 from __future__ import annotations
@@ -22,10 +22,11 @@ from typing import Any
 from .._schema import TableReader
 from ..analysis.metrics import CHANNELS
 from ..errors import ScenarioError, ValidationIssue
-from ..fast.batch import DISTRIBUTIONS, UNCERTAIN, Uncertain
-from ..fast.online_metrics import MetricSpec, metric_columns
 from ..params import read_toml
-from ..sim.scenario import CONTROLLER_KINDS, build_controller, scenario_from_table, with_controller
+from ..sim.batch import DISTRIBUTIONS, UNCERTAIN, Uncertain
+from ..sim.online_metrics import MetricSpec, metric_columns
+from ..sim.run import build_controller
+from ..sim.scenario import CONTROLLER_KINDS, scenario_from_table, with_controller
 
 __all__ = ["MAX_RUNS", "RESERVED_COLUMNS", "SweepSpec", "load_sweep", "sweep_from_table"]
 
@@ -45,7 +46,7 @@ class SweepSpec:
     Attributes
     ----------
     scenarios : dict of str to Scenario
-        Controller kind -> the scenario flown by it (compiled backend).
+        Controller kind -> the scenario flown by it.
     n_runs, seed, chunk_size : int
     uncertain : tuple of Uncertain
     metrics : MetricSpec
@@ -266,7 +267,6 @@ def sweep_from_table(
     if scen_table is not None:
         for kind in controllers:
             t = with_controller(scen_table, kind)
-            t = {**t, "backend": "numba"}
             try:
                 scen = scenario_from_table(t, base_dir=path.parent, source=f"{path} ({kind})")
             except ScenarioError as exc:

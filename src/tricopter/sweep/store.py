@@ -24,9 +24,9 @@ from pathlib import Path
 import pandas as pd
 
 from ..errors import OutputError, ScenarioError, ValidationIssue
-from ..fast.batch import sample_runs
-from ..fast.online_metrics import metric_columns
 from ..outputs import write_bytes_atomic, write_text_atomic
+from ..sim.batch import sample_runs
+from ..sim.online_metrics import metric_columns
 
 __all__ = [
     "MANIFEST",

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..fast.online_metrics import metric_columns
+from ..sim.online_metrics import metric_columns
 from .spec import SweepSpec
 from .store import Chunk, read_chunk
 

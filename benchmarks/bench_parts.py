@@ -1,0 +1,94 @@
+"""Time each part of the compiled control step on the jin2017 experiment (ns per call).
+
+Run: ``.venv/bin/python benchmarks/bench_parts.py``. Prints JSON; nothing is asserted. Each part
+is called in a compiled loop on a packed run record, so the numbers exclude Python overhead;
+``tricopter bench`` times whole runs.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numba as nb
+import numpy as np
+
+from tricopter.bench import _experiment_scenario, _packed
+from tricopter.disturbances.models import sample_disturbances_into
+from tricopter.dynamics.integrate import plant_step_into
+from tricopter.references.setpoint import reference_into
+from tricopter.sensors.suite import N_SENSOR_STREAMS, measure_into
+from tricopter.sim.online_metrics import fold_sample_into
+from tricopter.sim.run import build_controller
+
+
+@nb.njit
+def _measure(n, run):
+    for _ in range(n):
+        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+
+
+@nb.njit
+def _disturbances(n, run, t0):
+    for k in range(n):
+        t = t0 + 1e-3 * (k % 1000)
+        members, states, streams = run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:]
+        sample_disturbances_into(t, run.n_disturbances, members, states, streams, run.ext)
+
+
+@nb.njit
+def _reference(n, run):
+    for k in range(n):
+        reference_into(1e-3 * k, run.reference, run.ref)
+
+
+@nb.njit
+def _plant(n, run):
+    x0 = run.x.copy()
+    for _ in range(n):
+        plant_step_into(run.x, run.u, run.vehicle, run.ext, run.dt_s, run.mount, run.ground_z_m, run.x_new, run.rk4)
+        run.x[:] = x0
+
+
+@nb.njit
+def _metrics(n, run, sig):
+    for k in range(n):
+        fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig)
+
+
+def _controller_loop(update):
+    @nb.njit
+    def loop(n, run, cp, cs, sig):
+        for _ in range(n):
+            update(0.0, run.y, run.ref, cp, cs, run.u, sig)
+
+    return loop
+
+
+def _ns(fn, *args, n=200_000) -> float:
+    fn(10, *args)
+    t0 = time.perf_counter()
+    fn(n, *args)
+    return (time.perf_counter() - t0) / n * 1e9
+
+
+def main() -> None:
+    out = {}
+    s = _experiment_scenario("adaptive_st", 200.0)
+    run = _packed(s, build_controller(s))
+    run.u[:] = run.x[13:17]
+    out["sensors (18 normal draws)"] = _ns(_measure, run)
+    out["disturbances at the fan (gusts, 9 draws)"] = _ns(_disturbances, run, 80.0)
+    out["reference"] = _ns(_reference, run)
+    out["plant step (RK4, normalise, ground)"] = _ns(_plant, run)
+    out["online metrics"] = _ns(_metrics, run, np.zeros(8))
+    for kind in ("adaptive_st", "hinf", "pid", "lqg", "cascaded_pid"):
+        ctrl = build_controller(_experiment_scenario(kind, 200.0))
+        sig = np.zeros(len(ctrl.signal_names))
+        loop = _controller_loop(ctrl.kernels.update)
+        out[f"controller update ({kind})"] = _ns(loop, run, ctrl.params, ctrl.state, sig)
+    print(json.dumps({k: round(v, 1) for k, v in out.items()}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""Running a scenario: its controller built from the nominal model, its parts flown by
+:func:`~tricopter.sim.simulator.simulate`, its metrics attached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import __version__
+from .._threads import one_blas_thread
+from ..analysis.metrics import step_metrics, tracking_metrics
+from ..control.registry import CONTROLLER_KINDS
+from ..dynamics.plant import Mount
+from ..dynamics.trim import trim
+from ..state import make_state
+from .results import SimResult
+from .scenario import Scenario, build_disturbances
+from .simulator import simulate
+
+__all__ = ["build_controller", "initial_state", "run_scenario"]
+
+
+def build_controller(scenario: Scenario):
+    """The scenario's controller, built from its nominal model only."""
+    kind = CONTROLLER_KINDS[scenario.controller_kind]
+    return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """The initial true state: the scenario's pose and rates, the actuators at the TRUE plant's
+    hover trim unless given explicitly."""
+    ic = scenario.initial
+    if ic.actuators == "trim":
+        op = trim(scenario.vehicle, scenario.mount)
+        omega, tilt = op.omega_radps, op.tilt_rad
+    else:
+        omega, tilt = np.asarray(ic.omega_radps), ic.tilt_rad
+    vel = np.array(ic.velocity_mps)
+    if scenario.mount == Mount.TESTBED:
+        vel[:2] = 0.0
+    return make_state(ic.position_m, vel, ic.euler_rad, ic.body_rate_radps, omega, tilt)
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    progress=None,
+    controller=None,
+    stop=None,
+    metric_spec=None,
+    stride: int = 1,
+) -> SimResult:
+    """Run a scenario; ``seed`` overrides the file's seed.
+
+    ``controller`` replaces the scenario's own (any object of the Controller protocol, e.g. one
+    built beforehand so that its design time is not counted, or a user's Python controller); by
+    default it is built from the scenario's nominal model. ``progress`` is called with the fraction
+    done; ``stop`` is polled during the run and ends it early (``termination = "interrupted"``)
+    when true (see :func:`~tricopter.sim.interrupt.stop_requests`). ``metric_spec`` and ``stride``
+    are those of :func:`~tricopter.sim.simulator.simulate`.
+
+    Returns
+    -------
+    SimResult
+        With ``seed``, ``scenario`` (the parsed file), ``metrics`` and ``version`` filled in.
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    controller = build_controller(scenario) if controller is None else controller
+    with one_blas_thread():  # the loop's 3x3 algebra gains nothing from BLAS threads, which only spin
+        result = simulate(
+            scenario.vehicle,
+            controller,
+            scenario.sensors,
+            build_disturbances(scenario.disturbance_specs),
+            scenario.reference,
+            initial_state(scenario),
+            scenario.sim,
+            np.random.default_rng(seed),
+            mount=scenario.mount,
+            limits=scenario.limits,
+            progress=progress,
+            stop=stop,
+            metric_spec=metric_spec,
+            stride=stride,
+        )
+    metrics = dict(result.metrics)
+    metrics["from_s"] = scenario.metrics_from_s
+    metrics["tracking"] = tracking_metrics(result, scenario.metrics_from_s)
+    if scenario.reference.jumps:
+        metrics["steps"] = step_metrics(result, scenario.reference)
+    return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)
