@@ -26,6 +26,7 @@ from tricopter.sweep.store import sweep_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
+FLIGHT_S = 100.0  # long enough (tens of ms per run) that a signal lands mid-sweep
 
 
 def _sweep_file(tmp: Path, *, n_runs: int, duration_s: float, seed: int = 11, name: str = "sweep.toml") -> Path:
@@ -71,7 +72,7 @@ def _chunks(out: Path) -> list[Path]:
 def reference(tmp_path_factory):
     """An uninterrupted sweep: its file and rows."""
     tmp = tmp_path_factory.mktemp("reference")
-    path = _sweep_file(tmp, n_runs=24, duration_s=20.0)
+    path = _sweep_file(tmp, n_runs=24, duration_s=FLIGHT_S)
     run_sweep(load_sweep(path), tmp / "out", workers=1, show_progress=False)
     return path, pd.read_parquet(tmp / "out" / "runs.parquet")
 
@@ -127,7 +128,7 @@ def test_damaged_chunks_are_found_and_flown_again(tmp_path, reference):
     truncated.write_bytes(data[: len(data) // 2])
     emptied.write_bytes(b"")
     _rewrite(dropped, lambda t: t.slice(0, 1))  # still valid Parquet, one run lost
-    other = _sweep_file(tmp_path, n_runs=24, duration_s=20.0, seed=99, name="other.toml")
+    other = _sweep_file(tmp_path, n_runs=24, duration_s=FLIGHT_S, seed=99, name="other.toml")
     run_sweep(load_sweep(other), tmp_path / "other", workers=1, show_progress=False, max_chunks=4)
     foreign.write_bytes(_chunks(tmp_path / "other")[3].read_bytes())  # same runs, another sweep
     misnamed.rename(misnamed.with_name("00000100-00000102.parquet"))  # runs 16, 17 under another name
