@@ -163,7 +163,7 @@ def test_bad_value_is_reported_with_its_key_path(changes, path, fragment):
 
 
 def test_range_is_stated_in_the_message():
-    assert "must be > 0, got -0.5" in str(rejected(with_changes({"mass_kg": -0.5})))
+    assert "must be in [0.001, 1000], got -0.5" in str(rejected(with_changes({"mass_kg": -0.5})))
     assert "must be in (0, 90), got 90.0" in str(rejected(with_changes({"servo.tilt_max_deg": 90.0})))
     assert "must be > speed_min_radps = 100" in str(rejected(with_changes({"rotor.speed_max_radps": 100.0})))
 
@@ -261,7 +261,7 @@ def test_replace_changes_a_field_and_revalidates():
     assert q.servo.tilt_max_rad == pytest.approx(math.radians(30.0), rel=1e-15)
     assert q.geometry == p.geometry and p.mass_kg == 0.5  # the original is untouched
     assert q != p
-    with pytest.raises(ParameterError, match=r"rotor\.time_constant_s must be > 0, got -1"):
+    with pytest.raises(ParameterError, match=r"rotor\.time_constant_s must be in \[0\.0001, 10\], got -1"):
         p.replace(**{"rotor.time_constant_s": -1})
     with pytest.raises(ParameterError, match=r"rotor\.tau is not a known key"):
         p.replace(**{"rotor.tau": 0.1})
@@ -313,7 +313,7 @@ def test_user_file_errors_name_the_file(tmp_path):
     path.write_text(toml_text(load_vehicle("jin2017")).replace("mass_kg = 0.5", "mass_kg = -0.5"), encoding="utf-8")
     with pytest.raises(ParameterError) as info:
         load_vehicle(path)
-    assert str(info.value).startswith(f"{path}: mass_kg must be > 0, got -0.5")
+    assert str(info.value).startswith(f"{path}: mass_kg must be in [0.001, 1000], got -0.5")
 
 
 def test_file_that_is_not_toml_raises_scenario_error_with_the_line(tmp_path):

@@ -122,6 +122,14 @@ def test_lqg_refuses_a_design_of_another_size(monkeypatch):
         LQGController(load_vehicle("yang2013"), LQGGains(), 500.0)
 
 
+def test_lqg_design_that_fails_names_the_channel_and_the_model():
+    # a 5.4 kg vehicle with the smallest allowed inertia: the roll input gain is ~1e7 and the
+    # discrete Riccati equation is too badly scaled for slycot; the error says where and why
+    model = load_vehicle("yang2013").replace(inertia_kgm2=(np.eye(3) * 1e-7).tolist())
+    with pytest.raises(ParameterError, match=r"lqg roll channel: the Riccati design failed .*b = 1e\+07"):
+        LQGController(model, LQGGains(), 500.0)
+
+
 def test_lqg_first_update_starts_the_estimate_from_the_measurement():
     ctrl = LQGController(load_vehicle("yang2013"), LQGGains(), 500.0)
     y = np.zeros(12)

@@ -68,7 +68,7 @@ def test_negative_mass_names_key_value_and_range():
     t = _table()
     t["vehicle"]["overrides"] = {"mass_kg": -0.5}
     (issue,) = _issues(t)
-    assert issue == "vehicle.overrides.mass_kg must be > 0, got -0.5"
+    assert issue == "vehicle.overrides.mass_kg must be in [0.001, 1000], got -0.5"
 
 
 def test_missing_fields():
@@ -172,7 +172,7 @@ def test_cli_validate_exit_codes(tmp_path, capsys):
     bad.write_text(MINIMAL + "\n[vehicle.overrides]\nmass_kg = -1.0\n")
     assert main(["validate", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "vehicle.overrides.mass_kg must be > 0, got -1.0" in err
+    assert "vehicle.overrides.mass_kg must be in [0.001, 1000], got -1.0" in err
     not_toml = tmp_path / "nt.toml"
     not_toml.write_text("this is = = not toml\n")
     assert main(["validate", str(not_toml)]) == 2

@@ -270,11 +270,20 @@ def vehicle_record(params: VehicleParams) -> np.record:
     return rec
 
 
+MASS_RANGE_KG = (1e-3, 1e3)
+INERTIA_RANGE_KGM2 = (1e-7, 1e3)
+ARM_RANGE_M = (1e-3, 100.0)
+LAG_RANGE_S = (1e-4, 10.0)
+"""Physical ranges of a vehicle file: a tricopter of a gram to a tonne, arms of a millimetre to 100 m,
+actuator lags of 0.1 ms to 10 s. Beyond them the designs (an H∞ synthesis, an LQR) are so badly
+scaled that they run for minutes or never return, and no real tricopter is there."""
+
+
 def _read_vehicle(r: TableReader) -> VehicleParams | None:
     name = r.string("name")
     description = r.string("description", "")
-    mass = r.number("mass_kg", gt=0.0)
-    gravity = r.number("gravity_mps2", gt=0.0, le=100.0)
+    mass = r.number("mass_kg", ge=MASS_RANGE_KG[0], le=MASS_RANGE_KG[1])
+    gravity = r.number("gravity_mps2", ge=0.1, le=100.0)
     inertia = r.matrix("inertia_kgm2", 3, 3)
     if inertia is not None:
         j = np.array(inertia)
@@ -284,6 +293,9 @@ def _read_vehicle(r: TableReader) -> VehicleParams | None:
             eig = np.linalg.eigvalsh(j)
             if eig.min() <= 0.0:
                 r.add_issue("inertia_kgm2", f"must be positive definite, got eigenvalues {eig.tolist()}")
+            elif eig.min() < INERTIA_RANGE_KGM2[0] or eig.max() > INERTIA_RANGE_KGM2[1]:
+                lo, hi = INERTIA_RANGE_KGM2
+                r.add_issue("inertia_kgm2", f"principal moments must be in [{lo:g}, {hi:g}] kg m², got {eig.tolist()}")
             elif eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
                 r.add_issue(
                     "inertia_kgm2",
@@ -293,20 +305,20 @@ def _read_vehicle(r: TableReader) -> VehicleParams | None:
 
     g = r.table("geometry", required=True)
     geometry = GeometryParams(
-        l1_tail_m=g.number("l1_tail_m", gt=0.0),
-        l2_lateral_m=g.number("l2_lateral_m", gt=0.0),
-        l3_front_m=g.number("l3_front_m", gt=0.0),
+        l1_tail_m=g.number("l1_tail_m", ge=ARM_RANGE_M[0], le=ARM_RANGE_M[1]),
+        l2_lateral_m=g.number("l2_lateral_m", ge=ARM_RANGE_M[0], le=ARM_RANGE_M[1]),
+        l3_front_m=g.number("l3_front_m", ge=ARM_RANGE_M[0], le=ARM_RANGE_M[1]),
         rotor_height_m=g.number("rotor_height_m", ge=-10.0, le=10.0),
     )
     g.finish()
 
     t = r.table("rotor", required=True)
     rotor = RotorParams(
-        thrust_coeff_Ns2prad2=t.number("thrust_coeff_Ns2prad2", gt=0.0),
+        thrust_coeff_Ns2prad2=t.number("thrust_coeff_Ns2prad2", gt=0.0, le=1.0),
         reaction_coeff_m=t.number("reaction_coeff_m", ge=0.0, lt=1.0),
         speed_min_radps=t.number("speed_min_radps", ge=0.0),
-        speed_max_radps=t.number("speed_max_radps", gt=0.0),
-        time_constant_s=t.number("time_constant_s", gt=0.0),
+        speed_max_radps=t.number("speed_max_radps", gt=0.0, le=1e5),
+        time_constant_s=t.number("time_constant_s", ge=LAG_RANGE_S[0], le=LAG_RANGE_S[1]),
     )
     if rotor.speed_min_radps is not None and rotor.speed_max_radps is not None:
         if not rotor.speed_min_radps < rotor.speed_max_radps:
@@ -322,7 +334,7 @@ def _read_vehicle(r: TableReader) -> VehicleParams | None:
     servo = ServoParams(
         tilt_max_rad=None if tilt_max is None else float(rad(tilt_max)),
         rate_max_radps=None if rate_max is None else float(rad(rate_max)),
-        time_constant_s=s.number("time_constant_s", gt=0.0),
+        time_constant_s=s.number("time_constant_s", ge=LAG_RANGE_S[0], le=LAG_RANGE_S[1]),
     )
     s.finish()
 

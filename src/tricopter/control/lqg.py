@@ -130,12 +130,20 @@ def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> li
         y_max = gains.y_max[i]
         Q = np.diag([1.0 / y_max**2, 0.0, 0.0, 1.0 / (y_max * gains.integral_time_s[i]) ** 2])
         u_max = gains.acc_max[i] / b[i]
-        K, _, _ = control.dlqr(Aa, Ba, Q, np.array([[1.0 / u_max**2]]))
         # Kalman filter: process noise at the input (as an acceleration), measured [y, y_dot]
         G = Bd
         W = np.array([[(gains.process_acc_std[i] / b[i]) ** 2]])
         V = np.diag([gains.meas_std[i] ** 2, gains.meas_rate_std[i] ** 2])
-        Lk, _, _ = control.dlqe(Ad, G, C, W, V)
+        try:
+            K, _, _ = control.dlqr(Aa, Ba, Q, np.array([[1.0 / u_max**2]]))
+            Lk, _, _ = control.dlqe(Ad, G, C, W, V)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
+            detail = " ".join(str(exc).split()) or type(exc).__name__
+            raise ParameterError(
+                f"lqg {_CHANNEL_NAMES[i]} channel: the Riccati design failed for the controller model "
+                f"(input gain b = {b[i]:.4g}, lag {lags[i]:.4g} s, gains y_max = {y_max:g}, "
+                f"acc_max = {gains.acc_max[i]:g}): {detail}; check the model's inertia, mass and lags"
+            ) from exc
         poles = np.concatenate([np.linalg.eigvals(Aa - Ba @ K), np.linalg.eigvals(Ad - Lk @ C)])
         out.append(ChannelDesign(float(b[i]), float(lags[i]), Ad, Bd, C, np.asarray(K), np.asarray(Lk), poles))
     return out
