@@ -45,3 +45,15 @@ def free_flight_table(kind: str) -> dict:
         },
     ]
     return t
+
+
+def signals_as_from_a_terminal() -> None:
+    """``preexec_fn`` for a child that is sent SIGINT: the default handling a terminal gives it.
+
+    A program started in the background by a script inherits SIGINT ignored and keeps it ignored,
+    as tricopter does; CI may run the tests that way.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)

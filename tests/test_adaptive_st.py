@@ -243,8 +243,8 @@ def _ideal_run(rate_hz: float, duration_s: float):
             "effects.tail_side_force": False,
             "effects.tail_reaction_pitch": False,
             "drag.quadratic_Ns2pm2": [0.0, 0.0, 0.0],
-            "rotor.time_constant_s": 1e9,
-            "servo.time_constant_s": 1e9,
+            "rotor.time_constant_s": 10.0,  # the command is set at once (below): the lag never acts
+            "servo.time_constant_s": 10.0,
             "rotor.speed_min_radps": 0.0,
             "rotor.speed_max_radps": 1e5,
             "servo.tilt_max_deg": 89.0,

@@ -102,6 +102,35 @@ def test_batch_records_invalid_vehicles(scenario):
     assert math.isnan(rows["hover.roll_deg.max_abs"].iloc[1])
 
 
+@pytest.mark.parametrize(
+    "factors",
+    [
+        {"f_mass": 1e3},  # 500 kg: within the mass range, but the rotors cannot lift it
+        {"f_mass": 1e-3},  # 0.5 g: below the vehicle files' mass range
+        {"f_motor_tau": 1e-3},  # a motor faster than the lag range allows
+        {"f_servo_tau": 1e3},
+        {"f_arm_tail": 1e3},  # a long tail arm: physical, both accept it
+        {"f_inertia_x": 1e-3, "f_inertia_y": 1e-3},  # a body the triangle inequality forbids
+        {"f_thrust_coeff": 1e3},
+    ],
+    ids=lambda f: ",".join(f),
+)
+def test_the_compiled_setup_refuses_what_a_vehicle_file_would(scenario, factors):
+    """The batch's per-run check (compiled) and the validated objects (Python) agree on which
+    sampled vehicles are not physical."""
+    runs = pd.DataFrame({"run": [0], "seed": [1], **{k: [v] for k, v in factors.items()}})
+    row = simulate_batch(scenario, runs, metric_spec=SPEC, workers=1).rows.iloc[0]
+    from tricopter.dynamics.trim import trim
+
+    try:
+        variant = apply_factors(scenario, {k[2:]: v for k, v in factors.items()})
+        trim(variant.vehicle, variant.mount)
+        python_refuses = False
+    except ParameterError:
+        python_refuses = True
+    assert (row["termination"] == "invalid_parameters") == python_refuses, row["error"]
+
+
 def write_toml(path: Path, table: dict) -> None:
     path.write_bytes(tomli_w.dumps(table).encode())
 

@@ -93,10 +93,18 @@ SCENARIO_CASES = [
     ("duration huge", {"duration_s": 2e6}, ["duration_s must be in (0, 1e+06]"]),
     ("duration not whole periods", {"duration_s": 0.2007}, ["duration_s must be a whole number", "0.2007"]),
     ("dt zero", {"dt_s": 0.0}, ["dt_s", "got 0.0"]),
-    ("dt too big", {"dt_s": 0.5}, ["dt_s must be in (0, 0.1]"]),
+    ("dt too big", {"dt_s": 0.5}, ["dt_s must be in [1e-06, 0.1]", "got 0.5"]),
+    ("dt tiny", {"dt_s": 1e-300}, ["dt_s must be in [1e-06, 0.1]", "got 1e-300"]),
+    (
+        "control period of too many steps",
+        {"dt_s": 1e-6, "control_rate_hz": 1.0, "duration_s": 1.0},
+        ["control_rate_hz must be >= 10 Hz for dt_s = 1e-06", "1,000,000 steps"],
+    ),
+    ("integer beyond a float", {"duration_s": 10**400}, ["duration_s must be in (0, 1e+06], got an integer of 401"]),
+    ("huge integer seed", {"seed": -(10**30)}, ["seed must be an integer >= 0, got an integer of 31 digits"]),
     ("dt does not divide", {"dt_s": 0.0007}, ["dt_s must divide the control period", "got 0.0007"]),
     ("rate zero", {"control_rate_hz": 0}, ["control_rate_hz", "got 0"]),
-    ("rate too fast", {"control_rate_hz": 1e6}, ["control_rate_hz must be in (0, 100000]"]),
+    ("rate too fast", {"control_rate_hz": 1e6}, ["control_rate_hz must be in [1, 100000]"]),
     ("seed negative", {"seed": -1}, ["seed must be an integer >= 0", "got -1"]),
     ("seed fraction", {"seed": 1.5}, ["seed must be an integer", "1.5"]),
     ("seed bool", {"seed": True}, ["seed", "boolean"]),
@@ -199,7 +207,77 @@ SCENARIO_CASES = [
                 }
             ]
         },
-        ["disturbances[0].sigma_mps[0] must be >= 0"],
+        ["disturbances[0].sigma_mps[0] must be in [0, 50]", "got -1.0"],
+    ),
+    (
+        "dryden length scale",
+        {
+            "disturbances": [
+                {
+                    "type": "wind_dryden",
+                    "start_s": 0.0,
+                    "end_s": 0.1,
+                    "sigma_mps": [1.0, 1.0, 1.0],
+                    "length_scale_m": [1e-6, 1.0, 1.0],
+                    "airspeed_mps": 1e6,
+                }
+            ]
+        },
+        [
+            "disturbances[0].length_scale_m[0] must be in [1, 10000]",
+            "disturbances[0].airspeed_mps must be in [0.1, 300]",
+        ],
+    ),
+    ("zero push", {"disturbances[0].torque_B_Nm": [0.0, 0.0, 0.0]}, ["disturbances[0].torque_B_Nm is zero: the push"]),
+    (
+        "zero wrench window",
+        {"disturbances": [{"type": "wrench_window", "start_s": 0.0, "end_s": 0.1}]},
+        ["disturbances[0].torque_B_Nm is zero (as is force_B_N): the wrench_window would never act"],
+    ),
+    (
+        "zero gust",
+        {"disturbances": [{"type": "wind_gust", "start_s": 0.0, "end_s": 0.1, "velocity_W_mps": [0.0, 0.0, 0.0]}]},
+        ["disturbances[0].velocity_W_mps is zero: the wind_gust would never act"],
+    ),
+    (
+        "window shorter than a step",
+        {"disturbances[0].start_s": 0.05, "disturbances[0].end_s": 0.0500001},
+        ["disturbances[0].end_s must be >= start_s + dt_s = 0.051", "got 0.0500001"],
+    ),
+    (
+        "two steps at one time",
+        {"reference.steps": [{"time_s": 0.1, "altitude_m": 1.2}, {"time_s": 0.1, "roll_deg": 2.0}]},
+        ["reference.steps[1].time_s is also the time of steps[0] (0.1 s)"],
+    ),
+    (
+        "noise time constant with noiseless",
+        {"sensors": {"noiseless": True, "attitude_drift_tau_s": 3.0}},
+        ["sensors.attitude_drift_tau_s cannot be given together with noiseless = true"],
+    ),
+    (
+        "lqg gain beyond its range",
+        {"controller": {"kind": "lqg", "gains": {"process_acc_std": [0.0, 1.0, 1.0, 1.0]}}},
+        ["controller.gains.process_acc_std[0] must be in [1e-06, 10000], got 0.0"],
+    ),
+    (
+        "pid gain beyond its range",
+        {"controller": {"kind": "pid", "gains": {"derivative_filter_ratio": 1e-308}}},
+        ["controller.gains.derivative_filter_ratio must be in [0.1, 10000], got 1e-308"],
+    ),
+    (
+        "controller model cannot hover",
+        {"controller": {"kind": "lqg", "model": {"preset": "jin2017", "overrides": {"mass_kg": 50.0}}}},
+        ["controller.model.rotor.speed_max_radps cannot hover: rotor 1 needs"],
+    ),
+    (
+        "lqg design fails on the model",
+        {
+            "controller": {
+                "kind": "lqg",
+                "model": {"preset": "jin2017", "overrides": {"servo": {"rate_max_degps": 1e-9}}},
+            }
+        },
+        ["lqg yaw channel: the design failed for the controller model"],
     ),
     (
         "too many disturbances",
@@ -217,7 +295,16 @@ SCENARIO_CASES = [
     ),
     ("termination tilt", {"termination.max_tilt_deg": 0.0}, ["termination.max_tilt_deg must be in (0, 180]"]),
     ("termination unknown", {"termination.colour": 1}, ["termination.colour is not a known key"]),
-    ("metrics from after the end", {"metrics.from_s": 0.3}, ["metrics.from_s must be < duration_s = 0.2"]),
+    (
+        "metrics from after the end",
+        {"metrics.from_s": 0.3},
+        ["metrics.from_s must be <= duration_s - 1/control_rate_hz = 0.198"],
+    ),
+    (
+        "metrics from the last sample",
+        {"metrics.from_s": 0.1999},
+        ["metrics.from_s must be <= duration_s", "got 0.1999"],
+    ),
     ("disturbances not tables", {"disturbances": 3}, ["disturbances must be an array of tables"]),
     ("vehicle not a table", {"vehicle": "jin2017"}, ["vehicle must be a table", "'jin2017'"]),
 ]
@@ -249,6 +336,8 @@ def _kinds(tmp: Path) -> dict[str, tuple[Path, str]]:
     fifo = tmp / "fifo.toml"
     os.mkfifo(fifo)
     (tmp / "adir.toml").mkdir()
+    (tmp / "loop.toml").symlink_to(tmp / "loop2.toml")
+    (tmp / "loop2.toml").symlink_to(tmp / "loop.toml")
     return {
         "binary": (_write(tmp / "bin.toml", bytes(range(256)) * 4), "is not UTF-8 text"),
         "latin1": (_write(tmp / "latin1.toml", b'description = "caf\xe9"\n'), "is not UTF-8 text (byte 0xe9 at line 1"),
@@ -262,6 +351,9 @@ def _kinds(tmp: Path) -> dict[str, tuple[Path, str]]:
         "device": (Path("/dev/zero"), "not a regular file"),
         "missing": (tmp / "nope.toml", "cannot read file"),
         "too big": (big, "at most 10,000,000"),
+        "symlink loop": (tmp / "loop.toml", "cannot read file"),
+        "name too long": (tmp / ("x" * 300 + ".toml"), "cannot read file"),
+        "NUL in the name": (Path(str(tmp) + "/a\x00b.toml"), "is not a usable path: it holds a NUL character"),
     }
 
 
@@ -278,6 +370,9 @@ KINDS = (
     "device",
     "missing",
     "too big",
+    "symlink loop",
+    "name too long",
+    "NUL in the name",
 )
 
 
@@ -287,7 +382,7 @@ def test_files_of_every_wrong_kind(tmp_path, monkeypatch, capsys, kind, role):
     path, needle = _kinds(tmp_path)[kind]
     if kind == "empty" and role == "trim vehicle":
         needle = "name is required"
-    if kind == "missing" and role == "trim vehicle":
+    if kind in ("missing", "symlink loop", "NUL in the name") and role == "trim vehicle":
         needle = "is neither a preset (jin2017, yang2013) nor an existing vehicle file"
     if kind == "empty" and role in ("sweep", "sweep scenario"):
         needle = "is required" if role == "sweep" else "controllers is not given"
@@ -443,6 +538,11 @@ OPTION_CASES = [
         ["unknown host"],
     ),
     (
+        "sweep --scheduler scheme",
+        lambda t: ["sweep", _sweep(t), "--out", "o", "--scheduler", "ucx://127.0.0.1:1"],
+        ["the scheme must be tcp:// or tls://", "got ucx://"],
+    ),
+    (
         "sweep --workers with --scheduler",
         lambda t: ["sweep", _sweep(t), "--out", "o", "--scheduler", "tcp://127.0.0.1:1", "--workers", "1"],
         ["--workers sets cores on this machine"],
@@ -511,12 +611,12 @@ OPTION_CASES = [
     (
         "design rate",
         lambda t: ["design", "hinf", "--rate-hz", "0"],
-        ["--rate-hz: must be a finite number in (0, 100000]"],
+        ["--rate-hz: must be a finite number in [1, 100000]"],
     ),
     (
         "design rate huge",
         lambda t: ["design", "hinf", "--rate-hz", "1e9"],
-        ["--rate-hz: must be a finite number in (0, 100000]"],
+        ["--rate-hz: must be a finite number in [1, 100000]"],
     ),
     (
         "design vehicle",
@@ -575,6 +675,32 @@ SWEEP_CASES = [
     ),
     ("success column", {"success": {"nothing": 1.0}}, ["success.nothing is not a metric column"]),
     ("plots", {"plots": {"metrics": ["nothing"]}}, ["plots.metrics", "unknown metric columns"]),
+    (
+        "event held past the end",
+        {"metrics": {"events": {"e": 0.1}, "hold_s": 0.15}},
+        ["metrics.events.e must be <= duration_s - hold_s = 0.05"],
+    ),
+    (
+        "hold as long as the run",
+        {"metrics": {"events": {"e": 0.0}, "hold_s": 0.2}},
+        ["metrics.hold_s must be < the scenario's duration_s"],
+    ),
+    ("success never reachable", {"success": {"all.roll_deg.rms": -1.0}}, ["the metric is never negative"]),
+    (
+        "plots twice",
+        {"plots": {"metrics": ["all.roll_deg.rms", "all.roll_deg.rms"]}},
+        ["plots.metrics names ['all.roll_deg.rms'] more than once"],
+    ),
+    (
+        "factor huge",
+        {"uncertain": {"mass": {"low": 0.5, "high": 1e4}}},
+        ["uncertain.mass.high must be in [0.001, 1000]"],
+    ),
+    (
+        "factor spread zero",
+        {"uncertain": {"mass": {"dist": "normal", "mean": 1.0, "std": 0.0}}},
+        ["uncertain.mass.std must be in (0, 1000], got 0.0"],
+    ),
     ("unknown key", {"colour": "red"}, ["colour is not a known key"]),
 ]
 
@@ -595,4 +721,41 @@ def test_bad_sweep_files_name_the_key(tmp_path, monkeypatch, capsys, name, chang
     assert "Traceback" not in err
     for needle in needles:
         assert needle in err, (needle, err)
+    assert _files(tmp_path) == before
+
+
+# -- a sweep's output directory that holds the wrong kind of thing ---------------------------------
+def _taken(out: Path, name: str, kind: str) -> None:
+    out.mkdir(exist_ok=True)
+    path = out / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if kind == "dir":
+        path.mkdir()
+    elif kind == "file":
+        path.write_text("x")
+    else:
+        path.symlink_to(out / "elsewhere")
+
+
+LAYOUT_CASES = [
+    (".lock", "dir", "o/.lock is a directory where the sweep keeps a file"),
+    (".lock", "symlink", "o/.lock is a symbolic link where the sweep keeps its lock"),
+    ("sweep.json", "dir", "o/sweep.json is a directory where the sweep keeps a file"),
+    ("runs.parquet", "dir", "o/runs.parquet is a directory where the sweep keeps a file"),
+    ("chunks", "file", "o/chunks is a file where the sweep keeps a directory of chunks"),
+    ("chunks/cascaded_pid", "file", "o/chunks/cascaded_pid is a file where the sweep keeps a directory"),
+]
+
+
+@pytest.mark.parametrize(("name", "kind", "needle"), LAYOUT_CASES, ids=[f"{c[0]} {c[1]}" for c in LAYOUT_CASES])
+def test_a_sweep_directory_holding_the_wrong_kind_of_thing_is_refused_first(
+    tmp_path, monkeypatch, capsys, name, kind, needle
+):
+    argv = ["sweep", _sweep(tmp_path), "--out", "o", "--quiet"]
+    _taken(tmp_path / "o", name, kind)
+    before = _files(tmp_path)
+    code, _, err = _cli(argv, tmp_path, monkeypatch, capsys)
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert needle in err, err
     assert _files(tmp_path) == before

@@ -148,6 +148,8 @@ def test_no_record_field_hides_behind_a_numpy_attribute():
             walk(dt.fields[name][0], f"{where}.{name}")
 
     for info in pkgutil.walk_packages(tricopter.__path__, prefix="tricopter."):
+        if info.name.endswith("__main__"):  # importing it runs the command line
+            continue
         for key, value in vars(importlib.import_module(info.name)).items():
             if isinstance(value, np.dtype) and value.names:
                 walk(value, f"{info.name}.{key}")

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import signals_as_from_a_terminal
 from tricopter._schema import shown_beyond
 from tricopter.cli import main
 from tricopter.errors import OutputError, ResultsError
@@ -63,6 +64,7 @@ def test_run_into_an_unwritable_directory_is_refused_before_flying(tmp_path, rea
         capture_output=True,
         text=True,
         env=ENV,
+        preexec_fn=signals_as_from_a_terminal,
     )
     assert proc.returncode == 2, proc.stderr
     assert "--out cannot" in proc.stderr and "permission denied" in proc.stderr
@@ -142,6 +144,16 @@ def _damage(d: Path, how: str) -> None:
         df.to_parquet(ts)
     elif how == "summary missing":
         summary.unlink()
+    elif how == "summary nested too deep":
+        summary.write_text("[" * 100_000 + "]" * 100_000)
+    elif how == "end time huge":
+        data = json.loads(summary.read_text())
+        data["t_end_s"] = 1e300
+        summary.write_text(json.dumps(data))
+    elif how == "times not increasing":
+        df = pd.read_parquet(ts)
+        df["t_s"] = df["t_s"].to_numpy()[::-1]
+        df.to_parquet(ts)
 
 
 DAMAGE = {
@@ -155,6 +167,9 @@ DAMAGE = {
     "rows dropped": "timeseries.parquet is damaged: has 91 rows where summary.json says 101",
     "text in a column": "timeseries.parquet is damaged: holds non-numeric data",
     "summary missing": "holds no summary.json: not a results directory",
+    "summary nested too deep": "summary.json is damaged",
+    "end time huge": "summary.json is damaged: 't_end_s' must be in [0, 1e+06], got 1e+300",
+    "times not increasing": "timeseries.parquet is damaged: its t_s column is not a finite increasing time",
 }
 
 
@@ -170,6 +185,27 @@ def test_plot_on_damaged_results_names_the_file(tmp_path, results_dir, capsys, h
     assert sorted(p.name for p in d.iterdir()) == before
     with pytest.raises(ResultsError):
         SimResult.load(d)
+
+
+def test_plot_draws_a_run_with_values_beyond_what_a_figure_can_show(tmp_path, results_dir, capsys):
+    d = tmp_path / "run"
+    shutil.copytree(results_dir, d)
+    ts = d / "timeseries.parquet"
+    df = pd.read_parquet(ts)
+    df.loc[df.index[-5:], "p_W_z_m"] = 1e300  # a diverging run's last samples
+    df.to_parquet(ts)
+    assert main(["plot", str(d), "--out", str(tmp_path / "fig")]) == 0
+    figures = sorted((tmp_path / "fig").glob("*.png"))
+    assert figures and all(p.stat().st_size > 10_000 for p in figures)
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_run_with_its_standard_streams_closed_still_saves(tmp_path):
+    out = tmp_path / "o"
+    cmd = " ".join(_cli("run", str(HOVER), "--out", str(out))) + " <&- >&- 2>&-"
+    proc = subprocess.run(["sh", "-c", cmd], env=ENV, timeout=600)
+    assert proc.returncode == 0
+    assert SimResult.load(out).termination == "completed"
 
 
 def test_plot_points_into_a_reproduction(tmp_path, results_dir, capsys):
@@ -253,6 +289,7 @@ def test_ctrl_c_on_run_saves_the_run_so_far(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=ENV,
+        preexec_fn=signals_as_from_a_terminal,
     )
     seen = _wait_for_line(proc, "20 %")
     proc.send_signal(signal.SIGINT)
@@ -273,6 +310,7 @@ def test_ctrl_c_on_reproduce_stops_both_processes_cleanly(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=ENV,
+        preexec_fn=signals_as_from_a_terminal,
         start_new_session=True,
     )
     seen = _wait_for_line(proc, "10 %")

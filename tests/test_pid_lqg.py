@@ -126,7 +126,7 @@ def test_lqg_design_that_fails_names_the_channel_and_the_model():
     # a 5.4 kg vehicle with the smallest allowed inertia: the roll input gain is ~1e7 and the
     # discrete Riccati equation is too badly scaled for slycot; the error says where and why
     model = load_vehicle("yang2013").replace(inertia_kgm2=(np.eye(3) * 1e-7).tolist())
-    with pytest.raises(ParameterError, match=r"lqg roll channel: the Riccati design failed .*b = 1e\+07"):
+    with pytest.raises(ParameterError, match=r"lqg roll channel: the design failed .*b = 1e\+07"):
         LQGController(model, LQGGains(), 500.0)
 
 

@@ -195,7 +195,7 @@ def test_duration_and_gains_and_trim_checks():
     assert any(i.startswith("duration_s must be a whole number") for i in _issues(t))
     t = _table(extra="[controller.gains]\nsettling_s = [0.0, 2.0, 2.0, 2.0]")
     t["controller"]["kind"] = "pid"
-    assert any(i.startswith("controller.gains.settling_s[0] must be > 0, got 0.0") for i in _issues(t))
+    assert any(i.startswith("controller.gains.settling_s[0] must be in [0.01, 1000], got 0.0") for i in _issues(t))
     t = _table()
     t["vehicle"]["overrides"] = {"rotor": {"speed_max_radps": 500.0}}
     assert any("cannot hover: rotor 3 needs" in i for i in _issues(t))

@@ -20,6 +20,7 @@ import pyarrow.parquet as pq
 import pytest
 import tomli_w
 
+from helpers import signals_as_from_a_terminal
 from tricopter.experiments.jin2017 import experiment_table, shorten
 from tricopter.sweep import load_sweep, run_sweep
 from tricopter.sweep.store import sweep_lock
@@ -87,6 +88,7 @@ def test_a_signal_mid_sweep_then_resume_equals_an_uninterrupted_sweep(tmp_path, 
         stderr=subprocess.PIPE,
         text=True,
         env=ENV,
+        preexec_fn=signals_as_from_a_terminal,
     )
     _wait_for(lambda: len(_chunks(out)) >= 2, proc=proc)
     proc.send_signal(sig)
@@ -105,6 +107,7 @@ def test_a_signal_mid_sweep_then_resume_equals_an_uninterrupted_sweep(tmp_path, 
         capture_output=True,
         text=True,
         env=ENV,
+        preexec_fn=signals_as_from_a_terminal,
     )
     assert again.returncode == 0, again.stderr
     if sig == signal.SIGKILL:  # its lock was never released by itself: the kernel did

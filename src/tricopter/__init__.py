@@ -2,15 +2,36 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import _cache  # noqa: F401  (first: compiled functions below find their cache directory)
+from . import _cache  # noqa: F401  (first: compiled functions find their cache directory)
 
 try:
     __version__ = version("tricopter")
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
-from .errors import ParameterError, ScenarioError, TricopterError
-from .params import VehicleParams, load_vehicle
+_EXPORTS = {
+    "ParameterError": "errors",
+    "ScenarioError": "errors",
+    "TricopterError": "errors",
+    "VehicleParams": "params",
+    "load_vehicle": "params",
+}
+"""Loaded on first use, so that ``import tricopter`` (and the command's start) stays light."""
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'tricopter' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "ParameterError",

@@ -16,11 +16,24 @@ import os
 from pathlib import Path
 
 
-def _source_hash() -> str:
-    import numba
+def _numba_version() -> str:
+    """numba's version without importing it (``import tricopter`` stays light)."""
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
 
+    if "numba" in sys.modules:
+        return sys.modules["numba"].__version__
+    try:
+        return version("numba")
+    except PackageNotFoundError:
+        import numba
+
+        return numba.__version__
+
+
+def _source_hash() -> str:
     pkg = Path(__file__).resolve().parent
-    digest = hashlib.sha256(numba.__version__.encode())
+    digest = hashlib.sha256(_numba_version().encode())
     for f in sorted(pkg.rglob("*.py")):
         digest.update(str(f.relative_to(pkg)).encode())
         digest.update(f.read_bytes())
@@ -69,9 +82,8 @@ def _prune(base: Path, keep: str, max_age_days: float = 30.0) -> None:
 
 
 def _configure_cache(code_hash: str) -> str:
+    import sys
     import warnings
-
-    from numba.core import config
 
     leaf = f"numba-{code_hash}"
     current = os.environ.get("NUMBA_CACHE_DIR", "")
@@ -86,8 +98,9 @@ def _configure_cache(code_hash: str) -> str:
             fallback = _private_temp_dir() / leaf
             warnings.warn(f"numba cache: {base} is not writable; using {fallback}", stacklevel=3)
             path = fallback
-    config.CACHE_DIR = str(path)
-    os.environ["NUMBA_CACHE_DIR"] = str(path)  # numba re-reads its configuration from the environment
+    os.environ["NUMBA_CACHE_DIR"] = str(path)  # read when numba is imported, and on its reloads
+    if "numba" in sys.modules:  # imported before tricopter: tell its configuration too
+        sys.modules["numba"].core.config.CACHE_DIR = str(path)
     return str(path)
 
 

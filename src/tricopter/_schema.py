@@ -10,6 +10,7 @@ problem in the file.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -180,6 +181,18 @@ class TableReader:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self._issue_at(where, f"must be {expected}, got {_fmt(value)} ({_type_name(value)})")
             return None
+        if isinstance(value, int):
+            # TOML integers are unbounded: compare them exactly; one beyond a float is out of range
+            if not integer and abs(value) > sys.float_info.max:
+                shown = f"an integer of {len(str(abs(value)))} digits"
+                self._issue_at(where, f"must be {describe_range(gt, ge, lt, le)}, got {shown}")
+                return None
+            if not _in_range(value, gt, ge, lt, le):
+                shown = repr(value) if len(str(value)) <= 20 else f"an integer of {len(str(abs(value)))} digits"
+                kind = "an integer " if integer else ""
+                self._issue_at(where, f"must be {kind}{describe_range(gt, ge, lt, le)}, got {shown}")
+                return None
+            return value if integer else float(value)
         if not math.isfinite(value):
             self._issue_at(where, f"must be a finite number ({describe_range(gt, ge, lt, le)}), got {value!r}")
             return None

@@ -17,6 +17,7 @@ import signal
 import sys
 import tempfile
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -55,16 +56,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .sim.run import run_scenario
     from .sim.scenario import load_scenario
 
-    scenario = load_scenario(
-        args.file, _overrides(seed=("--seed", args.seed))
-    )
+    scenario = load_scenario(args.file, _overrides(seed=("--seed", args.seed)))
     out = check_output_dir(args.out if args.out is not None else Path("out") / Path(args.file).stem)
     total_s = scenario.sim.duration_s
     bar = None if args.quiet else progress_bar(total_s, Path(args.file).stem, "sim s")
     with stop_requests() as stopped:
-        result = run_scenario(
-            scenario, progress=None if bar is None else (lambda f: bar(f * total_s)), stop=stopped
-        )
+        result = run_scenario(scenario, progress=None if bar is None else (lambda f: bar(f * total_s)), stop=stopped)
     where, _, problem = save_with_fallback(result.save, out, "run")
     figures = []
     if not args.no_figures:
@@ -72,10 +69,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             figures = save_figures(result, where)
         except OSError as exc:
             problem = problem or f"cannot write the figures to {where}: {exc.strerror or exc}"
-    print(
-        f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s "
-        f"(seed {result.seed})"
-    )
+    print(f"{args.file}: {result.termination} at t = {result.t_end_s:.3f} s (seed {result.seed})")
     print(_metrics_table(result.metrics["tracking"], result.metrics["from_s"]))
     print(
         f"wrote {where / 'timeseries.parquet'}, {where / 'summary.json'}"
@@ -134,6 +128,7 @@ def _is_sweep(table: dict) -> bool:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .params import read_toml
+    from .sim.run import check_flyable
     from .sim.scenario import scenario_from_table
     from .sweep import sweep_from_table
 
@@ -141,8 +136,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     for file in args.files:
         try:
             table = read_toml(Path(file))
-            build = sweep_from_table if _is_sweep(table) else scenario_from_table
-            build(table, base_dir=Path(file).parent, source=file)
+            if _is_sweep(table):
+                for scenario in sweep_from_table(table, base_dir=Path(file).parent, source=file).scenarios.values():
+                    check_flyable(scenario)
+            else:
+                check_flyable(scenario_from_table(table, base_dir=Path(file).parent, source=file))
         except TricopterError as exc:
             issues = getattr(exc, "issues", ())
             for issue in issues:
@@ -205,7 +203,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
     out = check_output_dir(args.out) if args.out is not None else None
     result = SimResult.load(Path(args.dir))
-    paths = save_figures(result, out or Path(args.dir))
+    where = out or Path(args.dir)
+    try:
+        paths = save_figures(result, where)
+    except OSError as exc:  # a figure's name taken by a directory, the disk full ...
+        name = f" ({exc.filename})" if exc.filename else ""
+        _note(f"error: cannot write the figures to {where}{name}: {exc.strerror or exc}")
+        return EXIT_ELSEWHERE
     for p in paths:
         print(p)
     return EXIT_OK
@@ -363,7 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", choices=("hinf",), help="which design")
     p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
     p.add_argument(
-        "--rate-hz", type=_bounded(float, 0.0, strict=True, upper=1e5), default=500.0, help="control rate (Hz)"
+        "--rate-hz", type=_bounded(float, 1.0, strict=False, upper=1e5), default=500.0, help="control rate (Hz)"
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_design)
@@ -481,11 +485,22 @@ def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line on stderr (``warning: ...``), without the source line Python adds."""
+    _note(f"warning: {message}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (see the module docstring)."""
+    from ._entry import _reopen_closed_streams
+
+    _reopen_closed_streams()
+    warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate) if _can_handle_signals() else None
+    previous = None
+    if _can_handle_signals() and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         with np.errstate(all="ignore"):
             status = int(args.func(args))
@@ -524,4 +539,6 @@ def _can_handle_signals() -> bool:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from ._entry import main as entry
+
+    sys.exit(entry())

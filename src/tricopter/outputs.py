@@ -65,7 +65,15 @@ def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
     text = os.fspath(path)
     if not text.strip():
         raise OutputError(ValidationIssue(option, f"must name a directory, got {text!r}"))
-    p = Path(text)
+    if "\x00" in text:
+        raise OutputError(ValidationIssue(option, f"must be a usable path, got {text!r} (it holds a NUL character)"))
+    try:
+        return _check_output_dir(Path(text), text, option)
+    except OSError as exc:  # a name too long, a symlink loop, an I/O error while looking
+        raise OutputError(ValidationIssue(option, f"cannot use {text}: {_reason(exc)}")) from None
+
+
+def _check_output_dir(p: Path, text: str, option: str) -> Path:
     if p.exists() and not p.is_dir():
         raise OutputError(ValidationIssue(option, f"{text} is an existing file, not a directory"))
     if p.is_dir():

@@ -274,6 +274,7 @@ MASS_RANGE_KG = (1e-3, 1e3)
 INERTIA_RANGE_KGM2 = (1e-7, 1e3)
 ARM_RANGE_M = (1e-3, 100.0)
 LAG_RANGE_S = (1e-4, 10.0)
+THRUST_COEFF_MAX = 1.0
 """Physical ranges of a vehicle file: a tricopter of a gram to a tonne, arms of a millimetre to 100 m,
 actuator lags of 0.1 ms to 10 s. Beyond them the designs (an H∞ synthesis, an LQR) are so badly
 scaled that they run for minutes or never return, and no real tricopter is there."""
@@ -314,7 +315,7 @@ def _read_vehicle(r: TableReader) -> VehicleParams | None:
 
     t = r.table("rotor", required=True)
     rotor = RotorParams(
-        thrust_coeff_Ns2prad2=t.number("thrust_coeff_Ns2prad2", gt=0.0, le=1.0),
+        thrust_coeff_Ns2prad2=t.number("thrust_coeff_Ns2prad2", gt=0.0, le=THRUST_COEFF_MAX),
         reaction_coeff_m=t.number("reaction_coeff_m", ge=0.0, lt=1.0),
         speed_min_radps=t.number("speed_min_radps", ge=0.0),
         speed_max_radps=t.number("speed_max_radps", gt=0.0, le=1e5),
@@ -416,6 +417,8 @@ def read_toml(path: Path) -> dict[str, Any]:
     from .errors import ScenarioError
 
     path = Path(path)
+    if "\x00" in str(path):
+        raise ScenarioError("is not a usable path: it holds a NUL character", source=repr(str(path)))
     try:
         info = path.stat()
         if stat.S_ISDIR(info.st_mode):
@@ -428,6 +431,7 @@ def read_toml(path: Path) -> dict[str, Any]:
             )
         data = path.read_bytes()
     except OSError as exc:
+        # missing, no permission, a symlink loop, a name too long, an I/O error ...
         raise ScenarioError(f"cannot read file: {exc.strerror or exc}", source=str(path)) from None
     try:
         text = data.decode("utf-8")
@@ -464,6 +468,14 @@ def _depth(value: Any, level: int = 0) -> int:
     return level
 
 
+def _may_exist(path: str | Path) -> bool:
+    """Whether ``path`` exists, or cannot be looked at (then :func:`read_toml` says why)."""
+    try:
+        return Path(path).exists()
+    except (OSError, ValueError):
+        return True
+
+
 def load_vehicle(
     preset_or_path: str | Path,
     overrides: dict[str, Any] | None = None,
@@ -484,7 +496,7 @@ def load_vehicle(
     """
     if isinstance(preset_or_path, str) and preset_or_path in PRESETS:
         table, source = preset_table(preset_or_path), preset_or_path
-    elif not Path(preset_or_path).exists():
+    elif not _may_exist(preset_or_path):
         from .errors import ScenarioError
 
         raise ScenarioError(

@@ -162,7 +162,6 @@ def _rotmat_all(q, out):
             out[i, k // 3, k % 3] = r[k]
 
 
-
 def wrap_angle(angle_rad):
     """Angle(s) wrapped into ``(-pi, pi]`` (floats or arrays; :func:`wrap_angle_core`)."""
     a = np.asarray(angle_rad, dtype=float)

@@ -24,6 +24,7 @@ _REF = {"color": "k", "lw": 1.0, "ls": "--", "label": "reference"}
 
 def _title(fig, result, what: str) -> None:
     desc = result.scenario.get("description", "") if result.scenario else ""
+    desc = desc if isinstance(desc, str) else ""
     end = "" if result.completed else f"  [stopped: {result.termination} at {result.t_end_s:.3f} s]"
     fig.suptitle(f"{what}{' — ' + desc if desc else ''}{end}", fontsize=10)
 
@@ -98,9 +99,29 @@ def plot_disturbances(result, path: Path | None = None):
     return _decorate(fig, axes, result, "Disturbances", None, path)
 
 
+SHOWN_MAX = 1e12
+"""Largest magnitude drawn: a diverging run ends with values no figure can scale to (1e300 and
+more); beyond this they are left out of the line and said so on the axes."""
+
+
+def _leave_out_the_unshowable(ax) -> None:
+    hidden = False
+    for line in ax.get_lines():
+        y = np.asarray(line.get_ydata(), dtype=float)
+        beyond = np.abs(y) > SHOWN_MAX  # inf too; NaN is not drawn anyway
+        if beyond.any():
+            line.set_ydata(np.where(beyond, np.nan, y))
+            hidden = True
+    if hidden:
+        ax.relim()
+        ax.autoscale_view()
+        ax.text(0.01, 0.03, f"values beyond ±{SHOWN_MAX:g} not drawn", transform=ax.transAxes, fontsize=7, color="r")
+
+
 def _decorate(fig, axes, result, what: str, xlim, path: Path | None):
     """Grid, time axis, end-of-run marker and title shared by every figure; save or return."""
     for ax in axes:
+        _leave_out_the_unshowable(ax)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     if xlim:

@@ -75,12 +75,18 @@ def _failure_figure(rows: pd.DataFrame, spec, kind: str, path: Path) -> Path | N
     return path
 
 
+def figure_names(controllers) -> list[str]:
+    """The names of the figures :func:`save_sweep_figures` may write."""
+    return ["metrics.png", *(f"failure_{kind}.png" for kind in controllers)]
+
+
 def save_sweep_figures(rows: pd.DataFrame, spec, out_dir: str | Path) -> list[Path]:
     """Write ``metrics.png`` and ``failure_<controller>.png`` into ``out_dir``."""
     out = Path(out_dir)
-    paths = [_metric_figure(rows, spec, out / "metrics.png")]
-    for kind in spec.controllers:
-        p = _failure_figure(rows, spec, kind, out / f"failure_{kind}.png")
+    metrics_name, *failure_names = figure_names(spec.controllers)
+    paths = [_metric_figure(rows, spec, out / metrics_name)]
+    for kind, name in zip(spec.controllers, failure_names, strict=True):
+        p = _failure_figure(rows, spec, kind, out / name)
         if p is not None:
             paths.append(p)
     return paths

@@ -11,10 +11,16 @@ from .._schema import TableReader
 from ..params import VehicleParams
 from .base import Controller
 
-__all__ = ["POSITIVE", "ControllerKind", "read_gains"]
+__all__ = ["POSITIVE", "ControllerKind", "read_gains", "within"]
 
 POSITIVE = {"positive": True}
 """Field metadata: the gain must be > 0 (see :func:`read_gains`)."""
+
+
+def within(low: float, high: float) -> dict:
+    """Field metadata: the gain (each item of a tuple) must be in ``[low, high]``, the range in which
+    its design is well posed (see :func:`read_gains`)."""
+    return {"range": (low, high)}
 
 
 @dataclass(frozen=True)
@@ -38,13 +44,16 @@ class ControllerKind:
 def read_gains(reader: TableReader, cls: type) -> Any:
     """Read a frozen gains dataclass from ``reader``: every field optional (the class default),
     unknown keys rejected. Numbers and tuples of numbers must be ``>= 0``, or ``> 0`` where the
-    field's metadata says ``{"positive": True}``."""
+    field's metadata says ``{"positive": True}``, or in ``[low, high]`` where it is :func:`within`."""
     hints = get_type_hints(cls)
     values: dict[str, Any] = {}
     ok = True
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
-        bounds = {"gt": 0.0} if f.metadata.get("positive") else {"ge": 0.0}
+        if "range" in f.metadata:
+            bounds = {"ge": f.metadata["range"][0], "le": f.metadata["range"][1]}
+        else:
+            bounds = {"gt": 0.0} if f.metadata.get("positive") else {"ge": 0.0}
         if getattr(hint, "__origin__", None) is tuple:
             v = reader.vector(f.name, len(hint.__args__), f.default, **bounds)
         elif hint is bool:

@@ -20,6 +20,7 @@ the per-sample estimator and feedback are compiled (:func:`update`, :func:`reset
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -36,9 +37,10 @@ from ..references.setpoint import N_ETA, REF_ACC
 from ..state import N_ROTORS
 from .base import CompiledController, KindKernels
 from .channels import CHANNEL_MIXER, channel_command_into, channel_errors_into, channel_mixer_record
-from .kinds import POSITIVE, ControllerKind, read_gains
+from .kinds import ControllerKind, read_gains, within
 
 control = lazy_import("control")  # python-control: loaded when first used
+_scipy_linalg = lazy_import("scipy.linalg")
 
 __all__ = [
     "LQG_CHANNEL",
@@ -78,12 +80,18 @@ class LQGGains:
         Measurement noise of the rate (rad/s, m/s).
     """
 
-    y_max: tuple[float, float, float, float] = field(default=(0.02, 0.02, 0.03, 0.05), metadata=POSITIVE)
-    integral_time_s: tuple[float, float, float, float] = field(default=(0.5, 0.5, 0.5, 0.7), metadata=POSITIVE)
-    acc_max: tuple[float, float, float, float] = field(default=(6.0, 6.0, 6.0, 2.0), metadata=POSITIVE)
-    process_acc_std: tuple[float, float, float, float] = (10.0, 10.0, 10.0, 3.0)
-    meas_std: tuple[float, float, float, float] = field(default=(0.004, 0.004, 0.012, 0.005), metadata=POSITIVE)
-    meas_rate_std: tuple[float, float, float, float] = field(default=(0.005, 0.005, 0.005, 0.01), metadata=POSITIVE)
+    y_max: tuple[float, float, float, float] = field(default=(0.02, 0.02, 0.03, 0.05), metadata=within(1e-6, 1e3))
+    integral_time_s: tuple[float, float, float, float] = field(default=(0.5, 0.5, 0.5, 0.7), metadata=within(1e-3, 1e4))
+    acc_max: tuple[float, float, float, float] = field(default=(6.0, 6.0, 6.0, 2.0), metadata=within(1e-3, 1e4))
+    process_acc_std: tuple[float, float, float, float] = field(
+        default=(10.0, 10.0, 10.0, 3.0), metadata=within(1e-6, 1e4)
+    )
+    meas_std: tuple[float, float, float, float] = field(
+        default=(0.004, 0.004, 0.012, 0.005), metadata=within(1e-9, 1e3)
+    )
+    meas_rate_std: tuple[float, float, float, float] = field(
+        default=(0.005, 0.005, 0.005, 0.01), metadata=within(1e-9, 1e3)
+    )
 
 
 @dataclass(frozen=True)
@@ -107,6 +115,26 @@ def _channel_model(b: float, lag_s: float) -> tuple[np.ndarray, np.ndarray, np.n
     return A, B, C
 
 
+def _design_channel(b: float, lag_s: float, dt: float, i: int, gains: LQGGains) -> ChannelDesign:
+    """LQR with integral action and a Kalman filter for channel ``i``, discretized at ``dt``."""
+    A, B, C = _channel_model(b, lag_s)
+    sysd = control.c2d(control.ss(A, B, C, np.zeros((2, 1))), dt, "zoh")
+    Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+    # augmented with the integral of y - r: xi[k+1] = xi[k] + dt y[k]
+    Aa = np.block([[Ad, np.zeros((3, 1))], [dt * C[:1], np.eye(1)]])
+    Ba = np.vstack([Bd, [[0.0]]])
+    y_max = gains.y_max[i]
+    Q = np.diag([1.0 / y_max**2, 0.0, 0.0, 1.0 / (y_max * gains.integral_time_s[i]) ** 2])
+    u_max = gains.acc_max[i] / b
+    K, _, _ = control.dlqr(Aa, Ba, Q, np.array([[1.0 / u_max**2]]))
+    # Kalman filter: process noise at the input (as an acceleration), measured [y, y_dot]
+    W = np.array([[(gains.process_acc_std[i] / b) ** 2]])
+    V = np.diag([gains.meas_std[i] ** 2, gains.meas_rate_std[i] ** 2])
+    Lk, _, _ = control.dlqe(Ad, Bd, C, W, V)
+    poles = np.concatenate([np.linalg.eigvals(Aa - Ba @ K), np.linalg.eigvals(Ad - Lk @ C)])
+    return ChannelDesign(float(b), float(lag_s), Ad, Bd, C, np.asarray(K), np.asarray(Lk), poles)
+
+
 def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> list[ChannelDesign]:
     """Discrete LQG per channel from the linearization of ``model`` at hover (test-bed trim)."""
     lin = linearize(model, mount=Mount.TESTBED, disturbance_inputs=True)
@@ -121,31 +149,23 @@ def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> li
     dt = 1.0 / rate_hz
     out = []
     for i in range(N_ETA):
-        A, B, C = _channel_model(b[i], lags[i])
-        sysd = control.c2d(control.ss(A, B, C, np.zeros((2, 1))), dt, "zoh")
-        Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
-        # augmented with the integral of y - r: xi[k+1] = xi[k] + dt y[k]
-        Aa = np.block([[Ad, np.zeros((3, 1))], [dt * C[:1], np.eye(1)]])
-        Ba = np.vstack([Bd, [[0.0]]])
-        y_max = gains.y_max[i]
-        Q = np.diag([1.0 / y_max**2, 0.0, 0.0, 1.0 / (y_max * gains.integral_time_s[i]) ** 2])
-        u_max = gains.acc_max[i] / b[i]
-        # Kalman filter: process noise at the input (as an acceleration), measured [y, y_dot]
-        G = Bd
-        W = np.array([[(gains.process_acc_std[i] / b[i]) ** 2]])
-        V = np.diag([gains.meas_std[i] ** 2, gains.meas_rate_std[i] ** 2])
         try:
-            K, _, _ = control.dlqr(Aa, Ba, Q, np.array([[1.0 / u_max**2]]))
-            Lk, _, _ = control.dlqe(Ad, G, C, W, V)
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
+            with warnings.catch_warnings():
+                # an ill-conditioned solve is a failed design here, not a warning on the console
+                warnings.simplefilter("error", RuntimeWarning)
+                warnings.simplefilter("error", _scipy_linalg.LinAlgWarning)
+                out.append(_design_channel(b[i], lags[i], dt, i, gains))
+        except (ArithmeticError, ValueError, TypeError, np.linalg.LinAlgError, Warning) as exc:
+            # python-control and slycot raise these (and ControlArgument, a TypeError) on a badly
+            # scaled problem; warnings are errors inside dare
             detail = " ".join(str(exc).split()) or type(exc).__name__
             raise ParameterError(
-                f"lqg {_CHANNEL_NAMES[i]} channel: the Riccati design failed for the controller model "
-                f"(input gain b = {b[i]:.4g}, lag {lags[i]:.4g} s, gains y_max = {y_max:g}, "
-                f"acc_max = {gains.acc_max[i]:g}): {detail}; check the model's inertia, mass and lags"
+                f"lqg {_CHANNEL_NAMES[i]} channel: the design failed for the controller model "
+                f"(input gain b = {b[i]:.4g}, lag {lags[i]:.4g} s) and the gains (y_max = {gains.y_max[i]:g}, "
+                f"integral_time_s = {gains.integral_time_s[i]:g}, acc_max = {gains.acc_max[i]:g}, "
+                f"process_acc_std = {gains.process_acc_std[i]:g}, meas_std = {gains.meas_std[i]:g}, "
+                f"meas_rate_std = {gains.meas_rate_std[i]:g}): {detail}"
             ) from exc
-        poles = np.concatenate([np.linalg.eigvals(Aa - Ba @ K), np.linalg.eigvals(Ad - Lk @ C)])
-        out.append(ChannelDesign(float(b[i]), float(lags[i]), Ad, Bd, C, np.asarray(K), np.asarray(Lk), poles))
     return out
 
 

@@ -24,7 +24,7 @@ from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA, REF_ACC
 from .base import CompiledController, KindKernels
 from .channels import CHANNEL_MIXER, I_ALT, channel_command_into, channel_errors_into, channel_mixer_record
-from .kinds import POSITIVE, ControllerKind, read_gains
+from .kinds import ControllerKind, read_gains, within
 from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
 __all__ = ["CHANNEL_PID_PARAMS", "CHANNEL_PID_STATE", "PID_KIND", "ChannelPID", "ChannelPIDGains", "reset", "update"]
@@ -48,8 +48,8 @@ class ChannelPIDGains:
         Back-calculation on (the default); off to see the windup.
     """
 
-    settling_s: tuple[float, float, float, float] = field(default=(2.0, 2.0, 2.0, 2.0), metadata=POSITIVE)
-    derivative_filter_ratio: float = field(default=10.0, metadata=POSITIVE)
+    settling_s: tuple[float, float, float, float] = field(default=(2.0, 2.0, 2.0, 2.0), metadata=within(0.01, 1e3))
+    derivative_filter_ratio: float = field(default=10.0, metadata=within(0.1, 1e4))
     anti_windup: bool = True
 
 

@@ -250,11 +250,10 @@ def experiment_scenarios(
     out = {}
     for c in controllers:
         t = with_controller(copy.deepcopy(table), c)
-        if duration_s is not None:
-            dropped = prune_after(t, duration_s)
-            if dropped and notify is not None and c == controllers[0]:
-                notify(f"--duration {duration_s:g}: leaving out what starts after the end: {', '.join(dropped)}")
+        dropped = prune_after(t, duration_s) if duration_s is not None else []
         out[c] = scenario_from_table(t, base_dir=path.parent, source=f"{path} ({c})", overrides=overrides)
+        if dropped and notify is not None and c == controllers[0]:  # said once the duration is known good
+            notify(f"--duration {duration_s:g}: leaving out what starts after the end: {', '.join(dropped)}")
     return out
 
 
@@ -296,9 +295,7 @@ def run_experiment(
         The ``metrics.json`` content.
     """
     if scenarios is None:
-        scenarios = experiment_scenarios(
-            controllers, scenario_path, seed=seed, duration_s=duration_s, notify=notify
-        )
+        scenarios = experiment_scenarios(controllers, scenario_path, seed=seed, duration_s=duration_s, notify=notify)
     controllers = tuple(scenarios)
     runs = _fly([(c, scenarios[c], show_progress) for c in controllers], workers)
     results = dict(zip(controllers, runs, strict=True))

@@ -282,4 +282,3 @@ class GaussMarkov:
 @nb.njit(cache=True)
 def _gm_step(value, a, drive, stream):
     gauss_markov_step_into(value, a, drive, stream)
-

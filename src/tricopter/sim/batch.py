@@ -59,7 +59,6 @@ __all__ = [
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 
 
-
 @dataclass(frozen=True)
 class Uncertain:
     """One uncertain factor: ``uniform(low, high)``, ``loguniform(low, high)`` or ``normal(mean, std)``

@@ -2,7 +2,8 @@
 
 Everything a run of a batch needs beyond the scenario's template record happens here, inside one
 compiled call per block of runs: the sampled factors applied to the true vehicle, sensors and
-disturbances (:func:`apply_factors_into`), the derived quantities, the rigid-body check, the hover
+disturbances (:func:`apply_factors_into`), the check that the vehicle is still physical
+(:func:`physical_vehicle`), the derived quantities, the hover
 trim, the run's random streams seeded from its seed (:func:`seed_run_streams`), the initial
 sensor drifts and disturbance states, the controller's reset, and the flight. The Python side is
 :mod:`tricopter.sim.batch`.
@@ -17,6 +18,7 @@ import numpy as np
 
 from ..disturbances.models import DRYDEN, GUST_WIND, PUSH, STEADY_WIND, WRENCH, reset_disturbances_into
 from ..dynamics.trim import trim_core
+from ..params import ARM_RANGE_M, INERTIA_RANGE_KGM2, LAG_RANGE_S, MASS_RANGE_KG, THRUST_COEFF_MAX
 from ..sensors.suite import N_SENSOR_STREAMS, reset_sensors_into
 from ..state import OMEGA, TILT
 from ..streams import seed_stream
@@ -24,12 +26,14 @@ from .loop import GOING_ON, advance_body
 
 __all__ = [
     "FACTOR_CODE",
-    "SETUP_NOT_RIGID",
+    "SETUP_NOT_PHYSICAL",
     "SETUP_NO_HOVER",
     "SETUP_OK",
     "UNCERTAIN",
     "apply_factors_into",
     "batch_body",
+    "physical_vehicle",
+    "refresh_derived",
     "rigid_body_inertia",
     "seed_run_streams",
     "setup_run",
@@ -75,13 +79,13 @@ FACTOR_CODE = {name: i for i, name in enumerate(UNCERTAIN)}
 ) = range(len(UNCERTAIN))
 
 # what the per-run setup reports
-SETUP_OK, SETUP_NOT_RIGID, SETUP_NO_HOVER = 0, 1, 2
+SETUP_OK, SETUP_NOT_PHYSICAL, SETUP_NO_HOVER = 0, 1, 2
 
 
 @nb.njit(cache=True, error_model="numpy")
 def apply_factors_into(run, codes, values):
     """Scale the run's TRUE vehicle, sensors and disturbances by ``values[j]`` for factor ``codes[j]``
-    (as :func:`apply_factors`), then refresh the derived quantities."""
+    (as :func:`apply_factors`); the vehicle's derived quantities are left to :func:`refresh_derived`."""
     p = run.vehicle
     for j in range(codes.shape[0]):
         c, f = codes[j], values[j]
@@ -138,10 +142,44 @@ def apply_factors_into(run, codes, values):
                         for a in range(3):
                             for k in range(2):
                                 d.dryden_C[a, k] = d.dryden_C[a, k] * f
+
+
+@nb.njit(cache=True)
+def refresh_derived(p):
+    """The inverse inertia and the reciprocals of a vehicle record whose parameters changed."""
     p.J_inv_per_kgm2[:, :] = np.linalg.inv(p.J_kgm2)
     p.inv_mass_per_kg = 1.0 / p.mass_kg
     p.inv_motor_tau_per_s = 1.0 / p.motor_tau_s
     p.inv_servo_tau_per_s = 1.0 / p.servo_tau_s
+
+
+@nb.njit(cache=True)
+def _within(x, bounds):
+    return bounds[0] <= x <= bounds[1]  # false for NaN
+
+
+@nb.njit(cache=True)
+def physical_vehicle(p):
+    """Whether a (scaled) vehicle record is within the physical ranges of a vehicle file
+    (:data:`tricopter.params.MASS_RANGE_KG` and the rest) and its inertia one a rigid body can have."""
+    if not (
+        _within(p.mass_kg, MASS_RANGE_KG)
+        and _within(p.l1_tail_m, ARM_RANGE_M)
+        and _within(p.l2_lateral_m, ARM_RANGE_M)
+        and _within(p.l3_front_m, ARM_RANGE_M)
+        and _within(p.motor_tau_s, LAG_RANGE_S)
+        and _within(p.servo_tau_s, LAG_RANGE_S)
+        and 0.0 < p.thrust_coeff_Ns2prad2 <= THRUST_COEFF_MAX
+        and 0.0 <= p.reaction_coeff_m < 1.0
+    ):
+        return False
+    for a in range(3):
+        if not _within(p.J_kgm2[a, a], INERTIA_RANGE_KGM2):
+            return False
+    if not rigid_body_inertia(p.J_kgm2):
+        return False
+    eig = np.linalg.eigvalsh(p.J_kgm2)
+    return _within(eig[0], INERTIA_RANGE_KGM2) and _within(eig[2], INERTIA_RANGE_KGM2)
 
 
 @nb.njit(cache=True)
@@ -174,8 +212,9 @@ def seed_run_streams(run, seed):
 def setup_run(run, codes, values, seed, trim_actuators, altitude_m):
     """Everything per run before its flight (see the module docstring); returns a ``SETUP_*``."""
     apply_factors_into(run, codes, values)
-    if not rigid_body_inertia(run.vehicle.J_kgm2):
-        return SETUP_NOT_RIGID
+    if not physical_vehicle(run.vehicle):
+        return SETUP_NOT_PHYSICAL
+    refresh_derived(run.vehicle)
     if trim_actuators:
         ok, w1, w2, w3, tilt, _, _ = trim_core(run.vehicle, run.mount, altitude_m)
         if not ok:

@@ -4,6 +4,9 @@
 control periods (or compiled chunks): the run then ends with ``termination = "interrupted"`` and
 its record up to that moment, instead of a ``KeyboardInterrupt`` unwinding it. A second Ctrl-C
 raises ``KeyboardInterrupt`` at once, for when stopping cleanly takes too long.
+
+A signal that was ignored when the program started (a job started with ``&`` from a script, or
+under ``nohup``) stays ignored, as POSIX programs do.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ def stop_requests() -> Iterator[Callable[[], bool]]:
             raise KeyboardInterrupt
         requested.set()
 
-    previous = {s: signal.signal(s, handler) for s in _SIGNALS}
+    previous = {s: signal.signal(s, handler) for s in _SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield requested.is_set
     finally:

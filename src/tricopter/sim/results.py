@@ -157,6 +157,12 @@ class SimResult:
         if missing:
             more = " ..." if len(missing) > 6 else ""
             raise _damaged(out / TIMESERIES_FILE, f"lacks the columns {missing[:6]}{more}")
+        t = df["t_s"].to_numpy() if np.issubdtype(df["t_s"].dtype, np.number) else None
+        t_end = float(summary["t_end_s"])
+        if t is None or not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0)):
+            raise _damaged(out / TIMESERIES_FILE, "its t_s column is not a finite increasing time")
+        if len(t) and not (0.0 <= t[0] and t[-1] <= t_end * (1.0 + 1e-9) + 1e-9):
+            raise _damaged(out / TIMESERIES_FILE, f"its times [{t[0]:g}, {t[-1]:g}] s leave [0, t_end_s = {t_end:g}]")
         if len(df) != summary["n_samples"]:
             raise _damaged(
                 out / TIMESERIES_FILE, f"has {len(df)} rows where {SUMMARY_FILE} says {summary['n_samples']}"
@@ -207,6 +213,18 @@ def _damaged(path: Path, why: str):
 def _read_summary(out: Path) -> dict[str, Any]:
     from ..errors import ResultsError
 
+    try:
+        return _read_summary_at(out)
+    except (OSError, ValueError) as exc:  # a name too long, a symlink loop, a NUL in the path
+        if isinstance(exc, ResultsError):
+            raise
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ResultsError(f"cannot read {str(out)!r}: {reason}") from None
+
+
+def _read_summary_at(out: Path) -> dict[str, Any]:
+    from ..errors import ResultsError
+
     if not out.exists():
         raise ResultsError(f"{out} does not exist")
     if not out.is_dir():
@@ -215,9 +233,11 @@ def _read_summary(out: Path) -> dict[str, Any]:
     if missing:
         hint = ""
         if any((out / c / SUMMARY_FILE).is_file() for c in (p.name for p in out.iterdir() if p.is_dir())):
-            hint = " (it holds run directories: give one of them, e.g. " + next(
-                str(p) for p in sorted(out.iterdir()) if (p / SUMMARY_FILE).is_file()
-            ) + ")"
+            hint = (
+                " (it holds run directories: give one of them, e.g. "
+                + next(str(p) for p in sorted(out.iterdir()) if (p / SUMMARY_FILE).is_file())
+                + ")"
+            )
         raise ResultsError(
             f"{out} holds no {' and no '.join(missing)}: not a results directory of 'tricopter run'{hint}"
         )
@@ -228,6 +248,8 @@ def _read_summary(out: Path) -> dict[str, Any]:
         raise _damaged(path, "not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise _damaged(path, f"not JSON ({exc})") from None
+    except RecursionError:
+        raise _damaged(path, "nested too deeply to be a summary") from None
     except OSError as exc:
         raise ResultsError(f"cannot read {path}: {exc.strerror or exc}") from None
     if not isinstance(summary, dict):
@@ -238,7 +260,19 @@ def _read_summary(out: Path) -> dict[str, Any]:
             raise _damaged(path, f"{key!r} is missing or not a {types[0].__name__}")
     if not all(isinstance(n, str) for n in summary["signal_names"]):
         raise _damaged(path, "'signal_names' holds a value that is not a string")
+    t_end = summary["t_end_s"]
+    if not (isinstance(t_end, float) or abs(t_end) < 2**53) or not 0.0 <= float(t_end) <= MAX_T_END_S:
+        shown = t_end if len(str(t_end)) < 30 else f"a number of {len(str(t_end))} digits"
+        raise _damaged(path, f"'t_end_s' must be in [0, {MAX_T_END_S:g}], got {shown}")
+    if not 0 <= summary["n_samples"] < 2**53:
+        raise _damaged(path, f"'n_samples' must be a count, got {summary['n_samples']}")
+    if not isinstance(summary["scenario"].get("description", ""), str):
+        raise _damaged(path, "'scenario.description' is not a string")
     return summary
+
+
+MAX_T_END_S = 1e6
+"""Longest run a scenario may ask for (``duration_s``), so the largest ``t_end_s`` of a result."""
 
 
 def _read_timeseries(path: Path) -> pd.DataFrame:

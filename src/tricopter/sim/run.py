@@ -12,18 +12,48 @@ from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS
 from ..dynamics.plant import Mount
 from ..dynamics.trim import trim
+from ..errors import ParameterError, ValidationIssue
 from ..state import make_state
 from .results import SimResult
 from .scenario import Scenario, build_disturbances
 from .simulator import simulate
 
-__all__ = ["build_controller", "initial_state", "run_scenario"]
+__all__ = ["build_controller", "check_flyable", "initial_state", "run_scenario"]
 
 
 def build_controller(scenario: Scenario):
-    """The scenario's controller, built from its nominal model only."""
+    """The scenario's controller, built from its nominal model only.
+
+    Raises
+    ------
+    ParameterError
+        When the design fails for the nominal model (it cannot hover, or the design is ill posed);
+        its key paths are those of the scenario file (``controller.model.rotor.speed_max_radps``).
+    """
     kind = CONTROLLER_KINDS[scenario.controller_kind]
-    return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
+    try:
+        return kind.build(scenario.controller_config, scenario.controller_model, scenario.sim.control_rate_hz)
+    except ParameterError as exc:
+        raise _in_the_file(exc, "controller.model", scenario.source) from None
+
+
+def check_flyable(scenario: Scenario) -> None:
+    """Design the controller and trim the true vehicle as a run would, so that a file that cannot
+    fly is refused before anything is written (``validate`` does this too)."""
+    build_controller(scenario)
+    initial_state(scenario)
+
+
+def _in_the_file(exc: ParameterError, table: str, source: str) -> ParameterError:
+    """``exc`` with each vehicle key path placed under ``table`` of the scenario file."""
+    issues = []
+    for i in exc.issues:
+        if not i.path or i.path.startswith(("controller.", "vehicle.")):
+            path = i.path
+        else:
+            path = f"{table}.{i.path}"
+        issues.append(ValidationIssue(path, i.message))
+    return ParameterError(issues, source=source)
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
@@ -31,7 +61,10 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     hover trim unless given explicitly."""
     ic = scenario.initial
     if ic.actuators == "trim":
-        op = trim(scenario.vehicle, scenario.mount)
+        try:
+            op = trim(scenario.vehicle, scenario.mount)
+        except ParameterError as exc:
+            raise _in_the_file(exc, "vehicle", scenario.source) from None
         omega, tilt = op.omega_radps, op.tilt_rad
     else:
         omega, tilt = np.asarray(ic.omega_radps), ic.tilt_rad

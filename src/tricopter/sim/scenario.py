@@ -36,8 +36,21 @@ __all__ = [
 ]
 
 _MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
+MIN_CONTROL_RATE_HZ = 1.0
+"""Slowest control rate a scenario (or ``tricopter design --rate-hz``) may ask for."""
 MAX_CONTROL_RATE_HZ = 1e5
 """Fastest control rate a scenario (or ``tricopter design --rate-hz``) may ask for."""
+MIN_DT_S = 1e-6
+"""Smallest plant step (s)."""
+MAX_SUBSTEPS = 100_000
+"""Most plant steps in one control period: the loop hears Ctrl-C and reports progress between
+periods, so a period must not last minutes of computing."""
+DRYDEN_SIGMA_MAX_MPS = 50.0
+DRYDEN_LENGTH_M = (1.0, 1e4)
+DRYDEN_AIRSPEED_MPS = (0.1, 300.0)
+"""Dryden turbulence within the physics of its model: intensities to 50 m/s, length scales of
+1 m to 10 km (MIL-F-8785C uses 1.75 m to 533 m near the ground), airspeeds of 0.1 to 300 m/s;
+beyond them the filters' time scales L / V leave what a discretized filter can represent."""
 _DISTURBANCE_TYPES = ("wrench_window", "push", "wind_steady", "wind_gust", "wind_dryden")
 
 
@@ -130,8 +143,7 @@ def _read_vehicle_ref(r: TableReader, base_dir: Path, label: str) -> VehiclePara
         if preset is not None:
             table, origin = preset_table(preset), f"preset {preset!r}"
         else:
-            path = (base_dir / file).resolve()
-            table, origin = read_toml(path), f"file {file!r}"
+            table, origin = read_toml(base_dir / file), f"file {file!r}"
     except ScenarioError as exc:
         r.add_issue("file", f"{file!r}: " + "; ".join(str(i) for i in exc.issues))
         return None
@@ -168,9 +180,18 @@ def _read_reference(r: TableReader, end: tuple[float | None, str]) -> SetpointSc
     step_tables = r.tables("steps")
     if len(step_tables) > MAX_STEPS:
         r.add_issue("steps", f"at most {MAX_STEPS} steps, got {len(step_tables)}")
-    for s in step_tables:
+    times: dict[float, int] = {}
+    for index, s in enumerate(step_tables):
         time_s = s.number("time_s", ge=0.0)
         _ends_before(s, "time_s", time_s, end, "a step")
+        if time_s is not None and time_s in times:
+            s.add_issue(
+                "time_s",
+                f"is also the time of steps[{times[time_s]}] ({time_s:g} s): only one of them would act; "
+                "give one step with every channel that changes then",
+            )
+        elif time_s is not None:
+            times[time_s] = index
         eta = (
             s.number("roll_deg", math.nan, gt=-90.0, lt=90.0),
             s.number("pitch_deg", math.nan, gt=-90.0, lt=90.0),
@@ -238,9 +259,9 @@ def _read_sensors(r: TableReader) -> SensorConfig | None:
     defaults = SensorConfig()
     noiseless = r.boolean("noiseless", False)
     if noiseless:
-        given = [k for k in _SENSOR_KEYS if r.has(k) and not k.endswith("tau_s")]
+        given = [k for k in _SENSOR_KEYS if r.has(k)]
         for key in given:
-            r.add_issue(key, "cannot be given together with noiseless = true")
+            r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
     values: dict[str, float] = {}
     ok = noiseless is not None
     for key, (name, factor) in _SENSOR_KEYS.items():
@@ -260,7 +281,7 @@ def _read_sensors(r: TableReader) -> SensorConfig | None:
     return SensorConfig(**values)
 
 
-def _read_disturbance(r: TableReader, end: tuple[float | None, str]) -> dict[str, Any] | None:
+def _read_disturbance(r: TableReader, end: tuple[float | None, str], dt: float | None) -> dict[str, Any] | None:
     kind = r.string("type", choices=_DISTURBANCE_TYPES)
     start = r.number("start_s", ge=0.0)
     _ends_before(r, "start_s", start, end, "a disturbance starting")
@@ -268,6 +289,12 @@ def _read_disturbance(r: TableReader, end: tuple[float | None, str]) -> dict[str
     spec: dict[str, Any] = {"type": kind, "start_s": start, "end_s": end}
     if start is not None and end is not None and not end > start:
         r.add_issue("end_s", f"must be > start_s = {start:g}, got {end:g}")
+    elif start is not None and end is not None and dt is not None and end - start < dt:
+        r.add_issue(
+            "end_s",
+            f"must be >= start_s + dt_s = {start + dt:g} (a window shorter than a plant step may act on none), "
+            f"got {end:g}",
+        )
     if kind == "wrench_window":
         spec["torque_B_Nm"] = r.vector("torque_B_Nm", 3, (0.0, 0.0, 0.0))
         spec["force_B_N"] = r.vector("force_B_N", 3, (0.0, 0.0, 0.0))
@@ -283,14 +310,29 @@ def _read_disturbance(r: TableReader, end: tuple[float | None, str]) -> dict[str
         spec["velocity_W_mps"] = r.vector("velocity_W_mps", 3)
     elif kind == "wind_dryden":
         spec["mean_W_mps"] = r.vector("mean_W_mps", 3, (0.0, 0.0, 0.0))
-        spec["sigma_mps"] = r.vector("sigma_mps", 3, ge=0.0)
-        spec["length_scale_m"] = r.vector("length_scale_m", 3, gt=0.0)
-        spec["airspeed_mps"] = r.number("airspeed_mps", gt=0.0)
+        spec["sigma_mps"] = r.vector("sigma_mps", 3, ge=0.0, le=DRYDEN_SIGMA_MAX_MPS)
+        spec["length_scale_m"] = r.vector("length_scale_m", 3, ge=DRYDEN_LENGTH_M[0], le=DRYDEN_LENGTH_M[1])
+        spec["airspeed_mps"] = r.number("airspeed_mps", ge=DRYDEN_AIRSPEED_MPS[0], le=DRYDEN_AIRSPEED_MPS[1])
         spec["ramp_s"] = r.number("ramp_s", 0.0, ge=0.0)
+    amplitude = _AMPLITUDE_KEYS.get(kind, ())
+    if amplitude and all(spec.get(k) is not None for k in amplitude):
+        if not any(any(v != 0.0 for v in spec[k]) for k in amplitude):
+            also = f" (as is {amplitude[1]})" if len(amplitude) > 1 else ""
+            r.add_issue(amplitude[0], f"is zero{also}: the {kind} would never act")
     r.finish()
     if kind is None or any(v is None for v in spec.values()):
         return None
     return spec
+
+
+_AMPLITUDE_KEYS = {
+    "wrench_window": ("torque_B_Nm", "force_B_N"),
+    "push": ("torque_B_Nm",),
+    "wind_steady": ("velocity_W_mps",),
+    "wind_gust": ("velocity_W_mps",),
+    "wind_dryden": ("mean_W_mps", "sigma_mps"),
+}
+"""The keys of each disturbance of which at least one item must be nonzero for it to act."""
 
 
 def build_disturbances(specs: tuple[dict[str, Any], ...]) -> DisturbanceSet:
@@ -363,8 +405,8 @@ def scenario_from_table(
     r = TableReader(table, "", issues, overrides)
     r.string("description", "")
     duration = r.number("duration_s", gt=0.0, le=1e6)
-    dt = r.number("dt_s", 1e-3, gt=0.0, le=0.1)
-    rate = r.number("control_rate_hz", 500.0, gt=0.0, le=MAX_CONTROL_RATE_HZ)
+    dt = r.number("dt_s", 1e-3, ge=MIN_DT_S, le=0.1)
+    rate = r.number("control_rate_hz", 500.0, ge=MIN_CONTROL_RATE_HZ, le=MAX_CONTROL_RATE_HZ)
     seed = r.integer("seed", 0, ge=0)
     mount_name = r.string("mount", "free", choices=tuple(_MOUNTS))
     if r.has("backend"):
@@ -376,13 +418,21 @@ def scenario_from_table(
         )
     if dt is not None and rate is not None:
         try:
-            substeps_for(dt, rate)
+            n_sub = substeps_for(dt, rate)
         except ValueError:
             r.add_issue(
                 "dt_s",
                 f"must divide the control period 1/control_rate_hz = {1.0 / rate:g} s "
                 f"(control_rate_hz = {rate:g}), got {dt:g}",
             )
+        else:
+            if n_sub > MAX_SUBSTEPS:
+                r.add_issue(
+                    "control_rate_hz",
+                    f"must be >= {1.0 / (MAX_SUBSTEPS * dt):g} Hz for dt_s = {dt:g}: a control period holds at "
+                    f"most {MAX_SUBSTEPS:,} plant steps (Ctrl-C and progress act between periods), got "
+                    f"{rate:g} Hz ({n_sub:,} steps)",
+                )
     if duration is not None and rate is not None:
         periods = duration * rate
         if round(periods) < 1 or abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
@@ -414,7 +464,7 @@ def scenario_from_table(
     reference = _read_reference(r.table("reference", required=True), end)
     initial = _read_initial(r.table("initial"))
     sensors = _read_sensors(r.table("sensors"))
-    disturbances = [_read_disturbance(d, end) for d in r.tables("disturbances")]
+    disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]
 
     t = r.table("termination")
     max_tilt = t.number("max_tilt_deg", 80.0, gt=0.0, le=180.0)
@@ -425,8 +475,12 @@ def scenario_from_table(
     # documented default: 5 s, or 0 for runs of 5 s or less
     default_from = 5.0 if duration is None or duration > 5.0 else 0.0
     from_s = m.number("from_s", default_from, ge=0.0)
-    if from_s is not None and duration is not None and not from_s < duration:
-        m.add_issue("from_s", f"must be < duration_s = {duration:g}, got {from_s:g}")
+    if from_s is not None and duration is not None and rate is not None and not from_s <= duration - 1.0 / rate:
+        m.add_issue(
+            "from_s",
+            f"must be <= duration_s - 1/control_rate_hz = {duration - 1.0 / rate:g} (at least one control period "
+            f"to measure), got {from_s:g}",
+        )
     m.finish()
     r.finish()
     if initial is not None and ground is not None and initial.position_m[2] < ground:
@@ -454,9 +508,7 @@ def scenario_from_table(
             issues.append(ValidationIssue("initial.tilt_deg", message))
 
     if len(disturbances) > MAX_DISTURBANCES:
-        issues.append(
-            ValidationIssue("disturbances", f"at most {MAX_DISTURBANCES} entries, got {len(disturbances)}")
-        )
+        issues.append(ValidationIssue("disturbances", f"at most {MAX_DISTURBANCES} entries, got {len(disturbances)}"))
     if issues:
         raise ScenarioError(issues, source=source)
     return Scenario(

@@ -21,13 +21,15 @@ from typing import Any
 import pandas as pd
 
 from .._threads import usable_cores
-from ..errors import Interrupted, TricopterError
+from ..errors import Interrupted, OutputError, TricopterError, ValidationIssue
 from ..outputs import check_output_dir, jsonable, write_text_atomic
 from ..sim.batch import sample_runs, simulate_batch
 from ..sim.progress import progress_bar
+from ..sim.run import check_flyable
 from .spec import SweepSpec
 from .store import (
     Chunk,
+    check_layout,
     check_manifest,
     finished_chunks,
     plan,
@@ -82,6 +84,8 @@ def connect_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S):
             host, port = parse_host_port(location)
     except ValueError as exc:
         raise fail(f"not an address like tcp://HOST:PORT ({exc})") from None
+    if scheme not in ("tcp", "tls"):
+        raise fail(f"the scheme must be tcp:// or tls:// (a Dask scheduler's address), got {scheme}://")
     if scheme in ("tcp", "tls"):
         if not 0 < port < 65536:
             raise fail(f"port must be in [1, 65535], got {port}")
@@ -193,12 +197,24 @@ def run_sweep(
         raise TricopterError(
             f"--workers must be an integer in [1, {cores}] (the cores this process may use), got {workers}"
         )
+    for scenario in spec.scenarios.values():
+        check_flyable(scenario)  # a design that fails does so before anything is written
     out = check_output_dir(out_dir)
+    from ..analysis.sweep_plots import figure_names
+
+    check_layout(out, [RUNS_FILE, SUMMARY_JSON, SUMMARY_MD, *figure_names(spec.controllers)], spec.controllers)
     client = connect_scheduler(scheduler) if scheduler else None
     try:
         out.mkdir(parents=True, exist_ok=True)
         with sweep_lock(out, notify):
             return _run_locked(spec, out, client, workers or cores, restart, show_progress, max_chunks, notify)
+    except OSError as exc:  # the disk filled, permissions changed: what is saved stays for a resume
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise OutputError(
+            ValidationIssue(
+                "--out", f"cannot write in {out}{where}: {exc.strerror or exc}; the chunks saved so far are kept"
+            )
+        ) from None
     finally:
         if client is not None:
             client.close()

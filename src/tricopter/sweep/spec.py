@@ -142,7 +142,23 @@ def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) 
     defaults = MetricSpec().bands
     bands = tuple(b.number(k, defaults[i], gt=0.0) for i, k in enumerate(_BAND_KEYS))
     b.finish()
+    default = "" if r.has("hold_s") else " (the default; set a shorter metrics.hold_s)"
     hold = r.number("hold_s", 2.0, gt=0.0)
+    if hold is not None and duration is not None and events and hold >= duration:
+        r.add_issue(
+            "hold_s",
+            f"must be < the scenario's duration_s = {duration:g} for its events to recover, got {hold:g}{default}",
+        )
+        ok = False
+    elif hold is not None and duration is not None:
+        late = {name: t for name, t in events.items() if t + hold > duration}
+        for name, t in late.items():
+            e.add_issue(
+                name,
+                f"must be <= duration_s - hold_s = {duration - hold:g} (a recovery counts once it has held for "
+                f"hold_s = {hold:g} s{default}, so a later event can never recover), got {t:g}",
+            )
+        ok &= not late
     signals: dict[str, tuple[str, float]] = {}
     s = r.table("signals")
     for name in s.keys():
@@ -166,6 +182,14 @@ def _read_metrics(r: TableReader, from_s: float | None, duration: float | None) 
     return MetricSpec(windows=windows, events=events, bands=bands, hold_s=hold, signals=signals)
 
 
+_NONNEGATIVE_SUFFIXES = (".max_abs", ".rms", ".max_abs_meas", ".rms_meas")
+"""Metric columns that are never negative (with the recovery times, ``recovery.<event>.<ch>_s``)."""
+
+FACTOR_RANGE = (1e-3, 1e3)
+"""Bounds of an uncertain factor's ``low``, ``high`` and ``mean`` (a factor of a thousandth to a
+thousand; a sampled vehicle outside the physical ranges is an ``invalid_parameters`` row)."""
+
+
 def _read_uncertain(r: TableReader) -> tuple[Uncertain, ...] | None:
     out = []
     ok = True
@@ -176,11 +200,12 @@ def _read_uncertain(r: TableReader) -> tuple[Uncertain, ...] | None:
             ok = False
             continue
         dist = sub.string("dist", "uniform", choices=DISTRIBUTIONS)
+        lo, hi = FACTOR_RANGE
         if dist == "normal":
-            mean, std = sub.number("mean", gt=0.0), sub.number("std", gt=0.0)
+            mean, std = sub.number("mean", ge=lo, le=hi), sub.number("std", gt=0.0, le=hi)
             low = high = math.nan
         else:
-            low, high = sub.number("low", gt=0.0), sub.number("high", gt=0.0)
+            low, high = sub.number("low", ge=lo, le=hi), sub.number("high", ge=lo, le=hi)
             mean = std = math.nan
         sub.finish()
         if None in (dist, low, high, mean, std):
@@ -305,6 +330,9 @@ def sweep_from_table(
         if metrics is not None and key not in valid_cols:
             s.add_issue(key, f"is not a metric column; columns are {sorted(valid_cols)}")
             continue
+        if v < 0.0 and (key.endswith(_NONNEGATIVE_SUFFIXES) or key.startswith("recovery.")):
+            s.add_issue(key, f"must be >= 0 (the metric is never negative, so no run could succeed), got {v:g}")
+            continue
         success[key] = float(v)
     s.finish()
     p = r.table("plots")
@@ -316,6 +344,9 @@ def sweep_from_table(
             r.add_issue("plots.metrics", f"must be a list of metric columns, got {plot_raw!r}")
         elif metrics is not None and (bad := [c for c in plot_raw if c not in valid_cols]):
             r.add_issue("plots.metrics", f"unknown metric columns {bad}")
+        elif len(set(plot_raw)) < len(plot_raw):
+            twice = sorted({c for c in plot_raw if plot_raw.count(c) > 1})
+            r.add_issue("plots.metrics", f"names {twice} more than once; give each column once")
         else:
             plot_metrics = tuple(plot_raw)
     elif success:

@@ -31,6 +31,7 @@ from ..sim.online_metrics import metric_columns
 __all__ = [
     "MANIFEST",
     "Chunk",
+    "check_layout",
     "check_manifest",
     "finished_chunks",
     "plan",
@@ -182,11 +183,44 @@ def runs_saved(finished: dict[str, list[Chunk]], n_runs: int) -> int:
 
 
 def remove_stale_temporaries(out: Path) -> None:
-    """Delete the half-written temporary files a killed sweep left (only the lock holder calls it)."""
-    for tmp in out.glob(f"{CHUNKS}/*/.*.tmp"):
-        tmp.unlink(missing_ok=True)
-    for tmp in out.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
+    """Delete the half-written temporary files a killed sweep left (only the lock holder calls it);
+    anything else of such a name (a directory) is not the sweep's and is left alone."""
+    for tmp in [*out.glob(f"{CHUNKS}/*/.*.tmp"), *out.glob(".*.tmp")]:
+        if tmp.is_symlink() or tmp.is_file():
+            tmp.unlink(missing_ok=True)
+
+
+def check_layout(out: Path, files: list[str], controllers: tuple[str, ...]) -> None:
+    """Refuse, before anything is written, an output directory where a name the sweep writes is
+    taken by something of another kind: a directory where it writes a file (``sweep.json``,
+    ``runs.parquet``, the figures, ``.lock``), a file where it keeps its chunks, or a symbolic link
+    for the lock.
+
+    Raises
+    ------
+    OutputError
+        Naming the path, what is there and what the sweep needs.
+    """
+
+    def refuse(path: Path, what: str, needed: str) -> OutputError:
+        return OutputError(
+            ValidationIssue(
+                "--out", f"{path} is {what} where the sweep keeps {needed}; remove it or choose another directory"
+            )
+        )
+
+    if not out.is_dir():
+        return
+    lock = out / LOCK_FILE
+    if lock.is_symlink():
+        raise refuse(lock, "a symbolic link", "its lock (a plain file)")
+    for name in (LOCK_FILE, MANIFEST, *files):
+        path = out / name
+        if os.path.lexists(path) and not path.is_file():
+            raise refuse(path, "a directory" if path.is_dir() else "not a regular file", "a file")
+    for path in (out / CHUNKS, *(out / CHUNKS / kind for kind in controllers)):
+        if os.path.lexists(path) and not path.is_dir():
+            raise refuse(path, "a file", "a directory of chunks")
 
 
 def check_manifest(out: Path, spec, fingerprint: str, restart: bool, notify: Notify) -> None:
@@ -199,7 +233,7 @@ def check_manifest(out: Path, spec, fingerprint: str, restart: bool, notify: Not
             old = json.loads(manifest.read_bytes().decode("utf-8"))
             if not isinstance(old, dict):
                 raise ValueError("not a JSON object")
-        except ValueError:
+        except (ValueError, RecursionError):
             notify(f"{manifest} is damaged; writing it again (each chunk is checked on its own)")
             old = {"fingerprint": fingerprint}
         if old.get("fingerprint") != fingerprint:
