@@ -305,6 +305,87 @@ SCENARIO_CASES = [
         {"metrics.from_s": 0.1999},
         ["metrics.from_s must be <= duration_s", "got 0.1999"],
     ),
+    ("sensor kind", {"sensors": {"kind": "lidar"}}, ["sensors.kind must be one of 'testbed', 'flight'"]),
+    (
+        "test-bed key with flight sensors",
+        {"sensors": {"kind": "flight", "yaw_white_deg": 0.1}},
+        ["sensors.yaw_white_deg is a key of the test bed's sensors"],
+    ),
+    (
+        "flight table with test-bed sensors",
+        {"sensors": {"imu": {"rate_hz": 500.0}}},
+        ["sensors.imu is a table of the flight sensors: give kind = 'flight'"],
+    ),
+    (
+        "imu slower than the controller",
+        {"sensors": {"kind": "flight", "imu": {"rate_hz": 100.0}}},
+        ["sensors.imu.rate_hz must be >= control_rate_hz = 500", "got 100"],
+    ),
+    (
+        "imu faster than the plant",
+        {"sensors": {"kind": "flight", "imu": {"rate_hz": 2000.0}}},
+        ["sensors.imu.rate_hz must be in [0.1, 1000]", "got 2000"],
+    ),
+    (
+        "imu noise negative",
+        {"sensors": {"kind": "flight", "imu": {"gyro_noise_density_radps_rthz": -1.0}}},
+        ["sensors.imu.gyro_noise_density_radps_rthz must be in [0, 1000]"],
+    ),
+    (
+        "imu bias model",
+        {"sensors": {"kind": "flight", "imu": {"bias_model": "flicker"}}},
+        ["sensors.imu.bias_model must be one of 'random_walk', 'gauss_markov'"],
+    ),
+    (
+        "imu tau without gauss-markov",
+        {"sensors": {"kind": "flight", "imu": {"bias_tau_s": 10.0}}},
+        ["sensors.imu.bias_tau_s is used only with bias_model = 'gauss_markov'"],
+    ),
+    (
+        "latency longer than the ring",
+        {"sensors": {"kind": "flight", "position": {"rate_hz": 200.0, "latency_s": 0.5}}},
+        ["sensors.position.latency_s must be <= 14 sample periods = 0.07 s at rate_hz = 200"],
+    ),
+    (
+        "position source",
+        {"sensors": {"kind": "flight", "position": {"source": "wifi"}}},
+        ["sensors.position.source must be one of 'mocap', 'gnss', 'rtk'"],
+    ),
+    (
+        "mocap velocity",
+        {"sensors": {"kind": "flight", "position": {"velocity_noise_mps": [0.1, 0.1, 0.1]}}},
+        ["sensors.position.velocity_noise_mps is not measured by source = 'mocap'"],
+    ),
+    (
+        "glitch without offset",
+        {"sensors": {"kind": "flight", "position": {"glitch_s": [0.05, 0.1]}}},
+        ["sensors.position.glitch_s glitch_s and glitch_m go together"],
+    ),
+    (
+        "outage after the end",
+        {"sensors": {"kind": "flight", "position": {"outage_s": [0.5, 0.6]}}},
+        ["sensors.position.outage_s must start before the end of the run (duration_s = 0.2)"],
+    ),
+    (
+        "outage backwards",
+        {"sensors": {"kind": "flight", "position": {"outage_s": [0.1, 0.05]}}},
+        ["sensors.position.outage_s must be [start_s, end_s] with end_s > start_s"],
+    ),
+    (
+        "rangefinder range",
+        {"sensors": {"kind": "flight", "rangefinder": {"min_m": 5.0, "max_m": 2.0}}},
+        ["sensors.rangefinder.max_m must be > min_m = 5, got 2"],
+    ),
+    (
+        "flight noiseless and levels",
+        {"sensors": {"kind": "flight", "noiseless": True, "baro": {"noise_m": 0.1}}},
+        ["sensors.baro.noise_m cannot be given together with noiseless = true"],
+    ),
+    (
+        "unknown flight key",
+        {"sensors": {"kind": "flight", "mag": {"declination_deg": 3.0}}},
+        ["sensors.mag.declination_deg is not a known key"],
+    ),
     ("disturbances not tables", {"disturbances": 3}, ["disturbances must be an array of tables"]),
     ("vehicle not a table", {"vehicle": "jin2017"}, ["vehicle must be a table", "'jin2017'"]),
 ]

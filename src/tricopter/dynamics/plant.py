@@ -34,6 +34,7 @@ import numba as nb
 import numpy as np
 
 from ..params import VehicleParams
+from ..rotation import rotmat_core
 from ..state import EXT_FORCE_B, EXT_SIZE, EXT_TORQUE_B, EXT_WIND_W, I_TILT, OMEGA, P_W, Q_WB, STATE_SIZE, V_W, W_B
 
 __all__ = [
@@ -108,16 +109,7 @@ def _stages(x, u, p, ext, dt, mount, n_stages, work, out):
         qw, qx, qy, qz = xt[_Q], xt[_Q + 1], xt[_Q + 2], xt[_Q + 3]
         wx, wy, wz = xt[_W], xt[_W + 1], xt[_W + 2]
 
-        # rotation matrix R_WB of the quaternion
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(qw, qx, qy, qz)  # R_WB
 
         fx, fy, fz, tx, ty, tz = rotor_wrench_core(xt[_OM], xt[_OM + 1], xt[_OM + 2], xt[_TL], p)
 

@@ -38,6 +38,7 @@ import pandas as pd
 from .._threads import one_blas_thread, usable_cores
 from ..errors import ParameterError
 from ..params import new_record, new_records
+from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
 from .batch_loop import FACTOR_CODE, SETUP_OK, UNCERTAIN
 from .loop import GOING_ON, LOG_ROW, REASONS, RUN, rows_for
@@ -175,7 +176,9 @@ def apply_factors(scenario: Scenario, factors: dict[str, float]) -> Scenario:
             changes[f"geometry.{k}"] = val
     vehicle = v.replace(**changes) if changes else v
     sensors = scenario.sensors
-    if sensor_f != 1.0:
+    if sensor_f != 1.0 and isinstance(sensors, FlightSensorConfig):
+        sensors = sensors.scaled(sensor_f)
+    elif sensor_f != 1.0:
         sensors = SensorConfig(
             **{
                 k: (val if k.endswith("tau_s") else val * sensor_f)

@@ -19,10 +19,11 @@ import numpy as np
 from ..disturbances.models import DRYDEN, GUST_WIND, PUSH, STEADY_WIND, WRENCH, reset_disturbances_into
 from ..dynamics.trim import trim_core
 from ..params import ARM_RANGE_M, INERTIA_RANGE_KGM2, LAG_RANGE_S, MASS_RANGE_KG, THRUST_COEFF_MAX
+from ..sensors.flight import reset_flight_into, scale_flight_noise_into
 from ..sensors.suite import N_SENSOR_STREAMS, reset_sensors_into
 from ..state import OMEGA, TILT
 from ..streams import seed_stream
-from .loop import GOING_ON, advance_body
+from .loop import FLIGHT, GOING_ON, advance_body
 
 __all__ = [
     "FACTOR_CODE",
@@ -120,6 +121,8 @@ def apply_factors_into(run, codes, values):
             p.motor_tau_s = p.motor_tau_s * f
         elif c == F_SERVO_TAU:
             p.servo_tau_s = p.servo_tau_s * f
+        elif c == F_SENSOR_NOISE and run.sensor_kind == FLIGHT:
+            scale_flight_noise_into(run.flight, f)
         elif c == F_SENSOR_NOISE:
             sp = run.sensors
             for i in range(3):
@@ -224,7 +227,10 @@ def setup_run(run, codes, values, seed, trim_actuators, altitude_m):
         run.x[OMEGA.start + 2] = w3
         run.x[TILT.start] = tilt
     seed_run_streams(run, seed)
-    reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
+    if run.sensor_kind == FLIGHT:
+        reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
+    else:
+        reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])
     return SETUP_OK
 

@@ -42,16 +42,27 @@ from ..dynamics.integrate import plant_step_into
 from ..params import VEHICLE
 from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
 from ..rotation import euler_from_quat_core
+from ..sensors.flight import (
+    FLIGHT_LOG_SIZE,
+    FLIGHT_SENSORS,
+    FLIGHT_STATE,
+    direct_measurement_into,
+    flight_log_into,
+    sample_flight_into,
+)
 from ..sensors.suite import MEAS_SIZE, N_SENSOR_STREAMS, SENSOR_PARAMS, SENSOR_STATE, measure_into
-from ..state import EXT_SIZE, INPUT_SIZE, Q_WB, STATE_SIZE
+from ..state import EXT_SIZE, INPUT_SIZE, Q_WB, STATE_SIZE, V_W
 from ..streams import STREAM_SIZE
 from .online_metrics import METRICS, fold_sample_into
 
 __all__ = [
+    "EXTRA_SIZE",
+    "FLIGHT",
     "LOG_ROW",
     "N_STREAMS",
     "REASONS",
     "RUN",
+    "TESTBED_SENSORS",
     "advance_body",
     "derive_run",
     "final_row",
@@ -71,6 +82,11 @@ REASONS: tuple[str, ...] = (
 """Why a run ended, by the code the loop returns (-1 while it goes on)."""
 COMPLETED, NONFINITE_STATE, NONFINITE_COMMAND, ATTITUDE_LIMIT, GROUND_IMPACT, INTERRUPTED = range(6)
 GOING_ON = -1
+
+TESTBED_SENSORS, FLIGHT = 0, 1
+"""``RUN.sensor_kind``: the test bed's direct measurements, or the flight sensors."""
+EXTRA_SIZE = FLIGHT_LOG_SIZE
+"""Logged channels beyond the measurement of a run with flight sensors (their latest samples)."""
 
 N_STREAMS = N_SENSOR_STREAMS + MAX_DISTURBANCES
 """A run's random streams: the sensors' three, then one per disturbance member."""
@@ -95,8 +111,11 @@ RUN = np.dtype(
         ("disturbance_to_s", "f8"),
         # the parts
         ("vehicle", VEHICLE),  # the TRUE vehicle
+        ("sensor_kind", "i8"),  # TESTBED_SENSORS or FLIGHT
         ("sensors", SENSOR_PARAMS),
         ("sensor_state", SENSOR_STATE),
+        ("flight", FLIGHT_SENSORS),
+        ("flight_state", FLIGHT_STATE),
         ("n_disturbances", "i8"),
         ("disturbances", DISTURBANCE, (MAX_DISTURBANCES,)),
         ("disturbance_state", DISTURBANCE_STATE, (MAX_DISTURBANCES,)),
@@ -114,6 +133,9 @@ RUN = np.dtype(
         # scratch
         ("x_new", "f8", (STATE_SIZE,)),
         ("rk4", "f8", (5, STATE_SIZE)),
+        ("v_before_W", "f8", (3,)),  # velocity before the plant step (for the accelerometer)
+        ("a_W", "f8", (3,)),  # the plant's acceleration over the last step
+        ("q_mid", "f8", (4,)),  # the attitude half-way through it
     ],
     align=True,
 )
@@ -128,12 +150,13 @@ LOG_ROW = np.dtype(
         ("command", "f8", (INPUT_SIZE,)),
         ("applied", "f8", (INPUT_SIZE,)),
         ("external", "f8", (EXT_SIZE,)),
+        ("extra", "f8", (EXTRA_SIZE,)),  # flight sensors' latest samples (zero with the test bed's)
     ],
     align=True,
 )
 """One logged sample (the controller's signals go to a separate ``(rows, n_signals)`` array)."""
 
-_Q = Q_WB.start
+_Q, _V = Q_WB.start, V_W.start
 
 
 def rows_for(n_ctrl: int, stride: int) -> int:
@@ -179,6 +202,8 @@ def _log(run, t, sig, stride, k, log, sig_log, row):
         r.command[:] = run.u
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
+        if run.sensor_kind == FLIGHT:
+            flight_log_into(run.flight_state, r.extra)
         sig_log[row, :] = sig
         return row + 1
     return row
@@ -201,11 +226,36 @@ def derive_run(run):
     run.disturbance_from_s, run.disturbance_to_s = active_window(run.n_disturbances, run.disturbances)
 
 
+@nb.njit(cache=True, inline="always")
+def _measure(run):
+    """What the controller sees now: the test bed's sensors sampled, or the flight sensors' latest
+    samples (taken on their own clocks in :func:`fly_period`)."""
+    if run.sensor_kind == FLIGHT:
+        direct_measurement_into(run.flight, run.flight_state, run.y)
+    else:
+        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def measure_period(run, k):
     """The measurement and reference at the start of period ``k`` into ``run.y`` and ``run.ref``."""
-    measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+    _measure(run)
     reference_into(k * run.t_ctrl_s, run.reference, run.ref)
+
+
+@nb.njit(cache=True, inline="always")
+def _mid_step(run):
+    """The plant's acceleration over the step just taken, ``(v - v_before) / dt``, and the attitude
+    half-way through it (the normalised mean of the quaternions before and after), for the IMU."""
+    for i in range(3):
+        run.a_W[i] = (run.x[_V + i] - run.v_before_W[i]) / run.dt_s
+    n = 0.0
+    for i in range(4):
+        run.q_mid[i] += run.x[_Q + i]
+        n += run.q_mid[i] * run.q_mid[i]
+    inv = 1.0 / math.sqrt(n)
+    for i in range(4):
+        run.q_mid[i] *= inv
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -231,15 +281,26 @@ def fly_period(run, sig, k, stride, log, sig_log, row):
     for i in range(INPUT_SIZE):
         if not math.isfinite(run.u[i]):
             return NONFINITE_COMMAND, t, row
+    flight = run.sensor_kind == FLIGHT
     for j in range(run.n_sub):
         if j:
             _sample(run, t + j * run.dt_s, lo, hi, run.ext)
+        if flight:
+            for i in range(3):
+                run.v_before_W[i] = run.x[_V + i]
+            for i in range(4):
+                run.q_mid[i] = run.x[_Q + i]
         finite, impact = plant_step_into(
             run.x, run.u, run.vehicle, run.ext, run.dt_s, run.mount, run.ground_z_m, run.x_new, run.rk4
         )
         t_now = t + (j + 1) * run.dt_s
         if not finite:
             return NONFINITE_STATE, t_now, row
+        if flight:
+            _mid_step(run)
+            sample_flight_into(
+                run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], t_now, run.x, run.a_W, run.q_mid
+            )
         if impact > run.ground_impact_speed_mps:
             return GROUND_IMPACT, t_now, row
         if _tilt_exceeded(run.x, run.max_tilt_rad, run.tilt_sin_safe, run.tilt_tan_safe):
@@ -255,7 +316,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
     as its last row already.) Returns the rows written."""
     if reason == NONFINITE_COMMAND:
         return row
-    measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+    _measure(run)
     reference_into(t_end, run.reference, run.ref)
     if reason == COMPLETED:
         members, states, streams = run.disturbances, run.disturbance_state, run.streams[DISTURBANCE_STREAMS:]
@@ -269,6 +330,8 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
         r.command[:] = run.u
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
+        if run.sensor_kind == FLIGHT:
+            flight_log_into(run.flight_state, r.extra)
         sig_log[row, :] = sig
         row += 1
     fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig)

@@ -53,6 +53,10 @@ class SimResult:
         The scenario as resolved (for the summary).
     metrics : dict
     version : str
+    extra : numpy.ndarray, shape (n, len(extra_names))
+        Further logged channels: the flight sensors' latest samples (``imu_*``, ``baro_*``...), the
+        estimator's estimate and standard deviations (``est_*``); none with the test bed's sensors.
+    extra_names : tuple of str
     """
 
     t_s: np.ndarray
@@ -70,6 +74,12 @@ class SimResult:
     scenario: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     version: str = ""
+    extra: np.ndarray | None = None
+    extra_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.extra is None:
+            object.__setattr__(self, "extra", np.zeros((self.t_s.shape[0], 0)))
 
     def with_metadata(self, **changes: Any) -> SimResult:
         """A copy with some metadata fields replaced."""
@@ -96,6 +106,7 @@ class SimResult:
             (tuple(f"applied_{n}" for n in INPUT_NAMES), self.applied),
             (EXT_NAMES, self.external),
             (tuple(f"ctrl_{n}" for n in self.signal_names), self.signals),
+            (self.extra_names, self.extra),
         ):
             for i, name in enumerate(names):
                 cols[name] = data[:, i]
@@ -110,6 +121,7 @@ class SimResult:
             "seed": self.seed,
             "version": self.version,
             "signal_names": list(self.signal_names),
+            "extra_names": list(self.extra_names),
             "metrics": self.metrics,
             "scenario": self.scenario,
         }
@@ -143,6 +155,7 @@ class SimResult:
         summary = _read_summary(out)
         df = _read_timeseries(out / TIMESERIES_FILE)
         names = tuple(summary["signal_names"])
+        extra_names = tuple(summary.get("extra_names", ()))
         needed = [
             "t_s",
             *STATE_NAMES,
@@ -152,6 +165,7 @@ class SimResult:
             *(f"applied_{n}" for n in INPUT_NAMES),
             *EXT_NAMES,
             *(f"ctrl_{n}" for n in names),
+            *extra_names,
         ]
         missing = [c for c in needed if c not in df.columns]
         if missing:
@@ -190,6 +204,8 @@ class SimResult:
             scenario=summary["scenario"],
             metrics=summary["metrics"],
             version=summary["version"],
+            extra=take(extra_names),
+            extra_names=extra_names,
         )
 
 
@@ -260,6 +276,9 @@ def _read_summary_at(out: Path) -> dict[str, Any]:
             raise _damaged(path, f"{key!r} is missing or not a {types[0].__name__}")
     if not all(isinstance(n, str) for n in summary["signal_names"]):
         raise _damaged(path, "'signal_names' holds a value that is not a string")
+    extra = summary.get("extra_names", [])
+    if not isinstance(extra, list) or not all(isinstance(n, str) for n in extra):
+        raise _damaged(path, "'extra_names' is not a list of strings")
     t_end = summary["t_end_s"]
     if not (isinstance(t_end, float) or abs(t_end) < 2**53) or not 0.0 <= float(t_end) <= MAX_T_END_S:
         shown = t_end if len(str(t_end)) < 30 else f"a number of {len(str(t_end))} digits"

@@ -22,8 +22,10 @@ from ..dynamics.trim import trim
 from ..errors import ParameterError, ScenarioError, ValidationIssue
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
 from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
+from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
 from ..units import rad
+from .sensor_tables import read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for
 
 __all__ = [
@@ -85,7 +87,8 @@ class Scenario:
     seed : int
     reference : SetpointSchedule
     initial : InitialCondition
-    sensors : SensorConfig
+    sensors : SensorConfig or FlightSensorConfig
+        The test bed's sensors or the flight sensors.
     disturbance_specs : tuple of dict
         The validated ``[[disturbances]]`` tables (built afresh for every run).
     limits : TerminationLimits
@@ -104,7 +107,7 @@ class Scenario:
     seed: int
     reference: SetpointSchedule
     initial: InitialCondition
-    sensors: SensorConfig
+    sensors: SensorConfig | FlightSensorConfig
     disturbance_specs: tuple[dict[str, Any], ...]
     limits: TerminationLimits
     metrics_from_s: float
@@ -236,49 +239,6 @@ def _read_initial(r: TableReader) -> InitialCondition | None:
         omega_radps=omega,
         tilt_rad=tilt,
     )
-
-
-_SENSOR_KEYS = {
-    # scenario key: (SensorConfig field, factor to SI)
-    "roll_pitch_white_deg": ("roll_pitch_white_rad", math.pi / 180.0),
-    "roll_pitch_drift_deg": ("roll_pitch_drift_rad", math.pi / 180.0),
-    "yaw_white_deg": ("yaw_white_rad", math.pi / 180.0),
-    "yaw_drift_deg": ("yaw_drift_rad", math.pi / 180.0),
-    "attitude_drift_tau_s": ("attitude_drift_tau_s", 1.0),
-    "gyro_white_degps": ("gyro_white_radps", math.pi / 180.0),
-    "gyro_drift_degps": ("gyro_drift_radps", math.pi / 180.0),
-    "gyro_drift_tau_s": ("gyro_drift_tau_s", 1.0),
-    "altitude_white_m": ("altitude_white_m", 1.0),
-    "vertical_speed_white_mps": ("vertical_speed_white_mps", 1.0),
-    "horizontal_position_white_m": ("horizontal_position_white_m", 1.0),
-    "horizontal_velocity_white_mps": ("horizontal_velocity_white_mps", 1.0),
-}
-
-
-def _read_sensors(r: TableReader) -> SensorConfig | None:
-    defaults = SensorConfig()
-    noiseless = r.boolean("noiseless", False)
-    if noiseless:
-        given = [k for k in _SENSOR_KEYS if r.has(k)]
-        for key in given:
-            r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
-    values: dict[str, float] = {}
-    ok = noiseless is not None
-    for key, (name, factor) in _SENSOR_KEYS.items():
-        default = getattr(defaults, name) / factor
-        if key.endswith("tau_s"):
-            v = r.number(key, default, gt=0.0)
-        else:
-            v = r.number(key, default, ge=0.0)
-        ok &= v is not None
-        if v is not None:
-            values[name] = v * factor
-    r.finish()
-    if not ok:
-        return None
-    if noiseless:
-        values.update({k: 0.0 for k in values if not k.endswith("tau_s")})
-    return SensorConfig(**values)
 
 
 def _read_disturbance(r: TableReader, end: tuple[float | None, str], dt: float | None) -> dict[str, Any] | None:
@@ -463,7 +423,7 @@ def scenario_from_table(
     end = (duration, r.where("duration_s"))
     reference = _read_reference(r.table("reference", required=True), end)
     initial = _read_initial(r.table("initial"))
-    sensors = _read_sensors(r.table("sensors"))
+    sensors = read_sensors(r.table("sensors"), rate, dt, duration)
     disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]
 
     t = r.table("termination")

@@ -26,11 +26,13 @@ from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, reset_distur
 from ..dynamics.plant import Mount
 from ..params import VehicleParams, new_record, new_records
 from ..references.setpoint import SetpointSchedule
+from ..sensors.flight import FLIGHT_LOG_NAMES, FlightSensorConfig, flight_params, reset_flight_into
 from ..sensors.suite import N_SENSOR_STREAMS, SensorConfig, SensorSuite, reset_sensors_into, sensor_params
 from ..state import INPUT_SIZE, STATE_SIZE
 from ..streams import STREAM_SIZE, keyed_streams
 from .loop import (
     COMPLETED,
+    FLIGHT,
     GOING_ON,
     LOG_ROW,
     N_STREAMS,
@@ -139,7 +141,7 @@ def run_streams(rng: np.random.Generator, n_disturbances: int) -> tuple[np.ndarr
 
 def pack_run(
     params: VehicleParams,
-    sensors: SensorConfig,
+    sensors: SensorConfig | FlightSensorConfig,
     disturbances: DisturbanceSet,
     reference: SetpointSchedule,
     x0: np.ndarray,
@@ -172,14 +174,27 @@ def pack_run(
     run.ground_impact_speed_mps = limits.ground_impact_speed_mps
     run.ground_z_m = limits.ground_z_m
     run.vehicle = params.record
-    run.sensors = sensor_params(sensors, 1.0 / config.control_rate_hz)
+    if isinstance(sensors, FlightSensorConfig):
+        imu_hz = sensors.imu.rate_hz
+        if not config.control_rate_hz * (1 - 1e-9) <= imu_hz <= (1 + 1e-9) / config.dt_s:
+            raise ValueError(
+                f"the IMU's rate {imu_hz:g} Hz must be in [control_rate_hz, 1/dt_s] = "
+                f"[{config.control_rate_hz:g}, {1.0 / config.dt_s:g}] Hz"
+            )
+        run.sensor_kind = FLIGHT
+        run.flight = flight_params(sensors, params.gravity_mps2, limits.ground_z_m)
+    else:
+        run.sensors = sensor_params(sensors, 1.0 / config.control_rate_hz)
     run.n_disturbances = len(disturbances.members)
     run.disturbances[:] = disturbances.records(config.dt_s, MAX_DISTURBANCES)
     run.reference = reference.record
     run.streams[:] = streams
     run.metrics = metrics_record(metric_spec or MetricSpec(), tuple(signal_names), strict_signals)
     run.x[:] = np.asarray(x0, dtype=float).reshape(STATE_SIZE)
-    reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
+    if run.sensor_kind == FLIGHT:
+        reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
+    else:
+        reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])
     derive_run(run)
     return run
@@ -281,6 +296,8 @@ def simulate(
         signal_names=names,
         termination=Termination.INTERRUPTED.value if interrupted else REASONS[reason],
         t_end_s=float(t_end),
+        extra=np.ascontiguousarray(log["extra"]) if run.sensor_kind == FLIGHT else None,
+        extra_names=FLIGHT_LOG_NAMES if run.sensor_kind == FLIGHT else (),
     )
     if metric_spec is not None:
         result = result.with_metadata(metrics={"online": finalize(metric_spec, run.metrics)})

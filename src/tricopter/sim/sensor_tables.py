@@ -1,0 +1,250 @@
+"""Reading a scenario's ``[sensors]`` table: the test bed's sensors or the flight sensors.
+
+``kind = "testbed"`` (the default) takes the test bed's noise keys (:data:`TESTBED_KEYS`);
+``kind = "flight"`` takes the sub-tables ``imu``, ``baro``, ``mag``, ``position`` and an optional
+``rangefinder``, each key with a default (``docs/sensors.md``), so ``kind = "flight"`` alone is a
+complete table. ``noiseless = true`` zeroes every noise, bias and drift of either kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from .._schema import TableReader
+from ..sensors.flight import (
+    FIFO_CAPACITY,
+    POSITION_SOURCES,
+    AidingConfig,
+    FlightSensorConfig,
+    ImuConfig,
+    PositionConfig,
+    RangefinderConfig,
+)
+from ..sensors.suite import SensorConfig
+
+__all__ = ["MAX_NOISE", "MAX_SENSOR_LATENCY_S", "TESTBED_KEYS", "read_sensors"]
+
+TESTBED_KEYS = {
+    # scenario key: (SensorConfig field, factor to SI)
+    "roll_pitch_white_deg": ("roll_pitch_white_rad", math.pi / 180.0),
+    "roll_pitch_drift_deg": ("roll_pitch_drift_rad", math.pi / 180.0),
+    "yaw_white_deg": ("yaw_white_rad", math.pi / 180.0),
+    "yaw_drift_deg": ("yaw_drift_rad", math.pi / 180.0),
+    "attitude_drift_tau_s": ("attitude_drift_tau_s", 1.0),
+    "gyro_white_degps": ("gyro_white_radps", math.pi / 180.0),
+    "gyro_drift_degps": ("gyro_drift_radps", math.pi / 180.0),
+    "gyro_drift_tau_s": ("gyro_drift_tau_s", 1.0),
+    "altitude_white_m": ("altitude_white_m", 1.0),
+    "vertical_speed_white_mps": ("vertical_speed_white_mps", 1.0),
+    "horizontal_position_white_m": ("horizontal_position_white_m", 1.0),
+    "horizontal_velocity_white_mps": ("horizontal_velocity_white_mps", 1.0),
+}
+MAX_NOISE = 1e3
+"""Largest noise, bias or drift level a flight sensor key may give (in its SI unit)."""
+MAX_SENSOR_LATENCY_S = 1.0
+"""Longest latency of an aiding sensor."""
+_FLIGHT_TABLES = ("imu", "baro", "mag", "position", "rangefinder")
+
+
+def read_sensors(
+    r: TableReader, control_rate_hz: float | None, dt_s: float | None, duration_s: float | None
+) -> SensorConfig | FlightSensorConfig | None:
+    """The validated ``[sensors]`` table (``None``, with issues recorded, when invalid)."""
+    kind = r.string("kind", "testbed", choices=("testbed", "flight"))
+    noiseless = r.boolean("noiseless", False)
+    if kind == "flight":
+        for key in TESTBED_KEYS:
+            if r.has(key):
+                r.add_issue(key, "is a key of the test bed's sensors (kind = 'testbed'), not of kind = 'flight'")
+        config = _read_flight(r, control_rate_hz, dt_s, duration_s, bool(noiseless))
+        r.finish()
+        if config is None or noiseless is None:
+            return None
+        return config.scaled(0.0) if noiseless else config
+    for key in _FLIGHT_TABLES:
+        if r.has(key):
+            r.add_issue(key, "is a table of the flight sensors: give kind = 'flight' to use them")
+    config = _read_testbed(r, bool(noiseless)) if noiseless is not None else None
+    r.finish()
+    return config if kind is not None else None
+
+
+def _read_testbed(r: TableReader, noiseless: bool) -> SensorConfig | None:
+    defaults = SensorConfig()
+    if noiseless:
+        for key in [k for k in TESTBED_KEYS if r.has(k)]:
+            r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
+    values: dict[str, float] = {}
+    ok = True
+    for key, (name, factor) in TESTBED_KEYS.items():
+        default = getattr(defaults, name) / factor
+        v = r.number(key, default, gt=0.0) if key.endswith("tau_s") else r.number(key, default, ge=0.0)
+        ok &= v is not None
+        if v is not None:
+            values[name] = v * factor
+    if not ok:
+        return None
+    if noiseless:
+        values.update({k: 0.0 for k in values if not k.endswith("tau_s")})
+    return SensorConfig(**values)
+
+
+def _rate(r: TableReader, default: float, dt_s: float | None, low: float = 0.1) -> float | None:
+    """A sample rate in ``[low, 1/dt_s]``: a sensor samples at most once per plant step."""
+    high = 1.0 / dt_s if dt_s else 1e6
+    return r.number("rate_hz", default, ge=low, le=high)
+
+
+def _latency(r: TableReader, default: float, rate: float | None) -> float | None:
+    latency = r.number("latency_s", default, ge=0.0, le=MAX_SENSOR_LATENCY_S)
+    if latency is not None and rate is not None and latency * rate > FIFO_CAPACITY - 2:
+        r.add_issue(
+            "latency_s",
+            f"must be <= {FIFO_CAPACITY - 2} sample periods = {(FIFO_CAPACITY - 2) / rate:g} s at rate_hz = "
+            f"{rate:g} (samples in flight are held in a ring of {FIFO_CAPACITY}), got {latency:g}",
+        )
+        return None
+    return latency
+
+
+def _level(r: TableReader, key: str, default: float, noiseless: bool) -> float | None:
+    if noiseless and r.has(key):
+        r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
+    return r.number(key, default, ge=0.0, le=MAX_NOISE)
+
+
+def _levels(r: TableReader, key: str, default, noiseless: bool):
+    if noiseless and r.has(key):
+        r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
+    return r.vector(key, 3, tuple(default), ge=0.0, le=MAX_NOISE)
+
+
+def _window(r: TableReader, key: str, duration_s: float | None):
+    w = r.vector(key, 2, None, ge=0.0)
+    if w is not None and not w[1] > w[0]:
+        r.add_issue(key, f"must be [start_s, end_s] with end_s > start_s, got {list(w)}")
+        return None
+    if w is not None and duration_s is not None and w[0] >= duration_s:
+        r.add_issue(key, f"must start before the end of the run (duration_s = {duration_s:g}), got {list(w)}")
+        return None
+    return w
+
+
+def _read_flight(
+    r: TableReader, control_rate_hz: float | None, dt_s: float | None, duration_s: float | None, noiseless: bool
+) -> FlightSensorConfig | None:
+    ok = True
+    # IMU
+    t = r.table("imu")
+    d = ImuConfig()
+    imu_rate = _rate(t, max(d.rate_hz, control_rate_hz or 0.0), dt_s)
+    if imu_rate is not None and control_rate_hz is not None and imu_rate < control_rate_hz * (1 - 1e-9):
+        t.add_issue(
+            "rate_hz",
+            f"must be >= control_rate_hz = {control_rate_hz:g} (a sample per control period at least), "
+            f"got {imu_rate:g}",
+        )
+        imu_rate = None
+    imu_values = {"rate_hz": imu_rate}
+    for key in (
+        "gyro_noise_density_radps_rthz",
+        "accel_noise_density_mps2_rthz",
+        "gyro_bias_initial_radps",
+        "accel_bias_initial_mps2",
+        "gyro_bias_walk_radps_rts",
+        "accel_bias_walk_mps2_rts",
+    ):
+        imu_values[key] = _level(t, key, getattr(d, key), noiseless)
+    imu_values["bias_model"] = t.string("bias_model", d.bias_model, choices=("random_walk", "gauss_markov"))
+    imu_values["bias_tau_s"] = t.number("bias_tau_s", d.bias_tau_s, ge=1e-3, le=1e7)
+    if imu_values["bias_model"] == "random_walk" and t.has("bias_tau_s"):
+        t.add_issue("bias_tau_s", "is used only with bias_model = 'gauss_markov'")
+        ok = False
+    t.finish()
+    ok &= None not in imu_values.values()
+    # barometer and magnetometer
+    b = r.table("baro")
+    db = FlightSensorConfig().baro
+    baro_rate = _rate(b, db.rate_hz, dt_s)
+    baro = dict(
+        rate_hz=baro_rate,
+        latency_s=_latency(b, db.latency_s, baro_rate),
+        noise=_level(b, "noise_m", db.noise, noiseless),
+        drift_walk_rts=_level(b, "drift_walk_m_rts", db.drift_walk_rts, noiseless),
+        drift_initial=_level(b, "drift_initial_m", db.drift_initial, noiseless),
+    )
+    b.finish()
+    m = r.table("mag")
+    dm = FlightSensorConfig().mag
+    mag_rate = _rate(m, dm.rate_hz, dt_s)
+    mag = dict(
+        rate_hz=mag_rate,
+        latency_s=_latency(m, dm.latency_s, mag_rate),
+        noise=_level(m, "noise_rad", dm.noise, noiseless),
+        hard_iron_rad=m.number("hard_iron_rad", 0.0, ge=-math.pi, le=math.pi),
+    )
+    m.finish()
+    ok &= None not in baro.values() and None not in mag.values()
+    # position source
+    p = r.table("position")
+    source = p.string("source", "mocap", choices=tuple(POSITION_SOURCES))
+    dp = dataclasses.replace(PositionConfig(), **POSITION_SOURCES.get(source or "mocap", {}), source=source or "mocap")
+    pos_rate = _rate(p, dp.rate_hz, dt_s)
+    position = dict(
+        source=source,
+        rate_hz=pos_rate,
+        latency_s=_latency(p, dp.latency_s, pos_rate),
+        noise_m=_levels(p, "noise_m", dp.noise_m, noiseless),
+        bias_initial_m=_levels(p, "bias_initial_m", dp.bias_initial_m, noiseless),
+        bias_walk_m_rts=_levels(p, "bias_walk_m_rts", dp.bias_walk_m_rts, noiseless),
+        velocity=dp.velocity,
+    )
+    if dp.velocity:
+        position["velocity_noise_mps"] = _levels(p, "velocity_noise_mps", dp.velocity_noise_mps, noiseless)
+    elif p.has("velocity_noise_mps"):
+        p.add_issue(
+            "velocity_noise_mps",
+            f"is not measured by source = {source!r} (only 'gnss' and 'rtk' measure velocity)",
+        )
+        ok = False
+    position["outage_s"] = _window(p, "outage_s", duration_s)
+    position["glitch_s"] = _window(p, "glitch_s", duration_s)
+    position["glitch_m"] = p.vector("glitch_m", 3, (0.0, 0.0, 0.0), ge=-1e4, le=1e4)
+    if p.has("glitch_m") != p.has("glitch_s"):
+        p.add_issue("glitch_m" if p.has("glitch_m") else "glitch_s", "glitch_s and glitch_m go together")
+        ok = False
+    p.finish()
+    ok &= all(v is not None for k, v in position.items() if k not in ("outage_s", "glitch_s"))
+    ok &= not (p.has("outage_s") and position["outage_s"] is None) and not (
+        p.has("glitch_s") and position["glitch_s"] is None
+    )
+    # rangefinder (absent unless its table is given)
+    rangefinder = None
+    if r.has("rangefinder"):
+        f = r.table("rangefinder")
+        dr = RangefinderConfig()
+        range_rate = _rate(f, dr.rate_hz, dt_s)
+        values = dict(
+            rate_hz=range_rate,
+            latency_s=_latency(f, dr.latency_s, range_rate),
+            noise_m=_level(f, "noise_m", dr.noise_m, noiseless),
+            min_m=f.number("min_m", dr.min_m, ge=0.0, le=1e3),
+            max_m=f.number("max_m", dr.max_m, gt=0.0, le=1e4),
+        )
+        if values["min_m"] is not None and values["max_m"] is not None and not values["max_m"] > values["min_m"]:
+            f.add_issue("max_m", f"must be > min_m = {values['min_m']:g}, got {values['max_m']:g}")
+            ok = False
+        f.finish()
+        ok &= None not in values.values()
+        if ok:
+            rangefinder = RangefinderConfig(**values)
+    if not ok:
+        return None
+    return FlightSensorConfig(
+        imu=ImuConfig(**imu_values),
+        baro=AidingConfig(**baro),
+        mag=AidingConfig(**mag),
+        position=PositionConfig(**position),
+        rangefinder=rangefinder,
+    )
