@@ -57,3 +57,15 @@ def signals_as_from_a_terminal() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def with_changes(table: dict, **changes) -> dict:
+    """A deep copy of a scenario table with ``dotted.key = value`` changes (sub-tables created)."""
+    t = copy.deepcopy(table)
+    for dotted, value in changes.items():
+        node = t
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return t

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from helpers import BASE
+from helpers import BASE, with_changes
 from tricopter.dynamics.plant import drag_wrench, rotor_wrench
 from tricopter.sensors.flight import FLIGHT_LOG_NAMES
 from tricopter.sim.batch import apply_factors, simulate_batch
@@ -38,14 +38,7 @@ TABLE = {
 
 
 def _table(**changes) -> dict:
-    t = copy.deepcopy(TABLE)
-    for dotted, value in changes.items():
-        node = t
-        parts = dotted.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return t
+    return with_changes(TABLE, **changes)
 
 
 class Hold:

@@ -5,6 +5,8 @@ sensors with noise, the controller's update, the disturbances, and the truth pla
 and limits) integrated by RK4 over 2 ms in two 1 ms steps, plus the online metrics.
 
 Keys of ``--json``: ``single_steps_per_s`` (controller -> steps/s with the loop compiled),
+``flight_sensors_steps_per_s`` (adaptive_st on the flight sensors through each estimator:
+``none``, ``complementary``, ``eskf``; 2 plant steps each) and ``eskf_share_of_a_step``,
 ``python_controller_steps_per_s`` (a Python object of the Controller protocol, called once per
 period: a constant command, which shows what the plant side costs, and the compiled kinds wrapped
 in plain Python), ``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of
@@ -45,13 +47,16 @@ FLOP_PER_STEP: dict[str, int] = {
 """An estimate of floating-point operations per control step (about 3000)."""
 
 
-def _experiment_scenario(controller: str, duration_s: float | None = None):
+def _experiment_scenario(controller: str, duration_s: float | None = None, estimator: str | None = None):
     from .experiments.jin2017 import _default_scenario_path, experiment_table, shorten
     from .sim.scenario import scenario_from_table
 
     table = experiment_table(controller)
     if duration_s is not None:
         shorten(table, duration_s)
+    if estimator is not None:  # the flight sensors (mocap) and this estimator
+        table["sensors"] = {"kind": "flight"}
+        table["estimator"] = {"kind": estimator}
     return scenario_from_table(table, base_dir=_default_scenario_path().parent)
 
 
@@ -64,18 +69,19 @@ def _packed(s, controller, seed: int = 1):
     streams, _ = run_streams(np.random.default_rng(seed), len(disturbances.members))
     return pack_run(
         s.vehicle, s.sensors, disturbances, s.reference, initial_state(s), s.sim, streams,
-        mount=s.mount, limits=s.limits, signal_names=tuple(controller.signal_names),
+        mount=s.mount, limits=s.limits, signal_names=tuple(controller.signal_names), estimator=s.estimator,
     )  # fmt: skip
 
 
-def _single_compiled(controller: str, duration_s: float, repeats: int = 2) -> float:
-    """Best steps/s of one vehicle over the experiment with the loop compiled (no trajectory kept)."""
+def _single_compiled(controller: str, duration_s: float, repeats: int = 2, estimator: str | None = None) -> float:
+    """Best steps/s of one vehicle over the experiment with the loop compiled (no trajectory kept);
+    with ``estimator``, on the flight sensors through it."""
     from .params import new_records
     from .sim.kernels import advance_for
     from .sim.loop import LOG_ROW
     from .sim.run import build_controller
 
-    s = _experiment_scenario(controller, duration_s)
+    s = _experiment_scenario(controller, duration_s, estimator)
     ctrl = build_controller(s)
     advance = advance_for(ctrl)
     best = 0.0
@@ -232,6 +238,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     single_s = 20.0 if quick else 200.0
     single = {c: _single_compiled(c, single_s) for c in _CONTROLLERS}
     python = _python_controllers(2.0 if quick else 20.0)
+    flight = {e: _single_compiled("adaptive_st", single_s, estimator=e) for e in ("none", "complementary", "eskf")}
     sizes = {1: 200.0, 100: 20.0, 1000: 2.0, 10000: 1.0}
     if quick:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
@@ -249,6 +256,8 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "numba": numba.__version__,
         "single_steps_per_s": single,
         "python_controller_steps_per_s": python,
+        "flight_sensors_steps_per_s": flight,
+        "eskf_share_of_a_step": 1.0 - flight["eskf"] / flight["none"],
         "batched_vehicle_steps_per_s": {n: b["vehicle_steps_per_s"] for n, b in batched.items()},
         "batched_detail": batched,
         "monte_carlo_1000x200s_wall_s": mc,
@@ -266,6 +275,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
             "monte_carlo_1000x200s_wall_s": 30.0,
             "peak_memory_mb_n10000": 1024.0,
             "cached_start_s": 2.0,
+            "flight_sensors_eskf_plant_steps_per_s": 300_000,
         },
     }
 
@@ -279,6 +289,10 @@ def format_bench(result: dict[str, Any]) -> str:
     lines.append("a Python controller through the protocol loop (called once per period):")
     for c, v in result["python_controller_steps_per_s"].items():
         lines.append(f"  {c:<21} {v:12,.0f} steps/s")
+    lines.append("adaptive_st on the flight sensors (mocap), by estimator (steps of 2 ms = 2 plant steps):")
+    for e, v in result["flight_sensors_steps_per_s"].items():
+        lines.append(f"  {e:<13} {v:12,.0f} steps/s ({2 * v:,.0f} plant steps/s)")
+    lines.append(f"  the ESKF's share of a step: {100 * result['eskf_share_of_a_step']:.0f} %")
     lines.append("batched (adaptive_st, sampled vehicles, all cores, setup included):")
     for n, v in result["batched_vehicle_steps_per_s"].items():
         lines.append(f"  N = {n:>5}     {v:12,.0f} vehicle-steps/s")

@@ -150,4 +150,10 @@ def save_figures(result, out_dir: str | Path) -> list[Path]:
     ]
     if np.any(result.external != 0.0):
         paths.append(plot_disturbances(result, out / "disturbances.png"))
+    from .estimation import has_estimate
+
+    if has_estimate(result):
+        from .estimation_plots import plot_estimation
+
+        paths.append(plot_estimation(result, out / "estimation.png"))
     return paths

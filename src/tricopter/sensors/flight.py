@@ -66,6 +66,7 @@ __all__ = [
     "POS",
     "POSITION_SOURCES",
     "RANGE",
+    "STREAM_AIDING",
     "AidingConfig",
     "FlightSensorConfig",
     "ImuConfig",
@@ -174,8 +175,15 @@ FLIGHT_LOG_NAMES: tuple[str, ...] = (
     "pos_v_W_y_mps",
     "pos_v_W_z_mps",
     "range_m",
+    "imu_gyro_bias_B_x_radps",
+    "imu_gyro_bias_B_y_radps",
+    "imu_gyro_bias_B_z_radps",
+    "imu_accel_bias_B_x_mps2",
+    "imu_accel_bias_B_y_mps2",
+    "imu_accel_bias_B_z_mps2",
 )
-"""Logged columns of a run with flight sensors: the latest sample of each (held)."""
+"""Logged columns of a run with flight sensors: the latest sample of each (held), then the IMU's
+TRUE biases (what an estimator's ``est_b_*`` should find)."""
 FLIGHT_LOG_SIZE = len(FLIGHT_LOG_NAMES)
 
 _P, _V, _Q, _W = P_W.start, V_W.start, Q_WB.start, W_B.start
@@ -587,6 +595,9 @@ def flight_log_into(fs, out):
     for i in range(6):
         out[8 + i] = fs.avail[POS, i]
     out[14] = fs.avail[RANGE, 0]
+    for i in range(3):
+        out[15 + i] = fs.gyro_bias_radps[i]
+        out[18 + i] = fs.accel_bias_mps2[i]
 
 
 @nb.njit(cache=True)

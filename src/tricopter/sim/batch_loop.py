@@ -18,6 +18,7 @@ import numpy as np
 
 from ..disturbances.models import DRYDEN, GUST_WIND, PUSH, STEADY_WIND, WRENCH, reset_disturbances_into
 from ..dynamics.trim import trim_core
+from ..estimation.estimator import reset_estimator_into
 from ..params import ARM_RANGE_M, INERTIA_RANGE_KGM2, LAG_RANGE_S, MASS_RANGE_KG, THRUST_COEFF_MAX
 from ..sensors.flight import reset_flight_into, scale_flight_noise_into
 from ..sensors.suite import N_SENSOR_STREAMS, reset_sensors_into
@@ -229,6 +230,7 @@ def setup_run(run, codes, values, seed, trim_actuators, altitude_m):
     seed_run_streams(run, seed)
     if run.sensor_kind == FLIGHT:
         reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
+        reset_estimator_into(run.estimator, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x, 0.0)
     else:
         reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])

@@ -39,6 +39,14 @@ from ..disturbances.models import (
     sample_disturbances_into,
 )
 from ..dynamics.integrate import plant_step_into
+from ..estimation.estimator import (
+    EST_LOG_SIZE,
+    ESTIMATOR,
+    NONE,
+    estimate_output_into,
+    estimator_log_into,
+    estimator_step_into,
+)
 from ..params import VEHICLE
 from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
 from ..rotation import euler_from_quat_core
@@ -85,8 +93,9 @@ GOING_ON = -1
 
 TESTBED_SENSORS, FLIGHT = 0, 1
 """``RUN.sensor_kind``: the test bed's direct measurements, or the flight sensors."""
-EXTRA_SIZE = FLIGHT_LOG_SIZE
-"""Logged channels beyond the measurement of a run with flight sensors (their latest samples)."""
+EXTRA_SIZE = FLIGHT_LOG_SIZE + EST_LOG_SIZE
+"""Logged channels beyond the measurement of a run with flight sensors: their latest samples, then
+the estimator's ``est_*`` columns."""
 
 N_STREAMS = N_SENSOR_STREAMS + MAX_DISTURBANCES
 """A run's random streams: the sensors' three, then one per disturbance member."""
@@ -116,6 +125,7 @@ RUN = np.dtype(
         ("sensor_state", SENSOR_STATE),
         ("flight", FLIGHT_SENSORS),
         ("flight_state", FLIGHT_STATE),
+        ("estimator", ESTIMATOR),
         ("n_disturbances", "i8"),
         ("disturbances", DISTURBANCE, (MAX_DISTURBANCES,)),
         ("disturbance_state", DISTURBANCE_STATE, (MAX_DISTURBANCES,)),
@@ -203,7 +213,7 @@ def _log(run, t, sig, stride, k, log, sig_log, row):
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
         if run.sensor_kind == FLIGHT:
-            flight_log_into(run.flight_state, r.extra)
+            _log_flight(run, r.extra)
         sig_log[row, :] = sig
         return row + 1
     return row
@@ -227,10 +237,19 @@ def derive_run(run):
 
 
 @nb.njit(cache=True, inline="always")
+def _log_flight(run, extra):
+    flight_log_into(run.flight_state, extra[:FLIGHT_LOG_SIZE])
+    if run.estimator.kind != NONE:
+        estimator_log_into(run.estimator, extra[FLIGHT_LOG_SIZE:])
+
+
+@nb.njit(cache=True, inline="always")
 def _measure(run):
     """What the controller sees now: the test bed's sensors sampled, or the flight sensors' latest
     samples (taken on their own clocks in :func:`fly_period`)."""
-    if run.sensor_kind == FLIGHT:
+    if run.sensor_kind == FLIGHT and run.estimator.kind != NONE:
+        estimate_output_into(run.estimator, run.y)
+    elif run.sensor_kind == FLIGHT:
         direct_measurement_into(run.flight, run.flight_state, run.y)
     else:
         measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
@@ -298,9 +317,10 @@ def fly_period(run, sig, k, stride, log, sig_log, row):
             return NONFINITE_STATE, t_now, row
         if flight:
             _mid_step(run)
-            sample_flight_into(
+            new = sample_flight_into(
                 run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], t_now, run.x, run.a_W, run.q_mid
             )
+            estimator_step_into(run.estimator, run.flight_state, new)
         if impact > run.ground_impact_speed_mps:
             return GROUND_IMPACT, t_now, row
         if _tilt_exceeded(run.x, run.max_tilt_rad, run.tilt_sin_safe, run.tilt_tan_safe):
@@ -331,7 +351,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
         if run.sensor_kind == FLIGHT:
-            flight_log_into(run.flight_state, r.extra)
+            _log_flight(run, r.extra)
         sig_log[row, :] = sig
         row += 1
     fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig)

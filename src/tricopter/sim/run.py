@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import __version__
 from .._threads import one_blas_thread
+from ..analysis.estimation import estimation_metrics, has_estimate
 from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS
 from ..dynamics.plant import Mount
@@ -116,10 +117,13 @@ def run_scenario(
             stop=stop,
             metric_spec=metric_spec,
             stride=stride,
+            estimator=scenario.estimator,
         )
     metrics = dict(result.metrics)
     metrics["from_s"] = scenario.metrics_from_s
     metrics["tracking"] = tracking_metrics(result, scenario.metrics_from_s)
     if scenario.reference.jumps:
         metrics["steps"] = step_metrics(result, scenario.reference)
+    if has_estimate(result):
+        metrics["estimation"] = estimation_metrics(result, scenario.metrics_from_s)
     return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)

@@ -20,12 +20,13 @@ from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, DrydenWind, 
 from ..dynamics.plant import Mount
 from ..dynamics.trim import trim
 from ..errors import ParameterError, ScenarioError, ValidationIssue
+from ..estimation.estimator import EstimatorConfig
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
 from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
 from ..units import rad
-from .sensor_tables import read_sensors
+from .sensor_tables import read_estimator, read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for
 
 __all__ = [
@@ -96,6 +97,8 @@ class Scenario:
     table : dict
         The file as parsed (recorded in ``summary.json``).
     source : str
+    estimator : EstimatorConfig
+        What the controller sees of the flight sensors (``kind = "none"``: their direct readings).
     """
 
     vehicle: VehicleParams
@@ -113,6 +116,7 @@ class Scenario:
     metrics_from_s: float
     table: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -424,6 +428,7 @@ def scenario_from_table(
     reference = _read_reference(r.table("reference", required=True), end)
     initial = _read_initial(r.table("initial"))
     sensors = read_sensors(r.table("sensors"), rate, dt, duration)
+    estimator = read_estimator(r.table("estimator"), sensors)
     disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]
 
     t = r.table("termination")
@@ -487,6 +492,7 @@ def scenario_from_table(
         metrics_from_s=from_s,
         table=copy.deepcopy(table),
         source=source,
+        estimator=estimator,
     )
 
 

@@ -1,9 +1,12 @@
-"""Reading a scenario's ``[sensors]`` table: the test bed's sensors or the flight sensors.
+"""Reading a scenario's ``[sensors]`` and ``[estimator]`` tables.
+
+``[sensors]`` holds the test bed's sensors or the flight sensors;
 
 ``kind = "testbed"`` (the default) takes the test bed's noise keys (:data:`TESTBED_KEYS`);
 ``kind = "flight"`` takes the sub-tables ``imu``, ``baro``, ``mag``, ``position`` and an optional
 ``rangefinder``, each key with a default (``docs/sensors.md``), so ``kind = "flight"`` alone is a
 complete table. ``noiseless = true`` zeroes every noise, bias and drift of either kind.
+``[estimator]`` chooses what the controller sees of the flight sensors (``docs/sensors.md``).
 """
 
 from __future__ import annotations
@@ -12,6 +15,9 @@ import dataclasses
 import math
 
 from .._schema import TableReader
+from ..estimation.complementary import ComplementaryConfig
+from ..estimation.eskf import IMU_BUFFER_CAPACITY
+from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig
 from ..sensors.flight import (
     FIFO_CAPACITY,
     POSITION_SOURCES,
@@ -23,7 +29,7 @@ from ..sensors.flight import (
 )
 from ..sensors.suite import SensorConfig
 
-__all__ = ["MAX_NOISE", "MAX_SENSOR_LATENCY_S", "TESTBED_KEYS", "read_sensors"]
+__all__ = ["MAX_NOISE", "MAX_SENSOR_LATENCY_S", "TESTBED_KEYS", "read_estimator", "read_sensors"]
 
 TESTBED_KEYS = {
     # scenario key: (SensorConfig field, factor to SI)
@@ -248,3 +254,63 @@ def _read_flight(
         position=PositionConfig(**position),
         rangefinder=rangefinder,
     )
+
+
+def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
+    """The validated ``[estimator]`` table for the scenario's ``sensors`` (``None`` when invalid or
+    when the sensors were)."""
+    kind = r.string("kind", "none", choices=tuple(ESTIMATOR_KINDS))
+    flight = isinstance(sensors, FlightSensorConfig)
+    if kind not in (None, "none") and sensors is not None and not flight:
+        r.add_issue("kind", f"{kind!r} needs the flight sensors ([sensors] kind = 'flight'); the test bed's "
+                    "sensors measure the state directly")  # fmt: skip
+        kind = None
+    values: dict = {}
+    if kind not in (None, "none"):
+        for key in ("initial_position_error_m", "initial_velocity_error_mps", "initial_attitude_error_deg"):
+            values[key] = r.vector(key, 3, (0.0, 0.0, 0.0), ge=-1e4, le=1e4)
+        values["initial_position_std_m"] = r.vector("initial_position_std_m", 3, None, ge=0.0, le=1e4)
+        values["initial_velocity_std_mps"] = r.vector("initial_velocity_std_mps", 3, (0.1, 0.1, 0.1), ge=0.0, le=1e3)
+        values["initial_attitude_std_deg"] = r.vector("initial_attitude_std_deg", 3, (2.0, 2.0, 5.0), ge=0.0, le=90.0)
+        values["draw_initial_error"] = r.boolean("draw_initial_error", True)
+        values["fuse_baro"] = r.boolean("fuse_baro", True)
+    if kind == "eskf":
+        values["gate_sigma"] = r.number("gate_sigma", 5.0, ge=1.0, le=1e6)
+        values["align_s"] = r.number("align_s", 0.0, ge=0.0, le=1e4)
+        for key in ("position_std_m", "velocity_std_mps"):
+            values[key] = r.vector(key, 3, None, gt=0.0, le=1e4)
+        values["baro_std_m"] = r.number("baro_std_m", None, gt=0.0, le=1e4)
+        values["heading_std_rad"] = r.number("heading_std_rad", None, gt=0.0, le=math.pi)
+        if flight and sensors.position.velocity is False and r.has("velocity_std_mps"):
+            r.add_issue("velocity_std_mps", f"the position source {sensors.position.source!r} measures no velocity")
+            values["velocity_std_mps"] = None
+        if flight:
+            latencies = {"position": sensors.position.latency_s, "mag": sensors.mag.latency_s}
+            if values["fuse_baro"]:
+                latencies["baro"] = sensors.baro.latency_s
+            slowest = max(latencies, key=latencies.get)
+            limit = (IMU_BUFFER_CAPACITY - 1) / sensors.imu.rate_hz
+            if latencies[slowest] > limit + 1e-12:
+                r.add_issue(
+                    "kind",
+                    f"the ESKF fuses on a horizon delayed by the largest latency, here sensors.{slowest}.latency_s = "
+                    f"{latencies[slowest]:g} s, which must be <= {IMU_BUFFER_CAPACITY - 1} IMU periods = {limit:g} s "
+                    f"at sensors.imu.rate_hz = {sensors.imu.rate_hz:g}",
+                )
+                kind = None
+    if kind == "complementary":
+        d = ComplementaryConfig()
+        gains = {}
+        for key in ("k_p", "k_i", "k_heading", "k_vel"):
+            gains[key] = r.number(key, getattr(d, key), ge=0.0, le=1e3)
+        gains["accel_trust"] = r.number("accel_trust", d.accel_trust, ge=0.0, le=1.0)
+        for key in ("position_bandwidth_hz", "baro_bandwidth_hz"):
+            gains[key] = r.number(key, getattr(d, key), gt=0.0, le=1e3)
+        values["complementary"] = ComplementaryConfig(**gains) if None not in gains.values() else None
+    r.finish()
+    if kind is None or sensors is None:
+        return None
+    optional = ("initial_position_std_m", "position_std_m", "velocity_std_mps", "baro_std_m", "heading_std_rad")
+    if any(v is None for k, v in values.items() if k not in optional):
+        return None
+    return EstimatorConfig() if kind == "none" else EstimatorConfig(kind=kind, **values)

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, reset_disturbances_into
 from ..dynamics.plant import Mount
+from ..estimation.estimator import EST_LOG_NAMES, NONE, EstimatorConfig, estimator_record, reset_estimator_into
 from ..params import VehicleParams, new_record, new_records
 from ..references.setpoint import SetpointSchedule
 from ..sensors.flight import FLIGHT_LOG_NAMES, FlightSensorConfig, flight_params, reset_flight_into
@@ -51,6 +52,7 @@ __all__ = [
     "SimConfig",
     "Termination",
     "TerminationLimits",
+    "extra_names_of",
     "pack_run",
     "run_streams",
     "simulate",
@@ -153,6 +155,7 @@ def pack_run(
     metric_spec: MetricSpec | None = None,
     signal_names: tuple[str, ...] = (),
     strict_signals: bool = True,
+    estimator: EstimatorConfig | None = None,
 ) -> np.record:
     """A :data:`~tricopter.sim.loop.RUN` record of the parts, ready to fly: the sensors' drifts and
     the disturbances' gust and turbulence states drawn from ``streams``.
@@ -183,7 +186,11 @@ def pack_run(
             )
         run.sensor_kind = FLIGHT
         run.flight = flight_params(sensors, params.gravity_mps2, limits.ground_z_m)
-    else:
+    if estimator is not None:
+        run.estimator = estimator_record(
+            estimator, sensors if isinstance(sensors, FlightSensorConfig) else None, params.gravity_mps2
+        )
+    if not isinstance(sensors, FlightSensorConfig):
         run.sensors = sensor_params(sensors, 1.0 / config.control_rate_hz)
     run.n_disturbances = len(disturbances.members)
     run.disturbances[:] = disturbances.records(config.dt_s, MAX_DISTURBANCES)
@@ -193,6 +200,7 @@ def pack_run(
     run.x[:] = np.asarray(x0, dtype=float).reshape(STATE_SIZE)
     if run.sensor_kind == FLIGHT:
         reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
+        reset_estimator_into(run.estimator, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x, 0.0)
     else:
         reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])
@@ -216,6 +224,7 @@ def simulate(
     stop: Callable[[], bool] | None = None,
     metric_spec: MetricSpec | None = None,
     stride: int = 1,
+    estimator: EstimatorConfig | None = None,
 ) -> SimResult:
     """Run one closed-loop simulation.
 
@@ -245,6 +254,8 @@ def simulate(
         Online metrics; their values are in ``result.metrics["online"]``.
     stride : int
         Log every ``stride``-th control period (the final row always).
+    estimator : EstimatorConfig, optional
+        With flight sensors: the estimator whose output the controller sees (default none).
 
     Returns
     -------
@@ -271,6 +282,7 @@ def simulate(
         limits=limits,
         metric_spec=metric_spec,
         signal_names=names,
+        estimator=estimator,
     )
     controller.reset(controller_rng)
     n_ctrl = int(run.n_ctrl)
@@ -284,6 +296,7 @@ def simulate(
     if progress is not None:
         progress(1.0)
     log, sig_log = log[:row], sig_log[:row]
+    extra_names = extra_names_of(run)
     result = SimResult(
         t_s=np.ascontiguousarray(log["t_s"]),
         state=np.ascontiguousarray(log["state"]),
@@ -296,8 +309,8 @@ def simulate(
         signal_names=names,
         termination=Termination.INTERRUPTED.value if interrupted else REASONS[reason],
         t_end_s=float(t_end),
-        extra=np.ascontiguousarray(log["extra"]) if run.sensor_kind == FLIGHT else None,
-        extra_names=FLIGHT_LOG_NAMES if run.sensor_kind == FLIGHT else (),
+        extra=np.ascontiguousarray(log["extra"][:, : len(extra_names)]),
+        extra_names=extra_names,
     )
     if metric_spec is not None:
         result = result.with_metadata(metrics={"online": finalize(metric_spec, run.metrics)})
@@ -344,3 +357,11 @@ def _fly_python(advance, controller, run, sig, n_ctrl, stride, log, sig_log, pro
         reason, t_end = COMPLETED, n_ctrl * run.t_ctrl_s
     row = final_row(run, sig, reason, t_end, stride, log, sig_log, row)
     return reason, t_end, row, False
+
+
+def extra_names_of(run) -> tuple[str, ...]:
+    """The logged columns beyond the measurement of a packed run: the flight sensors' and, with an
+    estimator, its ``est_*`` columns."""
+    if run.sensor_kind != FLIGHT:
+        return ()
+    return FLIGHT_LOG_NAMES + (EST_LOG_NAMES if run.estimator.kind != NONE else ())

@@ -1,0 +1,898 @@
+"""An error-state (multiplicative) extended Kalman filter for a multirotor, on a delayed fusion horizon.
+
+The filter follows Solà, *Quaternion kinematics for the error-state Kalman filter* (2017), in its
+local-error form, and the delayed-horizon structure of PX4 EKF2 / ArduPilot EKF3.
+
+Conventions
+    World W z up (``g_W = [0, 0, -g]``), body B x forward, y left, z up; ``q_WB = [w, x, y, z]``
+    rotates body vectors into W. The gyro measures ``w_B + b_g + n`` (rad/s), the accelerometer the
+    specific force ``f_B = R^T (a_W - g_W) + b_a + n`` (m/s^2; ``[0, 0, +g]`` at rest, level).
+Nominal state
+    ``p_W`` (m), ``v_W`` (m/s), ``q_WB``, ``b_g`` (rad/s), ``b_a`` (m/s^2).
+Error state (15, :data:`ERR_SIZE`; slices ``ERR_*``)
+    ``[dp, dv, dtheta, dbg, dba]``, with the attitude error local (in B): ``q_true = q_hat ⊗
+    exp(dtheta)``. Its covariance ``P`` is 15 x 15.
+Propagation (each IMU sample)
+    Strapdown over the interval between two samples, second order in the step: the attitude turns
+    by the rotation vector ``(w0 + w1) dt / 2 + (w0 x w1) dt^2 / 12`` (trapezoid plus the coning
+    term, exact to third order for a linearly varying rate), ``a_W = R (f - b_a) + g_W`` is taken
+    at both ends of the step and integrated exactly for a linear ``a_W`` (``v += (a0 + a1) dt / 2``,
+    ``p += v dt + (a0 / 3 + a1 / 6) dt^2``). A sample stamped with the reset time starts the
+    integration (it is the first end point); otherwise the first interval uses its end sample
+    alone. The covariance follows ``P <- F P F^T + Q`` with Solà's first-order transition (local
+    error): ``Fpv = I dt``, ``Fvθ = -R [f]x dt``, ``Fvba = -R dt``, ``Fθθ = R(phi)^T`` (``phi`` the
+    step's rotation vector above), ``Fθbg = -I dt``, with ``R`` the attitude at the start of the
+    step and ``f`` the mean bias-corrected specific force; ``Q`` is the diagonal of ``density^2 dt``
+    (gyro and accelerometer white noise; isotropic, so ``R Q R^T = Q``) and ``walk^2 dt`` (bias
+    random walks). ``F P F^T`` is computed in place as 3 x 3 block row operations followed by the
+    same column operations, touching only the blocks of ``F`` that differ from the identity (about
+    1,000 multiply-adds; measured 2.5x faster than a dense ``F @ P @ F.T`` in compiled code), then
+    ``P`` is symmetrized.
+Measurements (sensor codes)
+    :data:`POSITION` ``p_W`` (3), :data:`VELOCITY` ``v_W`` (3), :data:`BARO` altitude ``z`` (1),
+    :data:`HEADING` the Z-Y-X yaw (1; innovation wrapped to ``(-pi, pi]``; its row of ``H`` is the
+    derivative of ``atan2(R10, R00)`` under ``R <- R (I + [dtheta]x)``). Each vector is fused by
+    sequential scalar updates in the symmetric form ``P <- P - u u^T / S`` (``u = P h^T``, which
+    equals the Joseph form for the optimal gain and is symmetric by construction), with the
+    innovation of each scalar corrected by the error already estimated from the vector's earlier
+    axes (so the sequence equals the batch update). After each vector the error is injected into the
+    nominal state and reset; the covariance reset Jacobian ``G = blockdiag(I, I, I - [dtheta / 2]x,
+    I, I)`` **is applied** (``P <- G P G^T``: the covariance of the new attitude error is expressed
+    about the corrected attitude).
+Innovation gate
+    Before fusing a vector, each axis's test ratio ``nu^2 / (gate_sigma^2 S)`` is computed with the
+    prior covariance (the PX4 convention: above 1 fails); if any axis fails, or the value is not
+    finite, the whole vector is rejected and counted in ``rejected[sensor]``. The ratios of the last
+    vector are kept in ``test_ratio[sensor]`` for logging.
+Alignment phase (``align_s`` after a reset; 0 by default)
+    A first-order error model is a poor guide while the attitude is tens of degrees off: the part
+    of the specific-force error along the estimated thrust axis is second order in ``dtheta``, so a
+    filter that learns its biases from the first sample absorbs it into ``b_a`` and ``b_g``, turns
+    overconfident, and its gate then locks the aiding out (a start 30° off in roll, pitch and yaw
+    is lost that way). During the alignment phase, as PX4 EKF2 inhibits bias learning until its
+    tilt is aligned, the biases are *considered* rather than estimated (Schmidt-Kalman: their gain
+    rows are zero, their own covariance block is left as it is, the cross-covariances are updated)
+    and the gate is open. About 3 s brings such a start within 1° (``tests/test_eskf.py``).
+Delayed fusion horizon
+    The filter's state lives at ``t_s = t_now - delay_s`` (``delay_s`` rounded up to whole IMU
+    periods, :data:`IMU_BUFFER_CAPACITY` - 1 at most). Each IMU sample is pushed into a ring buffer;
+    the sample that falls out of the horizon propagates the filter. A measurement is handed over
+    with its *sample* time when it becomes available; it is queued (a ring of
+    :data:`MEAS_QUEUE_CAPACITY` per sensor; a full ring drops its oldest, counted in ``dropped``)
+    and fused after the first filter step at or past its sample time. One handed over at or behind
+    the filter's time is fused at once; if it is a full IMU period or more behind (its latency
+    exceeds ``delay_s``) it is counted in ``late`` and fused as if taken at the filter's time
+    (PX4 does the same within a bound). With ``delay_s = 0`` everything is fused immediately.
+Output predictor
+    The current-time estimate is the filter's state propagated through the buffered IMU samples
+    with the same strapdown. It is recomputed from the filter's state after every correction
+    (``delay_steps`` strapdown steps) and otherwise stepped with each new sample; between
+    corrections the two are the same computation, so the output equals an exact re-propagation at
+    all times (PX4's complementary output observer would be cheaper and smoother; with at most 63
+    buffered samples the recomputation costs a few microseconds and has no tuning).
+
+Everything per sample is compiled (``numba``) and works on two records: :data:`ESKF_PARAMS` (built
+by :func:`eskf_params`) and :data:`ESKF_STATE` (``tricopter.params.new_record(ESKF_STATE)``, set by
+:func:`eskf_reset_into`). The controller-facing output is the MEAS layout of
+:mod:`tricopter.sensors.suite`: ``[roll, pitch, yaw, w_B (gyro - b_g), p_W, v_W]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numba as nb
+import numpy as np
+
+from ..errors import ParameterError, ValidationIssue
+from ..params import new_record
+from ..rotation import euler_from_quat_core, rotmat_core, wrap_angle_core
+from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
+
+__all__ = [
+    "BARO",
+    "ERR_BA",
+    "ERR_BG",
+    "ERR_P",
+    "ERR_SIZE",
+    "ERR_THETA",
+    "ERR_V",
+    "ESKF_LOG_NAMES",
+    "ESKF_LOG_SIZE",
+    "ESKF_PARAMS",
+    "ESKF_STATE",
+    "HEADING",
+    "IMU_BUFFER_CAPACITY",
+    "MEAS_QUEUE_CAPACITY",
+    "N_SENSORS",
+    "POSITION",
+    "SENSOR_NAMES",
+    "SENSOR_SIZES",
+    "VELOCITY",
+    "eskf_imu_into",
+    "eskf_log_into",
+    "eskf_measure_into",
+    "eskf_output_into",
+    "eskf_params",
+    "eskf_reset_into",
+]
+
+POSITION, VELOCITY, BARO, HEADING = 0, 1, 2, 3
+"""Sensor codes of :func:`eskf_measure_into` (indices of the per-sensor arrays of the state)."""
+N_SENSORS = 4
+SENSOR_NAMES = ("position", "velocity", "baro", "heading")
+SENSOR_SIZES = (3, 3, 1, 1)
+"""Values of a measurement of each sensor (``value[:size]``)."""
+_MAX_MEAS = 3
+
+ERR_P = slice(0, 3)
+ERR_V = slice(3, 6)
+ERR_THETA = slice(6, 9)
+ERR_BG = slice(9, 12)
+ERR_BA = slice(12, 15)
+ERR_SIZE = 15
+_DP, _DV, _DT, _DBG, _DBA = ERR_P.start, ERR_V.start, ERR_THETA.start, ERR_BG.start, ERR_BA.start
+
+IMU_BUFFER_CAPACITY = 64
+"""IMU samples the delayed horizon can hold: ``delay_steps <= IMU_BUFFER_CAPACITY - 1``."""
+MEAS_QUEUE_CAPACITY = 32
+"""Measurements of one sensor that can wait for the horizon: ``rate delay_s`` must stay below it."""
+
+_EULER, _W_B, _P_W, _V_W = MEAS_EULER.start, MEAS_W_B.start, MEAS_P_W.start, MEAS_V_W.start
+_EPS_S = 1e-9  # a time reached within rounding
+_MIN_YAW_DEN = 1e-8  # cos(pitch)^2 below this: heading undefined (gimbal lock), not fused
+
+ESKF_PARAMS = np.dtype(
+    [
+        ("imu_period_s", "f8"),  # nominal; the steps use the samples' own time stamps
+        ("gravity_mps2", "f8"),
+        ("gyro_noise_density_radps_rthz", "f8"),
+        ("accel_noise_density_mps2_rthz", "f8"),
+        ("gyro_bias_walk_radps_rts", "f8"),
+        ("accel_bias_walk_mps2_rts", "f8"),
+        ("position_std_m", "f8", (3,)),
+        ("velocity_std_mps", "f8", (3,)),
+        ("baro_std_m", "f8"),
+        ("heading_std_rad", "f8"),
+        ("gate_sigma", "f8"),
+        ("align_s", "f8"),  # after a reset: no gate, biases not learned
+        ("delay_s", "f8"),  # delay_steps imu periods
+        ("delay_steps", "i8"),
+    ],
+    align=True,
+)
+"""The filter's parameters (SI; :func:`eskf_params` builds and validates them)."""
+
+ESKF_STATE = np.dtype(
+    [
+        # the filter on the delayed horizon
+        ("t_s", "f8"),
+        ("p_W", "f8", (3,)),  # m
+        ("v_W", "f8", (3,)),  # m/s
+        ("q_WB", "f8", (4,)),
+        ("b_g", "f8", (3,)),  # rad/s
+        ("b_a", "f8", (3,)),  # m/s^2
+        ("P", "f8", (ERR_SIZE, ERR_SIZE)),
+        ("prev_gyro_radps", "f8", (3,)),  # the sample that ended the last step
+        ("prev_accel_mps2", "f8", (3,)),
+        ("has_prev", "i8"),
+        # IMU samples inside the horizon (a ring, oldest at buf_head)
+        ("buf_t_s", "f8", (IMU_BUFFER_CAPACITY,)),
+        ("buf_gyro_radps", "f8", (IMU_BUFFER_CAPACITY, 3)),
+        ("buf_accel_mps2", "f8", (IMU_BUFFER_CAPACITY, 3)),
+        ("buf_head", "i8"),
+        ("buf_count", "i8"),
+        # the output predictor: the current-time estimate
+        ("out_t_s", "f8"),
+        ("out_p_W", "f8", (3,)),
+        ("out_v_W", "f8", (3,)),
+        ("out_q_WB", "f8", (4,)),
+        ("out_prev_gyro_radps", "f8", (3,)),
+        ("out_prev_accel_mps2", "f8", (3,)),
+        ("out_has_prev", "i8"),
+        ("gyro_latest_radps", "f8", (3,)),
+        # measurements waiting for the horizon (a ring per sensor)
+        ("queue_t_s", "f8", (N_SENSORS, MEAS_QUEUE_CAPACITY)),
+        ("queue_value", "f8", (N_SENSORS, MEAS_QUEUE_CAPACITY, _MAX_MEAS)),
+        ("queue_head", "i8", (N_SENSORS,)),
+        ("queue_count", "i8", (N_SENSORS,)),
+        # bookkeeping
+        ("fused", "i8", (N_SENSORS,)),
+        ("rejected", "i8", (N_SENSORS,)),
+        ("late", "i8", (N_SENSORS,)),
+        ("dropped", "i8", (N_SENSORS,)),
+        ("imu_skipped", "i8"),
+        ("align_until_s", "f8"),  # the alignment ends when the delayed filter reaches it
+        ("test_ratio", "f8", (N_SENSORS, _MAX_MEAS)),  # nu^2 / (gate^2 S) of the last vector
+    ],
+    align=True,
+)
+"""The filter's state: the delayed filter, the IMU buffer, the output predictor, the measurement
+queues and counters."""
+
+_AXES = ("x", "y", "z")
+ESKF_LOG_NAMES: tuple[str, ...] = (
+    *(f"est_p_W_{a}_m" for a in _AXES),
+    *(f"est_v_W_{a}_mps" for a in _AXES),
+    "est_roll_rad",
+    "est_pitch_rad",
+    "est_yaw_rad",
+    *(f"est_b_g_{a}_radps" for a in _AXES),
+    *(f"est_b_a_{a}_mps2" for a in _AXES),
+    *(f"est_sigma_p_W_{a}_m" for a in _AXES),
+    *(f"est_sigma_v_W_{a}_mps" for a in _AXES),
+    *(f"est_sigma_theta_{a}_rad" for a in _AXES),
+    *(f"est_sigma_b_g_{a}_radps" for a in _AXES),
+    *(f"est_sigma_b_a_{a}_mps2" for a in _AXES),
+    *(f"est_rejected_{s}" for s in SENSOR_NAMES),
+    *(f"est_test_ratio_{s}" for s in SENSOR_NAMES),
+)
+"""Logged columns (:func:`eskf_log_into`): the current-time estimate, the biases, the 1-sigma of
+the delayed filter's 15 error states (attitude: the body-frame error ``dtheta``), the rejected
+measurement vectors per sensor and the largest test ratio of each sensor's last vector."""
+ESKF_LOG_SIZE = len(ESKF_LOG_NAMES)
+_LOG_SIGMA = ESKF_LOG_NAMES.index("est_sigma_p_W_x_m")
+_LOG_REJECTED = ESKF_LOG_NAMES.index("est_rejected_position")
+_LOG_RATIO = ESKF_LOG_NAMES.index("est_test_ratio_position")
+
+
+# -- parameters ------------------------------------------------------------------------------------
+def _issue(key: str, message: str, value) -> ParameterError:
+    return ParameterError(ValidationIssue(f"eskf.{key}", f"{message}, got {value!r}"))
+
+
+def _number(key: str, value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise _issue(key, "must be a number", value) from None
+
+
+def _positive(key: str, value: float, allow_inf: bool = False) -> float:
+    v = _number(key, value)
+    if not (v > 0.0) or (math.isinf(v) and not allow_inf):
+        raise _issue(key, "must be > 0 and finite" if not allow_inf else "must be > 0", value)
+    return v
+
+
+def _non_negative(key: str, value: float) -> float:
+    v = _number(key, value)
+    if not (0.0 <= v < math.inf):
+        raise _issue(key, "must be >= 0 and finite", value)
+    return v
+
+
+def _per_axis(key: str, value: float | Sequence[float]) -> tuple[float, float, float]:
+    try:
+        a = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise _issue(key, "must be a number or 3 numbers (x, y, z)", value) from None
+    if a.shape == (1,):
+        a = np.repeat(a, 3)
+    if a.shape != (3,):
+        raise _issue(key, "must be a number or 3 numbers (x, y, z)", value)
+    return tuple(_positive(f"{key}[{i}]", a[i]) for i in range(3))
+
+
+def eskf_params(
+    *,
+    imu_rate_hz: float,
+    gyro_noise_density_radps_rthz: float,
+    accel_noise_density_mps2_rthz: float,
+    gyro_bias_walk_radps_rts: float,
+    accel_bias_walk_mps2_rts: float,
+    position_std_m: float | Sequence[float],
+    velocity_std_mps: float | Sequence[float],
+    baro_std_m: float,
+    heading_std_rad: float,
+    gate_sigma: float = 5.0,
+    align_s: float = 0.0,
+    delay_s: float = 0.0,
+    gravity_mps2: float = 9.80665,
+) -> np.record:
+    """The :data:`ESKF_PARAMS` record of the filter's own model (SI units), validated.
+
+    Parameters
+    ----------
+    imu_rate_hz : float
+        Nominal IMU rate (Hz): rounds ``delay_s`` to whole periods and sets what counts as late.
+    gyro_noise_density_radps_rthz, accel_noise_density_mps2_rthz : float
+        White-noise densities the filter assumes (rad/s/sqrt(Hz), m/s^2/sqrt(Hz)); ``>= 0``.
+    gyro_bias_walk_radps_rts, accel_bias_walk_mps2_rts : float
+        Bias random-walk intensities (rad/s/sqrt(s), m/s^2/sqrt(s)); ``>= 0``.
+    position_std_m, velocity_std_mps : float or sequence of 3 float
+        Measurement noise std of each axis (m, m/s), one number for all three or ``(x, y, z)``.
+    baro_std_m, heading_std_rad : float
+        Measurement noise std of the barometric altitude (m) and of the heading (rad).
+    gate_sigma : float
+        Innovation gate in standard deviations (``inf``: no gate).
+    align_s : float
+        Length of the alignment phase after a reset (s, ``>= 0``): no gate, biases not learned.
+    delay_s : float
+        The fusion horizon's delay (s): the largest latency of the sensors fused. Rounded up to
+        whole IMU periods; at most ``IMU_BUFFER_CAPACITY - 1`` periods.
+    gravity_mps2 : float
+        Magnitude of gravity (m/s^2).
+
+    Returns
+    -------
+    numpy.record
+        An :data:`ESKF_PARAMS` record.
+
+    Raises
+    ------
+    tricopter.errors.ParameterError
+        (a ``ValueError``) naming the bad key, e.g. ``eskf.baro_std_m must be > 0 and finite, got 0``.
+    """
+    rate = _positive("imu_rate_hz", imu_rate_hz)
+    ep = new_record(ESKF_PARAMS)
+    ep.imu_period_s = 1.0 / rate
+    ep.gravity_mps2 = _positive("gravity_mps2", gravity_mps2)
+    ep.gyro_noise_density_radps_rthz = _non_negative("gyro_noise_density_radps_rthz", gyro_noise_density_radps_rthz)
+    ep.accel_noise_density_mps2_rthz = _non_negative("accel_noise_density_mps2_rthz", accel_noise_density_mps2_rthz)
+    ep.gyro_bias_walk_radps_rts = _non_negative("gyro_bias_walk_radps_rts", gyro_bias_walk_radps_rts)
+    ep.accel_bias_walk_mps2_rts = _non_negative("accel_bias_walk_mps2_rts", accel_bias_walk_mps2_rts)
+    ep.position_std_m[:] = _per_axis("position_std_m", position_std_m)
+    ep.velocity_std_mps[:] = _per_axis("velocity_std_mps", velocity_std_mps)
+    ep.baro_std_m = _positive("baro_std_m", baro_std_m)
+    ep.heading_std_rad = _positive("heading_std_rad", heading_std_rad)
+    ep.gate_sigma = _positive("gate_sigma", gate_sigma, allow_inf=True)
+    ep.align_s = _non_negative("align_s", align_s)
+    delay = _non_negative("delay_s", delay_s)
+    steps = math.ceil(delay * rate - 1e-6)  # 0.1 s at 500 Hz is 50 periods, not 51
+    if steps > IMU_BUFFER_CAPACITY - 1:
+        limit = (IMU_BUFFER_CAPACITY - 1) / rate
+        raise _issue("delay_s", f"must be <= {limit:g} s ({IMU_BUFFER_CAPACITY - 1} IMU periods at {rate:g} Hz)", delay)
+    ep.delay_steps = steps
+    ep.delay_s = steps / rate
+    return ep
+
+
+# -- quaternion and strapdown kernels ---------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _quat_mul(aw, ax, ay, az, bw, bx, by, bz):
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def _quat_exp(x, y, z):
+    """The unit quaternion of the rotation vector ``(x, y, z)`` (rad)."""
+    a2 = x * x + y * y + z * z
+    if a2 < 1e-16:  # sin(a/2)/a and cos(a/2) to rounding
+        s = 0.5 - a2 / 48.0
+        return 1.0 - a2 / 8.0, s * x, s * y, s * z
+    a = math.sqrt(a2)
+    s = math.sin(0.5 * a) / a
+    return math.cos(0.5 * a), s * x, s * y, s * z
+
+
+@nb.njit(cache=True, inline="always")
+def _rotate_by_into(q, x, y, z):
+    """``q <- normalize(q ⊗ exp([x, y, z]))`` in place."""
+    dw, dx, dy, dz = _quat_exp(x, y, z)
+    w, qx, qy, qz = _quat_mul(q[0], q[1], q[2], q[3], dw, dx, dy, dz)
+    n = 1.0 / math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+    q[0], q[1], q[2], q[3] = w * n, qx * n, qy * n, qz * n
+
+
+@nb.njit(cache=True, inline="always")
+def _rotation_increment(gyro0, gyro1, b_g, dt):
+    """The rotation vector of a step whose bias-corrected rate goes linearly from ``gyro0 - b_g`` to
+    ``gyro1 - b_g``: trapezoid plus coning, ``(w0 + w1) dt / 2 + (w0 x w1) dt^2 / 12``."""
+    ax, ay, az = gyro0[0] - b_g[0], gyro0[1] - b_g[1], gyro0[2] - b_g[2]
+    bx, by, bz = gyro1[0] - b_g[0], gyro1[1] - b_g[1], gyro1[2] - b_g[2]
+    c = dt * dt / 12.0
+    return (
+        0.5 * dt * (ax + bx) + c * (ay * bz - az * by),
+        0.5 * dt * (ay + by) + c * (az * bx - ax * bz),
+        0.5 * dt * (az + bz) + c * (ax * by - ay * bx),
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def _world_accel(q, accel, b_a, gravity):
+    """``a_W = R(q) (accel - b_a) + g_W``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(q[0], q[1], q[2], q[3])
+    fx, fy, fz = accel[0] - b_a[0], accel[1] - b_a[1], accel[2] - b_a[2]
+    return (
+        r00 * fx + r01 * fy + r02 * fz,
+        r10 * fx + r11 * fy + r12 * fz,
+        r20 * fx + r21 * fy + r22 * fz - gravity,
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def _strapdown_into(p, v, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, gravity):
+    """One strapdown step of ``dt`` from the sample ``(gyro0, accel0)`` to ``(gyro1, accel1)``, in
+    place (see the module docstring)."""
+    a0x, a0y, a0z = _world_accel(q, accel0, b_a, gravity)
+    phx, phy, phz = _rotation_increment(gyro0, gyro1, b_g, dt)
+    _rotate_by_into(q, phx, phy, phz)
+    a1x, a1y, a1z = _world_accel(q, accel1, b_a, gravity)
+    k0, k1 = dt * dt / 3.0, dt * dt / 6.0
+    p[0] += v[0] * dt + k0 * a0x + k1 * a1x
+    p[1] += v[1] * dt + k0 * a0y + k1 * a1y
+    p[2] += v[2] * dt + k0 * a0z + k1 * a1z
+    v[0] += 0.5 * dt * (a0x + a1x)
+    v[1] += 0.5 * dt * (a0y + a1y)
+    v[2] += 0.5 * dt * (a0z + a1z)
+
+
+# -- covariance ------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _symmetrize(P):
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            s = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = s
+            P[j, i] = s
+
+
+@nb.njit(cache=True)
+def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt):
+    """``P <- F P F^T + Q`` for the step of :func:`_strapdown_into` from the attitude ``q`` (before
+    the step), in place. ``F`` is applied as block row operations, then the same column operations;
+    only the blocks of ``F`` that differ from the identity are touched."""
+    r = rotmat_core(q[0], q[1], q[2], q[3])
+    fx = 0.5 * (accel0[0] + accel1[0]) - b_a[0]
+    fy = 0.5 * (accel0[1] + accel1[1]) - b_a[1]
+    fz = 0.5 * (accel0[2] + accel1[2]) - b_a[2]
+    # A = Fvθ = -R [f]x dt, B = Fvba = -R dt, C = Fθθ = R(phi)^T
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    C = np.empty((3, 3))
+    for i in range(3):
+        ri0, ri1, ri2 = r[3 * i], r[3 * i + 1], r[3 * i + 2]
+        A[i, 0] = -dt * (ri1 * fz - ri2 * fy)
+        A[i, 1] = -dt * (ri2 * fx - ri0 * fz)
+        A[i, 2] = -dt * (ri0 * fy - ri1 * fx)
+        B[i, 0], B[i, 1], B[i, 2] = -dt * ri0, -dt * ri1, -dt * ri2
+    phx, phy, phz = _rotation_increment(gyro0, gyro1, b_g, dt)
+    dw, dx, dy, dz = _quat_exp(phx, phy, phz)
+    c = rotmat_core(dw, dx, dy, dz)
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = c[3 * j + i]
+    n = P.shape[0]
+    # rows: M = F P (the p rows use the old v rows, the v and theta rows the old theta rows)
+    for j in range(n):
+        t0, t1, t2 = P[_DT, j], P[_DT + 1, j], P[_DT + 2, j]
+        a0, a1, a2 = P[_DBA, j], P[_DBA + 1, j], P[_DBA + 2, j]
+        for i in range(3):
+            P[_DP + i, j] += dt * P[_DV + i, j]
+            P[_DV + i, j] += A[i, 0] * t0 + A[i, 1] * t1 + A[i, 2] * t2 + B[i, 0] * a0 + B[i, 1] * a1 + B[i, 2] * a2
+            P[_DT + i, j] = C[i, 0] * t0 + C[i, 1] * t1 + C[i, 2] * t2 - dt * P[_DBG + i, j]
+    # columns: M F^T
+    for j in range(n):
+        t0, t1, t2 = P[j, _DT], P[j, _DT + 1], P[j, _DT + 2]
+        a0, a1, a2 = P[j, _DBA], P[j, _DBA + 1], P[j, _DBA + 2]
+        for i in range(3):
+            P[j, _DP + i] += dt * P[j, _DV + i]
+            P[j, _DV + i] += A[i, 0] * t0 + A[i, 1] * t1 + A[i, 2] * t2 + B[i, 0] * a0 + B[i, 1] * a1 + B[i, 2] * a2
+            P[j, _DT + i] = C[i, 0] * t0 + C[i, 1] * t1 + C[i, 2] * t2 - dt * P[j, _DBG + i]
+    qv = ep.accel_noise_density_mps2_rthz**2 * dt
+    qt = ep.gyro_noise_density_radps_rthz**2 * dt
+    qbg = ep.gyro_bias_walk_radps_rts**2 * dt
+    qba = ep.accel_bias_walk_mps2_rts**2 * dt
+    for i in range(3):
+        P[_DV + i, _DV + i] += qv
+        P[_DT + i, _DT + i] += qt
+        P[_DBG + i, _DBG + i] += qbg
+        P[_DBA + i, _DBA + i] += qba
+    _symmetrize(P)
+
+
+@nb.njit(cache=True, inline="always")
+def _scalar_update(P, dx, h, nu, r, u, n_est):
+    """Fuse one scalar ``z = h x + n`` (``var n = r``) with innovation ``nu`` (about the nominal
+    state, before ``dx``): ``dx += K (nu - h dx)``, ``P <- P - u u^T / S`` with ``u = P h^T``.
+
+    Only the first ``n_est`` error states are estimated; the others are *considered* (Schmidt-Kalman:
+    their gain rows are zero, and the Joseph form of that gain leaves their own block of ``P``
+    unchanged while every other entry takes the usual ``- u_i u_j / S``)."""
+    n = P.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += P[i, j] * h[j]
+        u[i] = s
+    S = r
+    hdx = 0.0
+    for i in range(n):
+        S += h[i] * u[i]
+        hdx += h[i] * dx[i]
+    k = (nu - hdx) / S
+    for i in range(n_est):
+        dx[i] += u[i] * k
+    for i in range(n):
+        ui = u[i] / S
+        for j in range(n_est if i >= n_est else n):
+            P[i, j] -= ui * u[j]
+
+
+@nb.njit(cache=True, inline="always")
+def _innovation_variance(P, h, r):
+    n = P.shape[0]
+    S = r
+    for i in range(n):
+        if h[i] != 0.0:
+            for j in range(n):
+                S += h[i] * P[i, j] * h[j]
+    return S
+
+
+@nb.njit(cache=True)
+def _inject(es, dx):
+    """Move the error ``dx`` into the nominal state and reset it, with the reset Jacobian ``G``."""
+    for i in range(3):
+        es.p_W[i] += dx[_DP + i]
+        es.v_W[i] += dx[_DV + i]
+        es.b_g[i] += dx[_DBG + i]
+        es.b_a[i] += dx[_DBA + i]
+    hx, hy, hz = 0.5 * dx[_DT], 0.5 * dx[_DT + 1], 0.5 * dx[_DT + 2]
+    _rotate_by_into(es.q_WB, dx[_DT], dx[_DT + 1], dx[_DT + 2])
+    # G_θθ = I - [dtheta / 2]x, applied to the theta rows, then the theta columns
+    P = es.P
+    n = P.shape[0]
+    for j in range(n):
+        t0, t1, t2 = P[_DT, j], P[_DT + 1, j], P[_DT + 2, j]
+        P[_DT, j] = t0 + hz * t1 - hy * t2
+        P[_DT + 1, j] = -hz * t0 + t1 + hx * t2
+        P[_DT + 2, j] = hy * t0 - hx * t1 + t2
+    for j in range(n):
+        t0, t1, t2 = P[j, _DT], P[j, _DT + 1], P[j, _DT + 2]
+        P[j, _DT] = t0 + hz * t1 - hy * t2
+        P[j, _DT + 1] = -hz * t0 + t1 + hx * t2
+        P[j, _DT + 2] = hy * t0 - hx * t1 + t2
+    _symmetrize(P)
+
+
+@nb.njit(cache=True)
+def _fuse(ep, es, sensor, value, t_sample_s):
+    """Gate, then fuse, one measurement vector taken at ``t_sample_s`` at the filter's time; True
+    if fused.
+
+    The filter reaches a sample's time only on its IMU grid, up to ``dt = t - t_sample`` after
+    it (the sensors run on their own clocks); the prediction is taken back to the sample's time
+    to first order (position and altitude by ``v dt``, velocity by ``a dt``), so that a vehicle
+    moving at 3 m/s does not read a 500 Hz grid's 1 ms as 3 mm of error."""
+    size = SENSOR_SIZES[sensor]
+    dt = max(es.t_s - t_sample_s, 0.0)
+    h = np.zeros((_MAX_MEAS, ERR_SIZE))
+    nu = np.zeros(_MAX_MEAS)
+    r = np.zeros(_MAX_MEAS)
+    if sensor == POSITION:
+        for a in range(3):
+            h[a, _DP + a] = 1.0
+            nu[a] = value[a] - (es.p_W[a] - es.v_W[a] * dt)
+            r[a] = ep.position_std_m[a] ** 2
+    elif sensor == VELOCITY:
+        acc = _world_accel(es.q_WB, es.prev_accel_mps2, es.b_a, ep.gravity_mps2) if es.has_prev else (0.0, 0.0, 0.0)
+        for a in range(3):
+            h[a, _DV + a] = 1.0
+            nu[a] = value[a] - (es.v_W[a] - acc[a] * dt)
+            r[a] = ep.velocity_std_mps[a] ** 2
+    elif sensor == BARO:
+        h[0, _DP + 2] = 1.0
+        nu[0] = value[0] - (es.p_W[2] - es.v_W[2] * dt)
+        r[0] = ep.baro_std_m**2
+    else:
+        q = es.q_WB
+        r00, r01, r02, r10, r11, r12, _, _, _ = rotmat_core(q[0], q[1], q[2], q[3])
+        den = r00 * r00 + r10 * r10
+        _, _, yaw = euler_from_quat_core(q[0], q[1], q[2], q[3])
+        # yaw = atan2(R10, R00) with R <- R (I + [dtheta]x): dR00 = R01 dθz - R02 dθy, dR10 = R11 dθz - R12 dθy
+        if den > _MIN_YAW_DEN:
+            h[0, _DT + 1] = (r10 * r02 - r00 * r12) / den
+            h[0, _DT + 2] = (r00 * r11 - r10 * r01) / den
+            nu[0] = wrap_angle_core(value[0] - yaw)
+        else:
+            nu[0] = math.nan
+        r[0] = ep.heading_std_rad**2
+    gate2 = ep.gate_sigma * ep.gate_sigma
+    aligning = es.t_s < es.align_until_s - _EPS_S
+    accept = True
+    for a in range(_MAX_MEAS):
+        if a < size:
+            ratio = nu[a] * nu[a] / (gate2 * _innovation_variance(es.P, h[a], r[a]))
+            if not (ratio <= 1.0 or (aligning and math.isfinite(nu[a]))):  # NaN fails too
+                accept = False
+            es.test_ratio[sensor, a] = ratio if not math.isnan(ratio) else math.inf
+        else:
+            es.test_ratio[sensor, a] = 0.0
+    if not accept:
+        es.rejected[sensor] += 1
+        return False
+    dx = np.zeros(ERR_SIZE)
+    u = np.empty(ERR_SIZE)
+    n_est = _DBG if aligning else ERR_SIZE
+    for a in range(size):
+        _scalar_update(es.P, dx, h[a], nu[a], r[a], u, n_est)
+    _inject(es, dx)
+    es.fused[sensor] += 1
+    return True
+
+
+# -- the horizon -----------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _output_step(ep, es, slot):
+    """Step the output predictor with the buffered sample ``slot``."""
+    gyro, accel = es.buf_gyro_radps[slot], es.buf_accel_mps2[slot]
+    dt = es.buf_t_s[slot] - es.out_t_s
+    g0, a0 = es.out_prev_gyro_radps, es.out_prev_accel_mps2
+    if not es.out_has_prev:  # the first interval: its end sample alone
+        g0[:] = gyro
+        a0[:] = accel
+    _strapdown_into(es.out_p_W, es.out_v_W, es.out_q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, ep.gravity_mps2)
+    g0[:] = gyro
+    a0[:] = accel
+    es.out_has_prev = 1
+    es.out_t_s = es.buf_t_s[slot]
+
+
+@nb.njit(cache=True)
+def _output_recompute(ep, es):
+    """The output predictor from the delayed filter's state through every buffered sample."""
+    es.out_t_s = es.t_s
+    for i in range(3):
+        es.out_p_W[i] = es.p_W[i]
+        es.out_v_W[i] = es.v_W[i]
+        es.out_prev_gyro_radps[i] = es.prev_gyro_radps[i]
+        es.out_prev_accel_mps2[i] = es.prev_accel_mps2[i]
+    for i in range(4):
+        es.out_q_WB[i] = es.q_WB[i]
+    es.out_has_prev = es.has_prev
+    for k in range(es.buf_count):
+        _output_step(ep, es, (es.buf_head + k) % IMU_BUFFER_CAPACITY)
+
+
+@nb.njit(cache=True)
+def _delayed_step(ep, es, slot):
+    """Propagate the delayed filter (nominal state and covariance) with the buffered sample ``slot``."""
+    gyro, accel = es.buf_gyro_radps[slot], es.buf_accel_mps2[slot]
+    dt = es.buf_t_s[slot] - es.t_s
+    g0, a0 = es.prev_gyro_radps, es.prev_accel_mps2
+    if not es.has_prev:  # the first interval: its end sample alone
+        g0[:] = gyro
+        a0[:] = accel
+    _propagate_covariance(ep, es.P, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt)
+    _strapdown_into(es.p_W, es.v_W, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, ep.gravity_mps2)
+    g0[:] = gyro
+    a0[:] = accel
+    es.has_prev = 1
+    es.t_s = es.buf_t_s[slot]
+
+
+@nb.njit(cache=True)
+def _fuse_queued(ep, es):
+    """Fuse every queued measurement the delayed filter has reached; the number fused."""
+    fused = 0
+    for s in range(N_SENSORS):
+        while es.queue_count[s] > 0:
+            head = es.queue_head[s]
+            if es.queue_t_s[s, head] > es.t_s + _EPS_S:
+                break
+            es.queue_head[s] = (head + 1) % MEAS_QUEUE_CAPACITY
+            es.queue_count[s] -= 1
+            if _fuse(ep, es, s, es.queue_value[s, head], es.queue_t_s[s, head]):
+                fused += 1
+    return fused
+
+
+# -- the public compiled interface -----------------------------------------------------------------
+@nb.njit(cache=True)
+def eskf_reset_into(ep, es, t_s, p_W, v_W, q_WB, b_g, b_a, P0_diag):
+    """Start the filter at time ``t_s`` from an estimate and a diagonal covariance.
+
+    Empties the IMU buffer and the measurement queues and zeroes the counters; the output predictor
+    starts at the same estimate.
+
+    Parameters
+    ----------
+    ep : numpy.record
+        :data:`ESKF_PARAMS`.
+    es : numpy.record
+        :data:`ESKF_STATE` (overwritten).
+    t_s : float
+        Time of the estimate (s).
+    p_W, v_W : numpy.ndarray, shape (3,)
+        Position (m) and velocity (m/s) in W.
+    q_WB : numpy.ndarray, shape (4,)
+        Attitude ``[w, x, y, z]`` (normalised here).
+    b_g, b_a : numpy.ndarray, shape (3,)
+        Gyro (rad/s) and accelerometer (m/s^2) bias estimates.
+    P0_diag : numpy.ndarray, shape (ERR_SIZE,)
+        Variances of the error state ``[dp, dv, dtheta, dbg, dba]`` (SI squared).
+    """
+    es.t_s = t_s
+    n = 1.0 / math.sqrt(q_WB[0] ** 2 + q_WB[1] ** 2 + q_WB[2] ** 2 + q_WB[3] ** 2)
+    for i in range(4):
+        es.q_WB[i] = q_WB[i] * n
+    for i in range(3):
+        es.p_W[i] = p_W[i]
+        es.v_W[i] = v_W[i]
+        es.b_g[i] = b_g[i]
+        es.b_a[i] = b_a[i]
+        es.prev_gyro_radps[i] = 0.0
+        es.prev_accel_mps2[i] = 0.0
+        es.gyro_latest_radps[i] = b_g[i]
+    for i in range(ERR_SIZE):
+        for j in range(ERR_SIZE):
+            es.P[i, j] = P0_diag[i] if i == j else 0.0
+    es.has_prev = 0
+    es.buf_head = 0
+    es.buf_count = 0
+    for s in range(N_SENSORS):
+        es.queue_head[s] = 0
+        es.queue_count[s] = 0
+        es.fused[s] = 0
+        es.rejected[s] = 0
+        es.late[s] = 0
+        es.dropped[s] = 0
+        for a in range(_MAX_MEAS):
+            es.test_ratio[s, a] = 0.0
+    es.imu_skipped = 0
+    es.align_until_s = t_s + ep.align_s
+    _output_recompute(ep, es)
+
+
+@nb.njit(cache=True)
+def eskf_imu_into(ep, es, t_s, gyro_B, accel_B):
+    """Hand over one IMU sample: buffer it, propagate the delayed filter with the sample leaving the
+    horizon (then fuse the measurements it has reached), and update the output predictor.
+
+    A sample stamped with the reset time (before any other) only starts the integration; a sample
+    not newer than the latest one, or not finite, is skipped (counted in ``imu_skipped``).
+
+    Parameters
+    ----------
+    ep : numpy.record
+        :data:`ESKF_PARAMS`.
+    es : numpy.record
+        :data:`ESKF_STATE` (updated).
+    t_s : float
+        Sample time (s).
+    gyro_B : numpy.ndarray, shape (3,)
+        Gyro sample (rad/s, B).
+    accel_B : numpy.ndarray, shape (3,)
+        Accelerometer sample, the specific force (m/s^2, B).
+
+    Returns
+    -------
+    int
+        Measurement vectors fused during this call.
+    """
+    for i in range(3):
+        if not (math.isfinite(gyro_B[i]) and math.isfinite(accel_B[i])):
+            es.imu_skipped += 1
+            return 0
+    if not math.isfinite(t_s):
+        es.imu_skipped += 1
+        return 0
+    if es.buf_count == 0 and es.has_prev == 0 and abs(t_s - es.t_s) <= _EPS_S:
+        for i in range(3):
+            es.prev_gyro_radps[i] = gyro_B[i]
+            es.prev_accel_mps2[i] = accel_B[i]
+            es.out_prev_gyro_radps[i] = gyro_B[i]
+            es.out_prev_accel_mps2[i] = accel_B[i]
+            es.gyro_latest_radps[i] = gyro_B[i]
+        es.has_prev = 1
+        es.out_has_prev = 1
+        return 0
+    if t_s <= es.out_t_s + _EPS_S:
+        es.imu_skipped += 1
+        return 0
+    slot = (es.buf_head + es.buf_count) % IMU_BUFFER_CAPACITY
+    es.buf_t_s[slot] = t_s
+    for i in range(3):
+        es.buf_gyro_radps[slot, i] = gyro_B[i]
+        es.buf_accel_mps2[slot, i] = accel_B[i]
+        es.gyro_latest_radps[i] = gyro_B[i]
+    es.buf_count += 1
+    fused = 0
+    while es.buf_count > ep.delay_steps or es.buf_count == IMU_BUFFER_CAPACITY:
+        oldest = es.buf_head
+        es.buf_head = (oldest + 1) % IMU_BUFFER_CAPACITY
+        es.buf_count -= 1
+        _delayed_step(ep, es, oldest)
+        fused += _fuse_queued(ep, es)
+    if fused > 0 or es.buf_count == 0:
+        _output_recompute(ep, es)
+    else:
+        _output_step(ep, es, slot)
+    return fused
+
+
+@nb.njit(cache=True)
+def eskf_measure_into(ep, es, sensor, t_sample_s, value):
+    """Hand over a measurement when it becomes available, stamped with the time it was *taken*.
+
+    It is fused at once if the delayed filter has reached ``t_sample_s`` (always with ``delay_s =
+    0``; counted ``late`` if a full IMU period or more behind), otherwise queued until the filter
+    reaches it. After a fusion the output predictor is recomputed.
+
+    Parameters
+    ----------
+    ep : numpy.record
+        :data:`ESKF_PARAMS`.
+    es : numpy.record
+        :data:`ESKF_STATE` (updated).
+    sensor : int
+        :data:`POSITION`, :data:`VELOCITY`, :data:`BARO` or :data:`HEADING`.
+    t_sample_s : float
+        When the measurement was taken (s).
+    value : numpy.ndarray, shape (SENSOR_SIZES[sensor],) or longer
+        ``p_W`` (m), ``v_W`` (m/s), the altitude ``z`` (m) or the heading (yaw, rad).
+    """
+    if sensor < 0 or sensor >= N_SENSORS:
+        raise ValueError("eskf_measure_into: unknown sensor code")
+    if t_sample_s <= es.t_s + _EPS_S:
+        if t_sample_s <= es.t_s - ep.imu_period_s + _EPS_S:
+            es.late[sensor] += 1
+        if _fuse(ep, es, sensor, value, t_sample_s):
+            _output_recompute(ep, es)
+        return
+    if es.queue_count[sensor] == MEAS_QUEUE_CAPACITY:
+        es.queue_head[sensor] = (es.queue_head[sensor] + 1) % MEAS_QUEUE_CAPACITY
+        es.queue_count[sensor] -= 1
+        es.dropped[sensor] += 1
+    slot = (es.queue_head[sensor] + es.queue_count[sensor]) % MEAS_QUEUE_CAPACITY
+    es.queue_t_s[sensor, slot] = t_sample_s
+    for a in range(_MAX_MEAS):
+        es.queue_value[sensor, slot, a] = value[a] if a < SENSOR_SIZES[sensor] else 0.0
+    es.queue_count[sensor] += 1
+
+
+@nb.njit(cache=True)
+def eskf_output_into(ep, es, y):
+    """The current-time estimate in the MEAS layout of :mod:`tricopter.sensors.suite`.
+
+    Parameters
+    ----------
+    ep : numpy.record
+        :data:`ESKF_PARAMS`.
+    es : numpy.record
+        :data:`ESKF_STATE`.
+    y : numpy.ndarray, shape (MEAS_SIZE,)
+        Written: ``[roll, pitch, yaw (rad), w_B (rad/s: latest gyro - b_g), p_W (m), v_W (m/s)]``.
+    """
+    q = es.out_q_WB
+    y[_EULER], y[_EULER + 1], y[_EULER + 2] = euler_from_quat_core(q[0], q[1], q[2], q[3])
+    for i in range(3):
+        y[_W_B + i] = es.gyro_latest_radps[i] - es.b_g[i]
+        y[_P_W + i] = es.out_p_W[i]
+        y[_V_W + i] = es.out_v_W[i]
+
+
+@nb.njit(cache=True)
+def eskf_log_into(es, out):
+    """The logged values into ``out`` (:data:`ESKF_LOG_NAMES` order).
+
+    Parameters
+    ----------
+    es : numpy.record
+        :data:`ESKF_STATE`.
+    out : numpy.ndarray, shape (ESKF_LOG_SIZE,)
+    """
+    q = es.out_q_WB
+    for i in range(3):
+        out[i] = es.out_p_W[i]
+        out[3 + i] = es.out_v_W[i]
+        out[9 + i] = es.b_g[i]
+        out[12 + i] = es.b_a[i]
+    out[6], out[7], out[8] = euler_from_quat_core(q[0], q[1], q[2], q[3])
+    for i in range(ERR_SIZE):
+        out[_LOG_SIGMA + i] = math.sqrt(max(es.P[i, i], 0.0))
+    for s in range(N_SENSORS):
+        out[_LOG_REJECTED + s] = es.rejected[s]
+        worst = 0.0
+        for a in range(SENSOR_SIZES[s]):
+            worst = max(worst, es.test_ratio[s, a])
+        out[_LOG_RATIO + s] = worst
