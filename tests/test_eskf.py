@@ -879,7 +879,7 @@ def test_delay_is_rounded_up_to_whole_imu_periods():
         ("heading_std_rad", -0.1, "must be > 0"),
         ("gate_sigma", 0.0, "must be > 0"),
         ("align_s", -1.0, "must be >= 0"),
-        ("delay_s", 0.2, "must be <= 0.126 s (63 IMU periods at 500 Hz)"),
+        ("delay_s", 0.3, "must be <= 0.254 s (127 IMU periods at 500 Hz)"),
         ("gravity_mps2", -9.8, "must be > 0"),
         ("baro_std_m", "0.1 m", "must be a number"),
         ("position_std_m", ("a", 1, 2), "must be a number or 3 numbers"),

@@ -164,7 +164,7 @@ def test_white_noise_levels_follow_the_noise_densities():
     for data, density in ((gyro, imu.gyro_noise_density_radps_rthz), (accel, imu.accel_noise_density_mps2_rthz)):
         expected = density * math.sqrt(imu.rate_hz)
         std = data.std(axis=0, ddof=1)
-        np.testing.assert_allclose(std, expected, rtol=4.0 / math.sqrt(2 * n) * 2)  # ~4 sigma of a std estimate
+        np.testing.assert_allclose(std, expected, rtol=4.0 / math.sqrt(2 * n))  # 4 sigma of a std estimate
     # the bias is one draw per run: the mean sits off zero by about the initial std
     offset = gyro.mean(axis=0)
     assert np.all(np.abs(offset) < 5 * imu.gyro_bias_initial_radps) and np.any(np.abs(offset) > 1e-4)

@@ -165,6 +165,11 @@ class TableReader:
     def has(self, key: str) -> bool:
         return key in self._table
 
+    def skip(self, key: str) -> None:
+        """Count ``key`` as read (its problem reported already), so :meth:`finish` does not also
+        call it unknown."""
+        self._used.add(key)
+
     def keys(self) -> list[str]:
         return list(self._table)
 

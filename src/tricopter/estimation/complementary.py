@@ -40,6 +40,7 @@ from .eskf import BARO, ESKF_LOG_SIZE, HEADING, POSITION, VELOCITY
 __all__ = [
     "COMPLEMENTARY_PARAMS",
     "COMPLEMENTARY_STATE",
+    "POSITION_BANDWIDTH_HZ",
     "ComplementaryConfig",
     "complementary_imu_into",
     "complementary_log_into",
@@ -59,6 +60,8 @@ COMPLEMENTARY_PARAMS = np.dtype(
         ("w_n", "f8"),  # rad/s
         ("k_vel", "f8"),  # per velocity sample
         ("w_baro", "f8"),  # rad/s
+        ("pos_period_s", "f8"),  # the sources' nominal sample periods (the first sample's interval)
+        ("baro_period_s", "f8"),
     ],
     align=True,
 )
@@ -88,23 +91,37 @@ class ComplementaryConfig:
     k_i: float = 0.05
     k_heading: float = 0.5
     accel_trust: float = 0.15
-    position_bandwidth_hz: float = 1.0
+    position_bandwidth_hz: float | None = None  # None: by source (POSITION_BANDWIDTH_HZ), <= rate / (4 pi)
     k_vel: float = 0.2
     baro_bandwidth_hz: float = 0.1
 
 
-def complementary_params(config: ComplementaryConfig, gravity_mps2: float) -> np.record:
-    """The :data:`COMPLEMENTARY_PARAMS` record of ``config``."""
+POSITION_BANDWIDTH_HZ = {"mocap": 1.0, "rtk": 0.5, "gnss": 0.1}
+"""The position loop's default bandwidth by source (a noisy source is followed slowly), at most
+``rate / (4 pi)``."""
+
+
+def complementary_params(
+    config: ComplementaryConfig, gravity_mps2: float, pos_period_s: float, baro_period_s: float, source: str = "mocap"
+) -> np.record:
+    """The :data:`COMPLEMENTARY_PARAMS` record of ``config`` for a position ``source`` and a
+    barometer sampled every ``pos_period_s`` and ``baro_period_s``."""
     for name in ("k_p", "k_i", "k_heading", "accel_trust", "position_bandwidth_hz", "k_vel", "baro_bandwidth_hz"):
         v = getattr(config, name)
+        if v is None and name == "position_bandwidth_hz":
+            continue
         if not (math.isfinite(v) and v >= 0.0):
             raise ParameterError(ValidationIssue(f"estimator.{name}", f"must be a finite number >= 0, got {v!r}"))
     cp = new_record(COMPLEMENTARY_PARAMS)
     cp.gravity_mps2 = gravity_mps2
     cp.k_p, cp.k_i, cp.k_heading, cp.accel_trust = config.k_p, config.k_i, config.k_heading, config.accel_trust
-    cp.w_n = 2.0 * math.pi * config.position_bandwidth_hz
+    bandwidth = config.position_bandwidth_hz
+    if bandwidth is None:
+        bandwidth = min(POSITION_BANDWIDTH_HZ.get(source, 1.0), 1.0 / (4.0 * math.pi * pos_period_s))
+    cp.w_n = 2.0 * math.pi * bandwidth
     cp.k_vel = config.k_vel
     cp.w_baro = 2.0 * math.pi * config.baro_bandwidth_hz
+    cp.pos_period_s, cp.baro_period_s = pos_period_s, baro_period_s
     return cp
 
 
@@ -182,11 +199,21 @@ def complementary_imu_into(cp, cs, t_s, gyro_B, accel_B):
         cs.v_W[i] += a[i] * dt
 
 
+@nb.njit(cache=True, inline="always")
+def _interval(t, t_prev, period):
+    """The interval a sample's correction covers: since the previous sample, the nominal period for
+    the first one (no kick from a start that knows no previous sample), at most 5 periods (a gap,
+    such as an outage, is not integrated as one long step)."""
+    if not math.isfinite(t_prev):
+        return period
+    return min(max(t - t_prev, 0.0), 5.0 * period)
+
+
 @nb.njit(cache=True)
 def complementary_measure_into(cp, cs, sensor, t_sample_s, value):
     """Pull the estimate towards a sample (fused as if current; see the module docstring)."""
     if sensor == POSITION:
-        dt = min(max(t_sample_s - cs.t_pos_s, 0.0), 1.0)
+        dt = _interval(t_sample_s, cs.t_pos_s, cp.pos_period_s)
         cs.t_pos_s = t_sample_s
         k_p, k_v = min(2.0 * cp.w_n * dt, 1.0), cp.w_n * cp.w_n * dt
         for i in range(3):
@@ -203,7 +230,7 @@ def complementary_measure_into(cp, cs, sensor, t_sample_s, value):
         for i in range(3):
             cs.v_W[i] += cp.k_vel * (value[i] - cs.v_W[i])
     elif sensor == BARO:
-        dt = min(max(t_sample_s - cs.t_baro_s, 0.0), 1.0)
+        dt = _interval(t_sample_s, cs.t_baro_s, cp.baro_period_s)
         cs.t_baro_s = t_sample_s
         e = value[0] - cs.p_W[2]
         cs.p_W[2] += min(2.0 * cp.w_baro * dt, 1.0) * e

@@ -61,14 +61,16 @@ Delayed fusion horizon
     :data:`MEAS_QUEUE_CAPACITY` per sensor; a full ring drops its oldest, counted in ``dropped``)
     and fused after the first filter step at or past its sample time. One handed over at or behind
     the filter's time is fused at once; if it is a full IMU period or more behind (its latency
-    exceeds ``delay_s``) it is counted in ``late`` and fused as if taken at the filter's time
-    (PX4 does the same within a bound). With ``delay_s = 0`` everything is fused immediately.
+    exceeds ``delay_s``) it is counted in ``late``. Every measurement's prediction is taken back
+    from the filter's time to its own sample time to first order (position and altitude by
+    ``v dt``, velocity by ``a dt``; the heading is not, about 0.1 deg per 1 rad/s of yaw rate and
+    ms). With ``delay_s = 0`` everything is fused immediately.
 Output predictor
     The current-time estimate is the filter's state propagated through the buffered IMU samples
     with the same strapdown. It is recomputed from the filter's state after every correction
     (``delay_steps`` strapdown steps) and otherwise stepped with each new sample; between
     corrections the two are the same computation, so the output equals an exact re-propagation at
-    all times (PX4's complementary output observer would be cheaper and smoother; with at most 63
+    all times (PX4's complementary output observer would be cheaper and smoother; with at most 127
     buffered samples the recomputation costs a few microseconds and has no tuning).
 
 Everything per sample is compiled (``numba``) and works on two records: :data:`ESKF_PARAMS` (built
@@ -134,7 +136,7 @@ ERR_BA = slice(12, 15)
 ERR_SIZE = 15
 _DP, _DV, _DT, _DBG, _DBA = ERR_P.start, ERR_V.start, ERR_THETA.start, ERR_BG.start, ERR_BA.start
 
-IMU_BUFFER_CAPACITY = 64
+IMU_BUFFER_CAPACITY = 128
 """IMU samples the delayed horizon can hold: ``delay_steps <= IMU_BUFFER_CAPACITY - 1``."""
 MEAS_QUEUE_CAPACITY = 32
 """Measurements of one sensor that can wait for the horizon: ``rate delay_s`` must stay below it."""

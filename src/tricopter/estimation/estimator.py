@@ -8,7 +8,8 @@ for every controller kind, in the layout they all read.
 
 Start: the estimate is the TRUE initial state minus an initial error: the stated offsets
 (``initial_*_error``) plus, unless ``draw_initial_error = false``, a draw from the stated initial
-standard deviations (from the run's sensor streams, after the sensors' own draws). The bias
+standard deviations (from the estimator's own stream: choosing an estimator changes no sensor's
+sequence). The bias
 estimates start at zero, their variances those of the sensors' per-run biases. This is the
 standard start of a Monte Carlo consistency study: the filter's initial covariance is the law of
 its initial error. (A real start-up aligns from the first samples instead; that is not modelled.)
@@ -28,7 +29,7 @@ import numba as nb
 import numpy as np
 
 from ..params import new_record
-from ..sensors.flight import BARO, MAG, NEW_IMU, POS, STREAM_AIDING, FlightSensorConfig
+from ..sensors.flight import BARO, MAG, NEW_IMU, POS, FlightSensorConfig
 from ..streams import standard_normal
 from .complementary import (
     COMPLEMENTARY_PARAMS,
@@ -122,6 +123,9 @@ class EstimatorConfig:
     baro_std_m, heading_std_rad : float or None
         The ESKF's measurement noise (None: from the sensors).
     complementary : ComplementaryConfig
+    model : dict or None
+        What the filter assumes of the sensors (:func:`filter_model`), the ESKF's measurement
+        noise keys above taking precedence; resolved when the scenario is read.
     """
 
     kind: str = "none"
@@ -140,28 +144,60 @@ class EstimatorConfig:
     baro_std_m: float | None = None
     heading_std_rad: float | None = None
     complementary: ComplementaryConfig = field(default_factory=ComplementaryConfig)
+    model: dict | None = None
 
 
-_FLOOR = 1e-6  # a measurement std the filter may assume when the sensor is noiseless
+FLOORS = {
+    "position_std_m": 1e-4,
+    "velocity_std_mps": 1e-3,
+    "baro_std_m": 1e-2,
+    "heading_std_rad": 1e-3,
+    "gyro_noise_density_radps_rthz": 1e-5,
+    "accel_noise_density_mps2_rthz": 1e-4,
+    "gyro_bias_walk_radps_rts": 1e-7,
+    "accel_bias_walk_mps2_rts": 1e-6,
+    "gyro_bias_std_radps": 1e-5,
+    "accel_bias_std_mps2": 1e-4,
+}
+"""The least noise the filter assumes of each sensor (noiseless sensors still leave the truth's
+discretisation, which a filter too sure of itself would gate out)."""
 
 
-def _floor(v: float, low: float = _FLOOR) -> float:
-    return max(float(v), low)
+def _floored(key: str, value: float) -> float:
+    return max(float(value), FLOORS[key])
 
 
-def sensor_model_defaults(sensors: FlightSensorConfig) -> dict[str, object]:
-    """The filter's measurement noise from the sensors' own figures: white noise and the bias or
-    drift that the filter does not model, added in quadrature."""
-    p, b, m = sensors.position, sensors.baro, sensors.mag
-    pos = tuple(_floor(math.hypot(n, s)) for n, s in zip(p.noise_m, p.bias_initial_m, strict=True))
-    vel = tuple(_floor(n) for n in p.velocity_noise_mps) if p.velocity else (1.0, 1.0, 1.0)
-    baro = _floor(math.hypot(b.noise, b.drift_initial, b.drift_walk_rts * 10.0))  # ~10 s of drift
-    heading = _floor(math.hypot(m.noise, m.hard_iron_rad))
-    return {"position_std_m": pos, "velocity_std_mps": vel, "baro_std_m": baro, "heading_std_rad": heading}
+def filter_model(sensors: FlightSensorConfig) -> dict[str, object]:
+    """What the filter assumes of the sensors, from their own figures (``docs/sensors.md``): the
+    IMU's noise densities and bias walks (a Gauss-Markov bias as the walk of the same short-term
+    spread, ``sigma sqrt(2 / tau)``), the biases' initial spread, and each aiding sensor's white
+    noise with the bias or drift the filter does not model added in quadrature (the barometer's
+    drift over 10 s). Resolved once, when the scenario is read, so that a sweep's ``sensor_noise``
+    factor changes the sensors and not the filter."""
+    imu, p, b, m = sensors.imu, sensors.position, sensors.baro, sensors.mag
+    if imu.bias_model == "gauss_markov":
+        gyro_walk = imu.gyro_bias_initial_radps * math.sqrt(2.0 / imu.bias_tau_s)
+        accel_walk = imu.accel_bias_initial_mps2 * math.sqrt(2.0 / imu.bias_tau_s)
+    else:
+        gyro_walk, accel_walk = imu.gyro_bias_walk_radps_rts, imu.accel_bias_walk_mps2_rts
+    model = {
+        "position_std_m": tuple(math.hypot(n, s) for n, s in zip(p.noise_m, p.bias_initial_m, strict=True)),
+        "velocity_std_mps": tuple(p.velocity_noise_mps) if p.velocity else (1.0, 1.0, 1.0),
+        "baro_std_m": math.hypot(b.noise, b.drift_initial, b.drift_walk_rts * math.sqrt(10.0)),
+        "heading_std_rad": math.hypot(m.noise, m.hard_iron_rad),
+        "gyro_noise_density_radps_rthz": imu.gyro_noise_density_radps_rthz,
+        "accel_noise_density_mps2_rthz": imu.accel_noise_density_mps2_rthz,
+        "gyro_bias_walk_radps_rts": gyro_walk,
+        "accel_bias_walk_mps2_rts": accel_walk,
+        "gyro_bias_std_radps": imu.gyro_bias_initial_radps,
+        "accel_bias_std_mps2": imu.accel_bias_initial_mps2,
+    }
+    return {k: tuple(_floored(k, x) for x in v) if isinstance(v, tuple) else _floored(k, v) for k, v in model.items()}
 
 
 def estimator_record(config: EstimatorConfig, sensors: FlightSensorConfig | None, gravity_mps2: float) -> np.record:
-    """The :data:`ESTIMATOR` record of ``config`` for a vehicle with ``sensors``.
+    """The :data:`ESTIMATOR` record of ``config`` (its filter model resolved, :func:`filter_model`)
+    for a vehicle with ``sensors`` (their rates and latencies).
 
     Raises
     ------
@@ -174,8 +210,7 @@ def estimator_record(config: EstimatorConfig, sensors: FlightSensorConfig | None
         return e
     if sensors is None:
         raise ValueError(f"estimator kind {config.kind!r} needs flight sensors ([sensors] kind = 'flight')")
-    model = sensor_model_defaults(sensors)
-    chosen = {k: getattr(config, k) if getattr(config, k) is not None else v for k, v in model.items()}
+    model = config.model if config.model is not None else filter_model(sensors)
     e.fuse_baro = int(config.fuse_baro)
     e.has_velocity = int(sensors.position.velocity)
     e.error_offset[:] = (
@@ -183,34 +218,39 @@ def estimator_record(config: EstimatorConfig, sensors: FlightSensorConfig | None
         *config.initial_velocity_error_mps,
         *np.radians(config.initial_attitude_error_deg),
     )
-    pos_std = config.initial_position_std_m or chosen["position_std_m"]
+    pos_std = config.initial_position_std_m or model["position_std_m"]
     std = np.array([*pos_std, *config.initial_velocity_std_mps, *np.radians(config.initial_attitude_std_deg)])
     e.error_std[:] = std if config.draw_initial_error else 0.0
-    imu = sensors.imu
     P0 = np.empty(ERR_SIZE)
     # the filter's initial variance: the drawn spread plus the offsets it is told nothing of
-    P0[:9] = np.maximum(std**2 + np.asarray(e.error_offset) ** 2, _FLOOR**2)
-    P0[9:12] = _floor(imu.gyro_bias_initial_radps) ** 2
-    P0[12:15] = _floor(imu.accel_bias_initial_mps2) ** 2
+    P0[:9] = np.maximum(std**2 + np.asarray(e.error_offset) ** 2, 1e-12)
+    P0[9:12] = model["gyro_bias_std_radps"] ** 2
+    P0[12:15] = model["accel_bias_std_mps2"] ** 2
     e.P0_diag[:] = P0
     if e.kind == ESKF:
         latencies = [sensors.position.latency_s, sensors.mag.latency_s] + (
             [sensors.baro.latency_s] if config.fuse_baro else []
         )
+        keys = (
+            "gyro_noise_density_radps_rthz", "accel_noise_density_mps2_rthz", "gyro_bias_walk_radps_rts",
+            "accel_bias_walk_mps2_rts", "position_std_m", "velocity_std_mps", "baro_std_m", "heading_std_rad",
+        )  # fmt: skip
         e.eskf_p = eskf_params(
-            imu_rate_hz=imu.rate_hz,
-            gyro_noise_density_radps_rthz=_floor(imu.gyro_noise_density_radps_rthz),
-            accel_noise_density_mps2_rthz=_floor(imu.accel_noise_density_mps2_rthz),
-            gyro_bias_walk_radps_rts=_floor(imu.gyro_bias_walk_radps_rts, 1e-9),
-            accel_bias_walk_mps2_rts=_floor(imu.accel_bias_walk_mps2_rts, 1e-9),
+            imu_rate_hz=sensors.imu.rate_hz,
             gate_sigma=config.gate_sigma,
             align_s=config.align_s,
             delay_s=max(latencies),
             gravity_mps2=gravity_mps2,
-            **chosen,
+            **{k: model[k] for k in keys},
         )
     else:
-        e.comp_p = complementary_params(config.complementary, gravity_mps2)
+        e.comp_p = complementary_params(
+            config.complementary,
+            gravity_mps2,
+            1.0 / sensors.position.rate_hz,
+            1.0 / sensors.baro.rate_hz,
+            sensors.position.source,
+        )
     return e
 
 
@@ -223,14 +263,14 @@ def _quat_mul(a, b, out):
 
 
 @nb.njit(cache=True)
-def reset_estimator_into(e, fs, streams, x, t_s):
+def reset_estimator_into(e, stream, x, t_s):
     """Start the estimator at ``t_s`` from the true state ``x`` minus its initial error (9 normals
-    from the aiding sensors' stream, drawn whether or not their std is zero)."""
+    from its own ``stream``, drawn whether or not their std is zero)."""
     if e.kind == NONE:
         return
     err = np.empty(9)
     for i in range(9):
-        err[i] = e.error_offset[i] + e.error_std[i] * standard_normal(streams[STREAM_AIDING])
+        err[i] = e.error_offset[i] + e.error_std[i] * standard_normal(stream)
     p = np.empty(3)
     v = np.empty(3)
     for i in range(3):

@@ -476,7 +476,7 @@ def _take_aiding(fp, fs, streams, sensor, t, x, value):
         for i in range(3):
             n_v = fp.vel_white_mps[i] * standard_normal(s)
             value[3 + i] = x[_V + i] + n_v if fp.has_velocity else math.nan
-        if fp.outage_from_s <= t < fp.outage_to_s:
+        if fp.outage_from_s <= t < fp.outage_to_s and t > 0.0:  # the fix from before the run stands
             return 0
         return 6
     # rangefinder: along the body's -z axis to the plane z = ground

@@ -24,7 +24,7 @@ from ..sensors.flight import reset_flight_into, scale_flight_noise_into
 from ..sensors.suite import N_SENSOR_STREAMS, reset_sensors_into
 from ..state import OMEGA, TILT
 from ..streams import seed_stream
-from .loop import FLIGHT, GOING_ON, advance_body
+from .loop import ESTIMATOR_STREAM, FLIGHT, GOING_ON, advance_body
 
 __all__ = [
     "FACTOR_CODE",
@@ -197,7 +197,7 @@ def rigid_body_inertia(J):
 @nb.njit(cache=True)
 def seed_run_streams(run, seed):
     """The run's streams as ``default_rng(seed)`` spawns them: the sensors' are its child 0's
-    children 0-2, disturbance member ``m``'s its child 1's child ``m``."""
+    children 0-2 (the estimator's its child 3), disturbance member ``m``'s its child 1's child ``m``."""
     entropy = np.zeros(2, dtype=np.uint64)
     entropy[0] = np.uint64(seed & 0xFFFFFFFF)
     entropy[1] = np.uint64(seed >> 32)
@@ -206,6 +206,8 @@ def seed_run_streams(run, seed):
     for j in range(N_SENSOR_STREAMS):
         key[1] = np.uint64(j)
         seed_stream(words, key, run.streams[j])
+    key[1] = np.uint64(N_SENSOR_STREAMS)
+    seed_stream(words, key, run.streams[ESTIMATOR_STREAM])
     key[0] = np.uint64(1)
     for m in range(run.n_disturbances):
         key[1] = np.uint64(m)
@@ -230,7 +232,7 @@ def setup_run(run, codes, values, seed, trim_actuators, altitude_m):
     seed_run_streams(run, seed)
     if run.sensor_kind == FLIGHT:
         reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
-        reset_estimator_into(run.estimator, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x, 0.0)
+        reset_estimator_into(run.estimator, run.streams[ESTIMATOR_STREAM], run.x, 0.0)
     else:
         reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])

@@ -64,6 +64,7 @@ from ..streams import STREAM_SIZE
 from .online_metrics import METRICS, fold_sample_into
 
 __all__ = [
+    "ESTIMATOR_STREAM",
     "EXTRA_SIZE",
     "FLIGHT",
     "LOG_ROW",
@@ -97,8 +98,11 @@ EXTRA_SIZE = FLIGHT_LOG_SIZE + EST_LOG_SIZE
 """Logged channels beyond the measurement of a run with flight sensors: their latest samples, then
 the estimator's ``est_*`` columns."""
 
-N_STREAMS = N_SENSOR_STREAMS + MAX_DISTURBANCES
-"""A run's random streams: the sensors' three, then one per disturbance member."""
+ESTIMATOR_STREAM = N_SENSOR_STREAMS + MAX_DISTURBANCES
+"""The estimator's own stream (its initial error): the sensor generator's child 3, last in the
+array, so that choosing an estimator changes no sensor's or disturbance's sequence."""
+N_STREAMS = ESTIMATOR_STREAM + 1
+"""A run's random streams: the sensors' three, one per disturbance member, the estimator's."""
 DISTURBANCE_STREAMS = N_SENSOR_STREAMS
 
 RUN = np.dtype(

@@ -126,4 +126,27 @@ def run_scenario(
         metrics["steps"] = step_metrics(result, scenario.reference)
     if has_estimate(result):
         metrics["estimation"] = estimation_metrics(result, scenario.metrics_from_s)
+        _warn_if_gated_out(result, scenario)
     return result.with_metadata(seed=seed, scenario=scenario.table, metrics=metrics, version=__version__)
+
+
+def _warn_if_gated_out(result: SimResult, scenario: Scenario) -> None:
+    """A warning when the ESKF rejected most samples of a sensor: its estimate has likely left the
+    measurements behind (the run still completes; ``est_test_ratio_*`` shows by how much)."""
+    import warnings
+
+    sensors = scenario.sensors
+    rates = {"position": sensors.position.rate_hz, "baro": sensors.baro.rate_hz, "heading": sensors.mag.rate_hz}
+    for name, rate in rates.items():
+        column = f"est_rejected_{name}"
+        if column not in result.extra_names or not result.t_s.size:
+            continue
+        rejected = result.extra[-1, result.extra_names.index(column)]
+        expected = rate * result.t_end_s
+        if np.isfinite(rejected) and rejected > 10 and rejected > 0.5 * expected:
+            warnings.warn(
+                f"the ESKF rejected {rejected:.0f} of about {expected:.0f} {name} samples (innovation gate "
+                f"estimator.gate_sigma = {scenario.estimator.gate_sigma:g}): its estimate has likely diverged "
+                f"from the measurements; see est_test_ratio_{name} in timeseries.parquet",
+                stacklevel=3,
+            )

@@ -16,8 +16,8 @@ import math
 
 from .._schema import TableReader
 from ..estimation.complementary import ComplementaryConfig
-from ..estimation.eskf import IMU_BUFFER_CAPACITY
-from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig
+from ..estimation.eskf import IMU_BUFFER_CAPACITY, MEAS_QUEUE_CAPACITY
+from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig, filter_model
 from ..sensors.flight import (
     FIFO_CAPACITY,
     POSITION_SOURCES,
@@ -63,6 +63,7 @@ def read_sensors(
         for key in TESTBED_KEYS:
             if r.has(key):
                 r.add_issue(key, "is a key of the test bed's sensors (kind = 'testbed'), not of kind = 'flight'")
+                r.skip(key)
         config = _read_flight(r, control_rate_hz, dt_s, duration_s, bool(noiseless))
         r.finish()
         if config is None or noiseless is None:
@@ -71,6 +72,7 @@ def read_sensors(
     for key in _FLIGHT_TABLES:
         if r.has(key):
             r.add_issue(key, "is a table of the flight sensors: give kind = 'flight' to use them")
+            r.skip(key)
     config = _read_testbed(r, bool(noiseless)) if noiseless is not None else None
     r.finish()
     return config if kind is not None else None
@@ -97,9 +99,10 @@ def _read_testbed(r: TableReader, noiseless: bool) -> SensorConfig | None:
 
 
 def _rate(r: TableReader, default: float, dt_s: float | None, low: float = 0.1) -> float | None:
-    """A sample rate in ``[low, 1/dt_s]``: a sensor samples at most once per plant step."""
+    """A sample rate in ``[low, 1/dt_s]``: a sensor samples at most once per plant step (so a
+    default faster than the plant becomes the plant's rate)."""
     high = 1.0 / dt_s if dt_s else 1e6
-    return r.number("rate_hz", default, ge=low, le=high)
+    return r.number("rate_hz", min(default, high), ge=low, le=high)
 
 
 def _latency(r: TableReader, default: float, rate: float | None) -> float | None:
@@ -167,6 +170,10 @@ def _read_flight(
     if imu_values["bias_model"] == "random_walk" and t.has("bias_tau_s"):
         t.add_issue("bias_tau_s", "is used only with bias_model = 'gauss_markov'")
         ok = False
+    for key in ("gyro_bias_walk_radps_rts", "accel_bias_walk_mps2_rts"):
+        if imu_values["bias_model"] == "gauss_markov" and t.has(key):
+            t.add_issue(key, "is used only with bias_model = 'random_walk' (a Gauss-Markov bias moves by bias_tau_s)")
+            ok = False
     t.finish()
     ok &= None not in imu_values.values()
     # barometer and magnetometer
@@ -227,15 +234,16 @@ def _read_flight(
     )
     # rangefinder (absent unless its table is given)
     rangefinder = None
-    if r.has("rangefinder"):
-        f = r.table("rangefinder")
+    present = r.has("rangefinder")
+    f = r.table("rangefinder")  # read even when absent: its name is then among the known keys
+    if present:
         dr = RangefinderConfig()
         range_rate = _rate(f, dr.rate_hz, dt_s)
         values = dict(
             rate_hz=range_rate,
             latency_s=_latency(f, dr.latency_s, range_rate),
             noise_m=_level(f, "noise_m", dr.noise_m, noiseless),
-            min_m=f.number("min_m", dr.min_m, ge=0.0, le=1e3),
+            min_m=f.number("min_m", dr.min_m, gt=0.0, le=1e3),
             max_m=f.number("max_m", dr.max_m, gt=0.0, le=1e4),
         )
         if values["min_m"] is not None and values["max_m"] is not None and not values["max_m"] > values["min_m"]:
@@ -267,8 +275,11 @@ def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
         kind = None
     values: dict = {}
     if kind not in (None, "none"):
-        for key in ("initial_position_error_m", "initial_velocity_error_mps", "initial_attitude_error_deg"):
+        for key in ("initial_position_error_m", "initial_velocity_error_mps"):
             values[key] = r.vector(key, 3, (0.0, 0.0, 0.0), ge=-1e4, le=1e4)
+        values["initial_attitude_error_deg"] = r.vector(
+            "initial_attitude_error_deg", 3, (0.0, 0.0, 0.0), ge=-180.0, le=180.0
+        )
         values["initial_position_std_m"] = r.vector("initial_position_std_m", 3, None, ge=0.0, le=1e4)
         values["initial_velocity_std_mps"] = r.vector("initial_velocity_std_mps", 3, (0.1, 0.1, 0.1), ge=0.0, le=1e3)
         values["initial_attitude_std_deg"] = r.vector("initial_attitude_std_deg", 3, (2.0, 2.0, 5.0), ge=0.0, le=90.0)
@@ -289,6 +300,19 @@ def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
             if values["fuse_baro"]:
                 latencies["baro"] = sensors.baro.latency_s
             slowest = max(latencies, key=latencies.get)
+            delay = latencies[slowest]
+            rates = {"position": sensors.position.rate_hz, "mag": sensors.mag.rate_hz}
+            if values["fuse_baro"]:
+                rates["baro"] = sensors.baro.rate_hz
+            for name, rate in rates.items():
+                if rate * delay > MEAS_QUEUE_CAPACITY - 2:
+                    r.add_issue(
+                        "kind",
+                        f"sensors.{name}.rate_hz = {rate:g} Hz holds {rate * delay:.0f} samples in the ESKF's "
+                        f"{delay:g} s horizon (sensors.{slowest}.latency_s), more than its queue of "
+                        f"{MEAS_QUEUE_CAPACITY - 2}: lower the rate or the latency",
+                    )
+                    kind = None
             limit = (IMU_BUFFER_CAPACITY - 1) / sensors.imu.rate_hz
             if latencies[slowest] > limit + 1e-12:
                 r.add_issue(
@@ -304,13 +328,39 @@ def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
         for key in ("k_p", "k_i", "k_heading", "k_vel"):
             gains[key] = r.number(key, getattr(d, key), ge=0.0, le=1e3)
         gains["accel_trust"] = r.number("accel_trust", d.accel_trust, ge=0.0, le=1.0)
-        for key in ("position_bandwidth_hz", "baro_bandwidth_hz"):
-            gains[key] = r.number(key, getattr(d, key), gt=0.0, le=1e3)
-        values["complementary"] = ComplementaryConfig(**gains) if None not in gains.values() else None
+        gains["position_bandwidth_hz"] = r.number("position_bandwidth_hz", None, gt=0.0, le=1e3)
+        gains["baro_bandwidth_hz"] = r.number("baro_bandwidth_hz", d.baro_bandwidth_hz, gt=0.0, le=1e3)
+        if flight:  # the discrete loops stay stable (and close to their continuous design) for w_n T <= 0.5
+            for key, source, rate in (
+                ("position_bandwidth_hz", "sensors.position.rate_hz", sensors.position.rate_hz),
+                ("baro_bandwidth_hz", "sensors.baro.rate_hz", sensors.baro.rate_hz),
+            ):
+                limit = rate / (4.0 * math.pi)
+                if gains[key] is not None and gains[key] > limit * (1 + 1e-12):
+                    r.add_issue(
+                        key,
+                        f"must be <= {source} / (4 pi) = {limit:.4g} Hz (the filter corrects once per sample: "
+                        f"faster than that its loop rings or diverges), got {gains[key]:g}",
+                    )
+                    gains[key] = math.nan
+        bad = any(
+            v is None or (isinstance(v, float) and math.isnan(v))
+            for k, v in gains.items()
+            if k != "position_bandwidth_hz"
+        )
+        bad |= gains["position_bandwidth_hz"] is not None and math.isnan(gains["position_bandwidth_hz"])
+        bad |= r.has("position_bandwidth_hz") and gains["position_bandwidth_hz"] is None
+        values["complementary"] = None if bad else ComplementaryConfig(**gains)
     r.finish()
     if kind is None or sensors is None:
         return None
     optional = ("initial_position_std_m", "position_std_m", "velocity_std_mps", "baro_std_m", "heading_std_rad")
     if any(v is None for k, v in values.items() if k not in optional):
         return None
-    return EstimatorConfig() if kind == "none" else EstimatorConfig(kind=kind, **values)
+    if kind == "none":
+        return EstimatorConfig()
+    model = filter_model(sensors)
+    for key in ("position_std_m", "velocity_std_mps", "baro_std_m", "heading_std_rad"):
+        if values.get(key) is not None:
+            model[key] = values[key]
+    return EstimatorConfig(kind=kind, model=model, **values)

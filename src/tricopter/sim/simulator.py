@@ -33,6 +33,7 @@ from ..state import INPUT_SIZE, STATE_SIZE
 from ..streams import STREAM_SIZE, keyed_streams
 from .loop import (
     COMPLETED,
+    ESTIMATOR_STREAM,
     FLIGHT,
     GOING_ON,
     LOG_ROW,
@@ -122,8 +123,8 @@ def run_streams(rng: np.random.Generator, n_disturbances: int) -> tuple[np.ndarr
     """A run's random streams from its Generator, and the controller's Generator.
 
     ``rng`` is spawned into three children (sensors, disturbances, controller): the sensors'
-    streams are the sensor child's children 0, 1, 2, member ``m``'s is the disturbance child's
-    child ``m``.
+    streams are the sensor child's children 0, 1, 2 (the estimator's its child 3), member ``m``'s
+    is the disturbance child's child ``m``.
 
     Returns
     -------
@@ -133,6 +134,7 @@ def run_streams(rng: np.random.Generator, n_disturbances: int) -> tuple[np.ndarr
     sensors, disturbances, controller = rng.spawn(3)
     out = np.zeros((N_STREAMS, STREAM_SIZE), dtype=np.uint64)
     out[:N_SENSOR_STREAMS] = keyed_streams(sensors.bit_generator.seed_seq, [(j,) for j in range(N_SENSOR_STREAMS)])
+    out[ESTIMATOR_STREAM] = keyed_streams(sensors.bit_generator.seed_seq, [(N_SENSOR_STREAMS,)])[0]
     if n_disturbances:
         keys = [(m,) for m in range(n_disturbances)]
         out[N_SENSOR_STREAMS : N_SENSOR_STREAMS + n_disturbances] = keyed_streams(
@@ -200,7 +202,7 @@ def pack_run(
     run.x[:] = np.asarray(x0, dtype=float).reshape(STATE_SIZE)
     if run.sensor_kind == FLIGHT:
         reset_flight_into(run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x)
-        reset_estimator_into(run.estimator, run.flight_state, run.streams[:N_SENSOR_STREAMS], run.x, 0.0)
+        reset_estimator_into(run.estimator, run.streams[ESTIMATOR_STREAM], run.x, 0.0)
     else:
         reset_sensors_into(run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS])
     reset_disturbances_into(run.n_disturbances, run.disturbances, run.disturbance_state, run.streams[N_SENSOR_STREAMS:])
