@@ -45,7 +45,7 @@ from .loop import GOING_ON, LOG_ROW, REASONS, RUN, rows_for
 from .online_metrics import METRICS, MetricSpec, finalize, metric_columns
 from .results import SimResult
 from .scenario import Scenario
-from .simulator import extra_names_of, pack_run
+from .simulator import extra_columns_of, pack_run
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -234,6 +234,9 @@ def _template(scenario: Scenario, controller, spec: MetricSpec) -> np.record:
         signal_names=tuple(controller.signal_names),
         strict_signals=False,
         estimator=scenario.estimator,
+        trajectory=scenario.trajectory,
+        position_gains=scenario.position_gains,
+        nominal_side_force=scenario.controller_model.effects.tail_side_force,
     )
 
 
@@ -346,10 +349,10 @@ def simulate_batch(
                 raise
             pool.shutdown()
     outcome = (status, reasons, t_end, rows_written, metrics, logs, sig_logs)
-    return _collect(scenario, runs, spec, controller, outcome, stride, extra_names_of(template))
+    return _collect(scenario, runs, spec, controller, outcome, stride, extra_columns_of(template))
 
 
-def _collect(scenario, runs, spec, controller, outcome, stride, extra_names):
+def _collect(scenario, runs, spec, controller, outcome, stride, extra_columns):
     status, reasons, t_end, rows_written, metrics, logs, sig_logs = outcome
     records = runs.to_dict("records")
     factor_cols = [c for c in runs.columns if c.startswith("f_")]
@@ -365,14 +368,15 @@ def _collect(scenario, runs, spec, controller, outcome, stride, extra_names):
             row.update(finalize(spec, metrics[j]))
             if stride > 0:
                 trajectories[int(rec["run"])] = _trajectory(
-                    logs[j], sig_logs[j], int(rows_written[j]), controller, reasons[j], t_end[j], extra_names
+                    logs[j], sig_logs[j], int(rows_written[j]), controller, reasons[j], t_end[j], extra_columns
                 )
         out.append(row)
     return BatchResult(rows=pd.DataFrame(out), trajectories=trajectories if stride > 0 else None)
 
 
-def _trajectory(log, sig_log, n_rows, controller, reason, t_end, extra_names) -> SimResult:
+def _trajectory(log, sig_log, n_rows, controller, reason, t_end, extra_columns) -> SimResult:
     log, sig_log = log[:n_rows], sig_log[:n_rows]
+    extra_names, extra_index = extra_columns
     return SimResult(
         t_s=np.ascontiguousarray(log["t_s"]),
         state=np.ascontiguousarray(log["state"]),
@@ -385,7 +389,7 @@ def _trajectory(log, sig_log, n_rows, controller, reason, t_end, extra_names) ->
         signal_names=tuple(controller.signal_names),
         termination=REASONS[reason],
         t_end_s=float(t_end),
-        extra=np.ascontiguousarray(log["extra"][:, : len(extra_names)]),
+        extra=np.ascontiguousarray(log["extra"][:, extra_index]),
         extra_names=extra_names,
     )
 

@@ -31,6 +31,13 @@ import math
 import numba as nb
 import numpy as np
 
+from ..control.position import (
+    POSITION_CONTROL,
+    POSITION_LOG_SIZE,
+    POSITION_STATE,
+    position_control_into,
+    position_log_into,
+)
 from ..disturbances.models import (
     DISTURBANCE,
     DISTURBANCE_STATE,
@@ -49,6 +56,7 @@ from ..estimation.estimator import (
 )
 from ..params import VEHICLE
 from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
+from ..references.trajectory import TRAJECTORY
 from ..rotation import euler_from_quat_core
 from ..sensors.flight import (
     FLIGHT_LOG_SIZE,
@@ -94,9 +102,10 @@ GOING_ON = -1
 
 TESTBED_SENSORS, FLIGHT = 0, 1
 """``RUN.sensor_kind``: the test bed's direct measurements, or the flight sensors."""
-EXTRA_SIZE = FLIGHT_LOG_SIZE + EST_LOG_SIZE
-"""Logged channels beyond the measurement of a run with flight sensors: their latest samples, then
-the estimator's ``est_*`` columns."""
+EXTRA_POSITION = FLIGHT_LOG_SIZE + EST_LOG_SIZE
+EXTRA_SIZE = EXTRA_POSITION + POSITION_LOG_SIZE
+"""Logged channels beyond the measurement: the flight sensors' latest samples, the estimator's
+``est_*`` columns, the trajectory and the position loop's (each part written when it is used)."""
 
 ESTIMATOR_STREAM = N_SENSOR_STREAMS + MAX_DISTURBANCES
 """The estimator's own stream (its initial error): the sensor generator's child 3, last in the
@@ -134,6 +143,9 @@ RUN = np.dtype(
         ("disturbances", DISTURBANCE, (MAX_DISTURBANCES,)),
         ("disturbance_state", DISTURBANCE_STATE, (MAX_DISTURBANCES,)),
         ("reference", REFERENCE),
+        ("trajectory", TRAJECTORY),
+        ("position", POSITION_CONTROL),  # active: the outer loop makes the inner kind's set points
+        ("position_state", POSITION_STATE),
         ("streams", "u8", (N_STREAMS, STREAM_SIZE)),
         ("metrics", METRICS),
         # what changes from period to period
@@ -216,8 +228,7 @@ def _log(run, t, sig, stride, k, log, sig_log, row):
         r.command[:] = run.u
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
-        if run.sensor_kind == FLIGHT:
-            _log_flight(run, r.extra)
+        _log_extra(run, r.extra)
         sig_log[row, :] = sig
         return row + 1
     return row
@@ -241,10 +252,23 @@ def derive_run(run):
 
 
 @nb.njit(cache=True, inline="always")
-def _log_flight(run, extra):
-    flight_log_into(run.flight_state, extra[:FLIGHT_LOG_SIZE])
-    if run.estimator.kind != NONE:
-        estimator_log_into(run.estimator, extra[FLIGHT_LOG_SIZE:])
+def _log_extra(run, extra):
+    if run.sensor_kind == FLIGHT:
+        flight_log_into(run.flight_state, extra[:FLIGHT_LOG_SIZE])
+        if run.estimator.kind != NONE:
+            estimator_log_into(run.estimator, extra[FLIGHT_LOG_SIZE:EXTRA_POSITION])
+    if run.position.active:
+        position_log_into(run.position_state, extra[EXTRA_POSITION:])
+
+
+@nb.njit(cache=True, inline="always")
+def _reference(run, t):
+    """The inner kind's set points at ``t``: the schedule's, or the position loop's from the
+    trajectory and the estimate (after :func:`_measure`)."""
+    if run.position.active:
+        position_control_into(run.position, run.position_state, run.trajectory, t, run.y, run.u, run.ref)
+    else:
+        reference_into(t, run.reference, run.ref)
 
 
 @nb.njit(cache=True, inline="always")
@@ -263,7 +287,7 @@ def _measure(run):
 def measure_period(run, k):
     """The measurement and reference at the start of period ``k`` into ``run.y`` and ``run.ref``."""
     _measure(run)
-    reference_into(k * run.t_ctrl_s, run.reference, run.ref)
+    _reference(run, k * run.t_ctrl_s)
 
 
 @nb.njit(cache=True, inline="always")
@@ -341,7 +365,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
     if reason == NONFINITE_COMMAND:
         return row
     _measure(run)
-    reference_into(t_end, run.reference, run.ref)
+    _reference(run, t_end)
     if reason == COMPLETED:
         members, states, streams = run.disturbances, run.disturbance_state, run.streams[DISTURBANCE_STREAMS:]
         sample_disturbances_into(t_end, run.n_disturbances, members, states, streams, run.ext_row)
@@ -354,8 +378,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
         r.command[:] = run.u
         r.applied[:] = run.u_applied
         r.external[:] = run.ext_row
-        if run.sensor_kind == FLIGHT:
-            _log_flight(run, r.extra)
+        _log_extra(run, r.extra)
         sig_log[row, :] = sig
         row += 1
     fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig)

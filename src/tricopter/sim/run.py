@@ -118,6 +118,9 @@ def run_scenario(
             metric_spec=metric_spec,
             stride=stride,
             estimator=scenario.estimator,
+            trajectory=scenario.trajectory,
+            position_gains=scenario.position_gains,
+            nominal_side_force=scenario.controller_model.effects.tail_side_force,
         )
     metrics = dict(result.metrics)
     metrics["from_s"] = scenario.metrics_from_s

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .._schema import TableReader, merge_tables
+from ..control.position import PositionGains
 from ..control.registry import CONTROLLER_KINDS
 from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
 from ..dynamics.plant import Mount
@@ -23,11 +24,13 @@ from ..errors import ParameterError, ScenarioError, ValidationIssue
 from ..estimation.estimator import EstimatorConfig
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
 from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
+from ..references.trajectory import Trajectory
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
 from ..units import rad
 from .sensor_tables import read_estimator, read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for
+from .trajectory_table import read_position_gains, read_trajectory
 
 __all__ = [
     "MAX_CONTROL_RATE_HZ",
@@ -99,6 +102,9 @@ class Scenario:
     source : str
     estimator : EstimatorConfig
         What the controller sees of the flight sensors (``kind = "none"``: their direct readings).
+    trajectory : Trajectory or None
+        A position trajectory flown by the position loop in front of the controller.
+    position_gains : PositionGains
     """
 
     vehicle: VehicleParams
@@ -117,6 +123,8 @@ class Scenario:
     table: dict[str, Any] = field(default_factory=dict)
     source: str = ""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    trajectory: Trajectory | None = None
+    position_gains: PositionGains = field(default_factory=PositionGains)
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -425,7 +433,26 @@ def scenario_from_table(
     c.finish()
 
     end = (duration, r.where("duration_s"))
-    reference = _read_reference(r.table("reference", required=True), end)
+    trajectory = position_gains = None
+    if r.has("trajectory"):
+        trajectory = read_trajectory(r.table("trajectory"), duration)
+        position_gains = read_position_gains(r.table("position_control"))
+        if r.has("reference"):
+            r.add_issue(
+                "reference", "cannot be given together with [trajectory] (the position loop makes the set points)"
+            )
+            r.skip("reference")
+        if mount_name is not None and mount_name != "free":
+            r.add_issue("trajectory", f"needs mount = 'free' (the vehicle must be able to move), got {mount_name!r}")
+        reference = None
+        if trajectory is not None:
+            p0 = trajectory.at(0.0)
+            reference = SetpointSchedule([0.0, 0.0, p0[12], p0[2]])
+    else:
+        if r.has("position_control"):
+            r.add_issue("position_control", "is used only with a [trajectory]")
+            r.skip("position_control")
+        reference = _read_reference(r.table("reference", required=True), end)
     initial = _read_initial(r.table("initial"))
     sensors = read_sensors(r.table("sensors"), rate, dt, duration)
     estimator = read_estimator(r.table("estimator"), sensors)
@@ -493,6 +520,8 @@ def scenario_from_table(
         table=copy.deepcopy(table),
         source=source,
         estimator=estimator,
+        trajectory=trajectory,
+        position_gains=position_gains if position_gains is not None else PositionGains(),
     )
 
 

@@ -22,11 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.position import POSITION_LOG_NAMES, PositionGains, position_params
 from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, reset_disturbances_into
 from ..dynamics.plant import Mount
 from ..estimation.estimator import EST_LOG_NAMES, NONE, EstimatorConfig, estimator_record, reset_estimator_into
 from ..params import VehicleParams, new_record, new_records
 from ..references.setpoint import SetpointSchedule
+from ..references.trajectory import Trajectory
 from ..sensors.flight import FLIGHT_LOG_NAMES, FlightSensorConfig, flight_params, reset_flight_into
 from ..sensors.suite import N_SENSOR_STREAMS, SensorConfig, SensorSuite, reset_sensors_into, sensor_params
 from ..state import INPUT_SIZE, STATE_SIZE
@@ -34,6 +36,7 @@ from ..streams import STREAM_SIZE, keyed_streams
 from .loop import (
     COMPLETED,
     ESTIMATOR_STREAM,
+    EXTRA_POSITION,
     FLIGHT,
     GOING_ON,
     LOG_ROW,
@@ -53,7 +56,7 @@ __all__ = [
     "SimConfig",
     "Termination",
     "TerminationLimits",
-    "extra_names_of",
+    "extra_columns_of",
     "pack_run",
     "run_streams",
     "simulate",
@@ -158,6 +161,9 @@ def pack_run(
     signal_names: tuple[str, ...] = (),
     strict_signals: bool = True,
     estimator: EstimatorConfig | None = None,
+    trajectory: Trajectory | None = None,
+    position_gains: PositionGains | None = None,
+    nominal_side_force: bool = True,
 ) -> np.record:
     """A :data:`~tricopter.sim.loop.RUN` record of the parts, ready to fly: the sensors' drifts and
     the disturbances' gust and turbulence states drawn from ``streams``.
@@ -197,6 +203,11 @@ def pack_run(
     run.n_disturbances = len(disturbances.members)
     run.disturbances[:] = disturbances.records(config.dt_s, MAX_DISTURBANCES)
     run.reference = reference.record
+    if trajectory is not None:
+        run.trajectory = trajectory.record
+        run.position = position_params(
+            position_gains or PositionGains(), params.gravity_mps2, nominal_side_force, config.control_rate_hz
+        )
     run.streams[:] = streams
     run.metrics = metrics_record(metric_spec or MetricSpec(), tuple(signal_names), strict_signals)
     run.x[:] = np.asarray(x0, dtype=float).reshape(STATE_SIZE)
@@ -227,6 +238,9 @@ def simulate(
     metric_spec: MetricSpec | None = None,
     stride: int = 1,
     estimator: EstimatorConfig | None = None,
+    trajectory: Trajectory | None = None,
+    position_gains: PositionGains | None = None,
+    nominal_side_force: bool = True,
 ) -> SimResult:
     """Run one closed-loop simulation.
 
@@ -258,6 +272,13 @@ def simulate(
         Log every ``stride``-th control period (the final row always).
     estimator : EstimatorConfig, optional
         With flight sensors: the estimator whose output the controller sees (default none).
+    trajectory : Trajectory, optional
+        A position trajectory: the position loop (:mod:`tricopter.control.position`, with
+        ``position_gains``) makes the controller's set points from it and the estimate.
+    position_gains : PositionGains, optional
+    nominal_side_force : bool
+        Whether the position loop leans for the tail's side force (the controller's model's
+        ``effects.tail_side_force``).
 
     Returns
     -------
@@ -285,6 +306,9 @@ def simulate(
         metric_spec=metric_spec,
         signal_names=names,
         estimator=estimator,
+        trajectory=trajectory,
+        position_gains=position_gains,
+        nominal_side_force=nominal_side_force,
     )
     controller.reset(controller_rng)
     n_ctrl = int(run.n_ctrl)
@@ -298,7 +322,7 @@ def simulate(
     if progress is not None:
         progress(1.0)
     log, sig_log = log[:row], sig_log[:row]
-    extra_names = extra_names_of(run)
+    extra_names, extra_index = extra_columns_of(run)
     result = SimResult(
         t_s=np.ascontiguousarray(log["t_s"]),
         state=np.ascontiguousarray(log["state"]),
@@ -311,7 +335,7 @@ def simulate(
         signal_names=names,
         termination=Termination.INTERRUPTED.value if interrupted else REASONS[reason],
         t_end_s=float(t_end),
-        extra=np.ascontiguousarray(log["extra"][:, : len(extra_names)]),
+        extra=np.ascontiguousarray(log["extra"][:, extra_index]),
         extra_names=extra_names,
     )
     if metric_spec is not None:
@@ -361,9 +385,19 @@ def _fly_python(advance, controller, run, sig, n_ctrl, stride, log, sig_log, pro
     return reason, t_end, row, False
 
 
-def extra_names_of(run) -> tuple[str, ...]:
-    """The logged columns beyond the measurement of a packed run: the flight sensors' and, with an
-    estimator, its ``est_*`` columns."""
-    if run.sensor_kind != FLIGHT:
-        return ()
-    return FLIGHT_LOG_NAMES + (EST_LOG_NAMES if run.estimator.kind != NONE else ())
+def extra_columns_of(run) -> tuple[tuple[str, ...], list[int]]:
+    """The logged columns beyond the measurement of a packed run and where they are in its log's
+    ``extra``: the flight sensors', with an estimator its ``est_*`` columns, with a trajectory the
+    position loop's."""
+    names: list[str] = []
+    index: list[int] = []
+    if run.sensor_kind == FLIGHT:
+        names += FLIGHT_LOG_NAMES
+        index += range(len(FLIGHT_LOG_NAMES))
+        if run.estimator.kind != NONE:
+            names += EST_LOG_NAMES
+            index += range(len(FLIGHT_LOG_NAMES), EXTRA_POSITION)
+    if run.position.active:
+        names += POSITION_LOG_NAMES
+        index += range(EXTRA_POSITION, EXTRA_POSITION + len(POSITION_LOG_NAMES))
+    return tuple(names), index

@@ -1,0 +1,240 @@
+"""Position control on top of any attitude/altitude kind: the outer loop that makes set points.
+
+Once per control period, from the estimate (what the controller sees: ``p_W``, ``v_W``, yaw) and
+the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, yaw):
+
+1. the desired acceleration ``a = a_d + K_p e_p + K_v e_v + K_i integral(e_p)`` horizontally
+   (``e = desired - estimate``; the integral clamped to ``integral_max_mps2`` and frozen while the
+   tilt is at its limit), ``a_d`` vertically (the inner kind holds the altitude itself);
+2. the desired specific force ``f = a - g_W`` (``g_W = [0, 0, -g]``), its horizontal part limited
+   to the tilt limit ``max_tilt_deg``;
+3. the attitude whose rotor force points along ``f`` at the vehicle's estimated heading (Z-Y-X):
+   pitch ``atan2(b_x, b_z)`` and roll ``asin(-b_y)`` of ``b = R_z(-yaw) f / |f|``, **plus the lean the
+   tail's side force needs**: with the tail tilted by ``alpha`` its thrust has a side component, so
+   the rotors' net force in the body is ``[0, s, 1]`` (``s = w3^2 sin alpha / (w1^2 + w2^2 + w3^2
+   cos alpha)`` from the last command, the allocation's own model), and the roll must be larger by
+   ``atan(s)`` (about 2.65 deg at the jin2017 hover) for that force to point along ``f``
+   (low-passed over ``lean_tau_s``: the tilt command moves with every yaw correction), with the
+   trajectory's yaw reached at most at ``max_yaw_rate_degps`` from the heading the vehicle starts
+   with;
+4. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
+   and pitch rates from the feedforward part, the trajectory's acceleration half a period ahead
+   and behind: the jerk fed forward), ``eta_ddot_d = [0, 0, 0, a_d,z]``.
+
+The inner kind (adaptive_st, hinf, pid, lqg, cascaded_pid) sees nothing different from a fixed
+set point: ``[trajectory]`` in a scenario adds this loop in front of it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..params import new_record
+from ..references.trajectory import TRAJ_SIZE, trajectory_into
+from ..rotation import wrap_angle_core
+
+__all__ = [
+    "POSITION_CONTROL",
+    "POSITION_LOG_NAMES",
+    "POSITION_LOG_SIZE",
+    "POSITION_STATE",
+    "PositionGains",
+    "position_control_into",
+    "position_log_into",
+    "position_params",
+    "reset_position_into",
+]
+
+POSITION_CONTROL = np.dtype(
+    [
+        ("active", "i8"),
+        ("k_p", "f8", (2,)),  # 1/s^2, x and y
+        ("k_v", "f8", (2,)),  # 1/s
+        ("k_i", "f8", (2,)),  # 1/s^3
+        ("integral_max_mps2", "f8"),
+        ("tan_max_tilt", "f8"),
+        ("gravity_mps2", "f8"),
+        ("side_force", "i8"),  # whether to lean for the tail's side force (the nominal model has one)
+        ("lean_a", "f8"),
+        ("max_yaw_rate_radps", "f8"),  # the lean's low-pass factor per period (the tilt command chatters with yaw)
+        ("period_s", "f8"),
+    ],
+    align=True,
+)
+POSITION_STATE = np.dtype(
+    [
+        ("integral_m_s", "f8", (2,)),
+        ("traj", "f8", (TRAJ_SIZE,)),  # the trajectory now (logged)
+        ("a_cmd_mps2", "f8", (2,)),
+        ("lean_rad", "f8"),
+        ("yaw_rad", "f8"),  # the last yaw set point, unwrapped (the inner kinds do not wrap)
+        ("started", "i8"),
+        ("scratch", "f8", (TRAJ_SIZE,)),
+    ],
+    align=True,
+)
+POSITION_LOG_NAMES: tuple[str, ...] = (
+    *(f"traj_p_W_{a}_m" for a in "xyz"),
+    *(f"traj_v_W_{a}_mps" for a in "xyz"),
+    *(f"traj_a_W_{a}_mps2" for a in "xyz"),
+    "traj_yaw_rad",
+    "pos_ctrl_a_x_mps2",
+    "pos_ctrl_a_y_mps2",
+    "pos_ctrl_lean_rad",
+)
+"""Logged columns of a run with a trajectory: the trajectory, the commanded horizontal
+acceleration and the tail's lean."""
+POSITION_LOG_SIZE = len(POSITION_LOG_NAMES)
+_MAX_LEAN_RAD = math.radians(10.0)
+
+
+@dataclass(frozen=True)
+class PositionGains:
+    """Gains of the position loop (per horizontal axis, the same for x and y).
+
+    Defaults: a closed loop of natural frequency ``bandwidth_hz`` with damping 0.9 and an
+    integrator a tenth as fast (``k_p = w^2``, ``k_v = 1.8 w``, ``k_i = 0.1 w^3``).
+    """
+
+    bandwidth_hz: float = 0.8
+    k_p: float | None = None
+    k_v: float | None = None
+    k_i: float | None = None
+    integral_max_mps2: float = 2.0
+    max_tilt_deg: float = 30.0
+    lean_for_side_force: bool = True
+    lean_tau_s: float = 1.0
+    max_yaw_rate_degps: float = 90.0
+
+    def resolved(self) -> tuple[float, float, float]:
+        w = 2.0 * math.pi * self.bandwidth_hz
+        k_p = self.k_p if self.k_p is not None else w * w
+        k_v = self.k_v if self.k_v is not None else 1.8 * w
+        k_i = self.k_i if self.k_i is not None else 0.1 * w**3
+        return k_p, k_v, k_i
+
+
+def position_params(gains: PositionGains, gravity_mps2: float, side_force: bool, rate_hz: float) -> np.record:
+    """The :data:`POSITION_CONTROL` record (active) of ``gains``."""
+    pc = new_record(POSITION_CONTROL)
+    pc.active = 1
+    k_p, k_v, k_i = gains.resolved()
+    pc.k_p[:], pc.k_v[:], pc.k_i[:] = k_p, k_v, k_i
+    pc.integral_max_mps2 = gains.integral_max_mps2
+    pc.tan_max_tilt = math.tan(math.radians(gains.max_tilt_deg))
+    pc.gravity_mps2 = gravity_mps2
+    pc.side_force = int(side_force and gains.lean_for_side_force)
+    pc.lean_a = math.exp(-1.0 / (rate_hz * gains.lean_tau_s)) if gains.lean_tau_s > 0.0 else 0.0
+    pc.max_yaw_rate_radps = math.radians(gains.max_yaw_rate_degps)
+    pc.period_s = 1.0 / rate_hz
+    return pc
+
+
+@nb.njit(cache=True)
+def reset_position_into(ps):
+    """Zero the integrators."""
+    for i in range(2):
+        ps.integral_m_s[i] = 0.0
+        ps.a_cmd_mps2[i] = 0.0
+    ps.lean_rad = 0.0
+    ps.started = 0
+
+
+@nb.njit(cache=True, inline="always")
+def _angles(ax, ay, az_specific, yaw):
+    """Roll and pitch (Z-Y-X, with ``yaw``) of a body whose z axis points along the specific
+    force ``(ax, ay, az_specific)``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    bx, by, bz = c * ax + s * ay, -s * ax + c * ay, az_specific
+    n = math.sqrt(bx * bx + by * by + bz * bz)
+    bx, by, bz = bx / n, by / n, bz / n
+    return math.atan2(-by, math.sqrt(bx * bx + bz * bz)), math.atan2(bx, bz)
+
+
+@nb.njit(cache=True, inline="always")
+def _limit(ax, ay, az_specific, tan_max):
+    """The horizontal part scaled so that the tilt stays within its limit; and whether it was."""
+    h = math.sqrt(ax * ax + ay * ay)
+    h_max = tan_max * max(az_specific, 0.0)
+    if h > h_max:
+        f = h_max / h if h > 0.0 else 0.0
+        return ax * f, ay * f, True
+    return ax, ay, False
+
+
+@nb.njit(cache=True)
+def position_control_into(pc, ps, tr, t, y, u_last, ref):
+    """The inner kind's set points ``ref`` (the layout of :mod:`tricopter.references.setpoint`) from
+    the trajectory ``tr`` at ``t``, the estimate ``y`` (measurement layout) and the last command
+    ``u_last`` (for the tail's side force); advances the integrators by one period."""
+    traj = ps.traj
+    trajectory_into(t, tr, traj)
+    g = pc.gravity_mps2
+    # the yaw set point: from the estimate's heading at the start, then towards the trajectory's
+    # the short way (along a path, atan2 jumps at +-pi) at most max_yaw_rate (a heading that
+    # appears only once the path moves must not be a step)
+    last = ps.yaw_rad if ps.started else y[2]
+    step = wrap_angle_core(traj[12] - last)
+    max_step = pc.max_yaw_rate_radps * pc.period_s
+    if abs(step) > max_step:  # catching up: the inner loop's own yaw feedback, no rate fed forward
+        step = max_step if step > 0.0 else -max_step
+    yaw_rate = traj[13]
+    yaw_d = last + step
+    # the tail's lean: the rotors' net force in the body is [0, s, 1]; low-passed from 0, from the
+    # first command on (before it, no command has been given), and bounded
+    lean = ps.lean_rad
+    if pc.side_force and ps.started:
+        w1, w2, w3, tilt = u_last[0], u_last[1], u_last[2], u_last[3]
+        axial = w1 * w1 + w2 * w2 + w3 * w3 * math.cos(tilt)
+        if axial > 0.0:
+            now = math.atan(w3 * w3 * math.sin(tilt) / axial)
+            now = min(max(now, -_MAX_LEAN_RAD), _MAX_LEAN_RAD)  # a yaw transient's tilt is no lean
+            lean = pc.lean_a * lean + (1.0 - pc.lean_a) * now
+    ps.lean_rad = lean
+    ps.yaw_rad, ps.started = yaw_d, 1
+    # the desired horizontal acceleration
+    a = np.empty(2)
+    for i in range(2):
+        e_p = traj[i] - y[6 + i]
+        e_v = traj[3 + i] - y[9 + i]
+        a[i] = traj[6 + i] + pc.k_p[i] * e_p + pc.k_v[i] * e_v + pc.k_i[i] * ps.integral_m_s[i]
+    az = g + traj[8]
+    ax, ay, saturated = _limit(a[0], a[1], az, pc.tan_max_tilt)
+    if not saturated:
+        for i in range(2):
+            e_p = traj[i] - y[6 + i]
+            ps.integral_m_s[i] += e_p * pc.period_s
+            lim = pc.integral_max_mps2 / pc.k_i[i] if pc.k_i[i] > 0.0 else 0.0
+            ps.integral_m_s[i] = min(max(ps.integral_m_s[i], -lim), lim)
+    ps.a_cmd_mps2[0], ps.a_cmd_mps2[1] = ax, ay
+    # roll and pitch for the heading the vehicle has (its estimate), not the one it is turning to:
+    # the tilt must point the force the right way now
+    yaw_now = y[2]
+    roll, pitch = _angles(ax, ay, az, yaw_now)
+    # roll and pitch rates from the feedforward alone, half a period either side (at the same
+    # heading: one that jumps as a path starts to move must not show as a roll rate)
+    h = 0.5 * pc.period_s
+    s = ps.scratch
+    trajectory_into(t + h, tr, s)
+    fx, fy, _ = _limit(s[6], s[7], g + s[8], pc.tan_max_tilt)
+    r1, p1 = _angles(fx, fy, g + s[8], yaw_now)
+    trajectory_into(t - h, tr, s)
+    fx, fy, _ = _limit(s[6], s[7], g + s[8], pc.tan_max_tilt)
+    r0, p0 = _angles(fx, fy, g + s[8], yaw_now)
+    ref[0], ref[1], ref[2], ref[3] = roll + lean, pitch, yaw_d, traj[2]
+    ref[4], ref[5], ref[6], ref[7] = (r1 - r0) / pc.period_s, (p1 - p0) / pc.period_s, yaw_rate, traj[5]
+    ref[8], ref[9], ref[10], ref[11] = 0.0, 0.0, 0.0, traj[8]
+
+
+@nb.njit(cache=True, inline="always")
+def position_log_into(ps, out):
+    """The :data:`POSITION_LOG_NAMES` columns."""
+    for i in range(9):
+        out[i] = ps.traj[i]
+    out[9] = ps.traj[12]
+    out[10], out[11] = ps.a_cmd_mps2[0], ps.a_cmd_mps2[1]
+    out[12] = ps.lean_rad
