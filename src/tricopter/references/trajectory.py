@@ -18,8 +18,9 @@ can feed them forward, and the attitude references it derives are smooth):
     ``p_d = center + [a sin th, b sin 2 th, 0]`` (a lemniscate of Gerono), ``th`` ramped likewise
     to the rate ``omega`` that gives a peak speed of ``speed``.
 
-Yaw: ``"fixed"`` (``yaw_deg``) or ``"along_path"`` (the direction of the desired horizontal
-velocity, held while the vehicle is slower than 0.1 m/s).
+Yaw: ``"fixed"`` (``yaw_deg``) or ``"along_path"``: a circle's or figure-eight's tangent in the
+direction it is flown (defined from the start, before the path moves: start the vehicle with that
+heading), the direction of the desired velocity for steps (held below 0.1 m/s).
 """
 
 from __future__ import annotations
@@ -198,7 +199,20 @@ def trajectory_into(t, tr, out):
             out[10] = 2.0 * b * (c2 * (d3 - 4.0 * d1 * d1 * d1) - 6.0 * s2 * d1 * d2)
     # yaw
     out[12], out[13] = tr.yaw_rad, 0.0
-    if tr.yaw_along:
+    if tr.yaw_along and (tr.kind == CIRCLE or tr.kind == FIGURE_EIGHT):
+        # the path's tangent (dp/dth, the way it is flown): defined before the path starts moving
+        th, d1, _, _ = _phase(t, tr)
+        sign = 1.0 if tr.omega_radps > 0.0 else -1.0
+        if tr.kind == CIRCLE:
+            tx, ty = -math.sin(th), math.cos(th)
+            dtx, dty = -math.cos(th), -math.sin(th)
+        else:
+            a, b = tr.amplitude_m[0], tr.amplitude_m[1]
+            tx, ty = a * math.cos(th), 2.0 * b * math.cos(2.0 * th)
+            dtx, dty = -a * math.sin(th), -4.0 * b * math.sin(2.0 * th)
+        out[12] = math.atan2(sign * ty, sign * tx)
+        out[13] = (tx * dty - ty * dtx) / (tx * tx + ty * ty) * d1
+    elif tr.yaw_along:
         vx, vy, ax, ay = out[3], out[4], out[6], out[7]
         speed2 = vx * vx + vy * vy
         if speed2 > _MIN_ALONG_SPEED * _MIN_ALONG_SPEED:
