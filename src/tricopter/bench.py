@@ -6,7 +6,8 @@ and limits) integrated by RK4 over 2 ms in two 1 ms steps, plus the online metri
 
 Keys of ``--json``: ``single_steps_per_s`` (controller -> steps/s with the loop compiled),
 ``flight_sensors_steps_per_s`` (adaptive_st on the flight sensors through each estimator:
-``none``, ``complementary``, ``eskf``; 2 plant steps each) and ``eskf_share_of_a_step``,
+``none``, ``complementary``, ``eskf``, and ``eskf_position_loop_circle``: cascaded_pid under the
+position loop flying ``scenarios/circle_eskf.toml``; 2 plant steps each) and ``eskf_share_of_a_step``,
 ``python_controller_steps_per_s`` (a Python object of the Controller protocol, called once per
 period: a constant command, which shows what the plant side costs, and the compiled kinds wrapped
 in plain Python), ``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of
@@ -87,6 +88,37 @@ def _single_compiled(controller: str, duration_s: float, repeats: int = 2, estim
     best = 0.0
     for _ in range(repeats + 1):  # the first call loads the compiled code
         run = _packed(s, ctrl)
+        ctrl.reset()
+        sig = np.zeros(len(ctrl.signal_names))
+        log, sig_log = new_records(LOG_ROW, 1), np.zeros((1, sig.size))
+        n = int(run.n_ctrl)
+        t0 = time.perf_counter()
+        advance(run, ctrl.params, ctrl.state, sig, 0, n, n, 0, log, sig_log, 0)
+        best = max(best, n / (time.perf_counter() - t0))
+    return best
+
+
+def _single_file(path: Path, repeats: int = 2) -> float:
+    """Best control steps/s of one vehicle flying a shipped scenario with the loop compiled."""
+    from .params import new_records
+    from .sim.kernels import advance_for
+    from .sim.loop import LOG_ROW
+    from .sim.run import build_controller, initial_state
+    from .sim.scenario import build_disturbances, load_scenario
+    from .sim.simulator import pack_run, run_streams
+
+    s = load_scenario(path)
+    ctrl = build_controller(s)
+    advance = advance_for(ctrl)
+    best = 0.0
+    for _ in range(repeats + 1):
+        disturbances = build_disturbances(s.disturbance_specs)
+        streams, _ = run_streams(np.random.default_rng(1), len(disturbances.members))
+        run = pack_run(
+            s.vehicle, s.sensors, disturbances, s.reference, initial_state(s), s.sim, streams, mount=s.mount,
+            limits=s.limits, signal_names=tuple(ctrl.signal_names), estimator=s.estimator, trajectory=s.trajectory,
+            position_gains=s.position_gains, nominal_side_force=s.controller_model.effects.tail_side_force,
+        )  # fmt: skip
         ctrl.reset()
         sig = np.zeros(len(ctrl.signal_names))
         log, sig_log = new_records(LOG_ROW, 1), np.zeros((1, sig.size))
@@ -239,6 +271,9 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     single = {c: _single_compiled(c, single_s) for c in _CONTROLLERS}
     python = _python_controllers(2.0 if quick else 20.0)
     flight = {e: _single_compiled("adaptive_st", single_s, estimator=e) for e in ("none", "complementary", "eskf")}
+    circle = Path(__file__).resolve().parents[2] / "scenarios" / "circle_eskf.toml"
+    if circle.is_file():
+        flight["eskf_position_loop_circle"] = _single_file(circle)
     sizes = {1: 200.0, 100: 20.0, 1000: 2.0, 10000: 1.0}
     if quick:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
