@@ -110,6 +110,20 @@ def test_a_circle_is_tracked_to_centimetres():
     assert speed.mean() == pytest.approx(2.0, rel=0.02)
 
 
+def test_a_circle_with_the_heading_along_the_path():
+    table = with_changes(
+        HOLD,
+        trajectory={"kind": "circle", "center_m": [-2.0, 0.0, 1.5], "speed_mps": 1.0, "yaw": "along_path"},
+        **{"initial.yaw_deg": 90.0, "position_control.bandwidth_hz": 0.4},
+    )
+    df, err = _fly(table)
+    assert np.sqrt((err[:, :2] ** 2).sum(axis=1).mean()) < 0.03
+    late = df["t_s"] >= 4.0
+    heading_error = np.angle(np.exp(1j * (df["yaw_rad"] - df["traj_yaw_rad"])))[late]
+    assert np.degrees(np.abs(heading_error)).max() < 5.0
+    assert np.ptp(np.unwrap(df["yaw_rad"].to_numpy())) > 1.5 * math.pi  # through the +-180 deg wrap
+
+
 def test_a_batch_with_a_trajectory_equals_single_runs():
     table = with_changes(HOLD, duration_s=1.0, trajectory={"kind": "circle", "center_m": [-2.0, 0.0, 1.5]})
     scenario = scenario_from_table(table, base_dir=BASE)
