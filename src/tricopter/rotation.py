@@ -37,11 +37,13 @@ __all__ = [
     "ned_to_enu",
     "quat_conjugate",
     "quat_derivative",
+    "quat_exp_core",
     "quat_flu_enu_to_frd_ned",
     "quat_frd_ned_to_flu_enu",
     "quat_from_axis_angle",
     "quat_from_euler",
     "quat_from_scalar_last",
+    "quat_mul_core",
     "quat_multiply",
     "quat_normalize",
     "quat_to_rotmat",
@@ -76,6 +78,29 @@ def euler_from_quat_core(w, x, y, z):
     pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+@nb.njit(cache=True, inline="always")
+def quat_mul_core(aw, ax, ay, az, bw, bx, by, bz):
+    """The Hamilton product ``a (x) b`` of two scalar-first quaternions, as 4 floats."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def quat_exp_core(x, y, z):
+    """The unit quaternion of the rotation vector ``(x, y, z)`` (rad), as 4 floats."""
+    a2 = x * x + y * y + z * z
+    if a2 < 1e-16:  # sin(a/2)/a and cos(a/2) to rounding
+        s = 0.5 - a2 / 48.0
+        return 1.0 - a2 / 8.0, s * x, s * y, s * z
+    a = math.sqrt(a2)
+    s = math.sin(0.5 * a) / a
+    return math.cos(0.5 * a), s * x, s * y, s * z
 
 
 @nb.njit(cache=True, inline="always")

@@ -19,6 +19,13 @@ __all__ = ["plot_actuators", "plot_altitude", "plot_attitude", "plot_disturbance
 
 _TRUE = {"color": "C0", "lw": 1.2, "label": "true"}
 _MEAS = {"color": "0.6", "lw": 0.6, "alpha": 0.8, "label": "measured"}
+
+
+def _seen(result) -> dict:
+    """The style of what the controller saw: the measurement, or an estimator's estimate."""
+    from .estimation import has_estimate
+
+    return {**_MEAS, "label": "estimated"} if has_estimate(result) else _MEAS
 _REF = {"color": "k", "lw": 1.0, "ls": "--", "label": "reference"}
 
 
@@ -36,14 +43,14 @@ def _mark_end(axes, result) -> None:
 
 
 def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
-    """Roll, pitch and yaw (deg): true, measured and reference."""
+    """Roll, pitch and yaw (deg): true, measured (or estimated) and reference."""
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7), constrained_layout=True)
     t = result.t_s
     true = np.degrees(result.euler_rad)
     meas = np.degrees(result.measurement[:, MEAS_EULER])
     ref = np.degrees(result.reference[:, REF_POS][:, :3])
     for i, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
-        ax.plot(t, meas[:, i], **_MEAS)
+        ax.plot(t, meas[:, i], **_seen(result))
         ax.plot(t, true[:, i], **_TRUE)
         ax.plot(t, ref[:, i], **_REF)
         ax.set_ylabel(f"{name} [deg]")
@@ -55,11 +62,11 @@ def plot_altitude(result, path: Path | None = None, xlim: tuple[float, float] | 
     """Altitude (m) and vertical speed (m/s): true, measured and reference."""
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 5), constrained_layout=True)
     t = result.t_s
-    axes[0].plot(t, result.measurement[:, MEAS_P_W][:, 2], **_MEAS)
+    axes[0].plot(t, result.measurement[:, MEAS_P_W][:, 2], **_seen(result))
     axes[0].plot(t, result.state[:, I_P_Z], **_TRUE)
     axes[0].plot(t, result.reference[:, REF_POS][:, 3], **_REF)
     axes[0].set_ylabel("altitude [m]")
-    axes[1].plot(t, result.measurement[:, MEAS_V_W][:, 2], **_MEAS)
+    axes[1].plot(t, result.measurement[:, MEAS_V_W][:, 2], **_seen(result))
     axes[1].plot(t, result.state[:, I_V_Z], **_TRUE)
     axes[1].set_ylabel("vertical speed [m/s]")
     axes[0].legend(loc="lower right", fontsize=8, ncol=3)

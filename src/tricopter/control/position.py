@@ -197,13 +197,10 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     ps.lean_rad = lean
     ps.yaw_rad, ps.started = yaw_d, 1
     # the desired horizontal acceleration
-    a = np.empty(2)
-    for i in range(2):
-        e_p = traj[i] - y[6 + i]
-        e_v = traj[3 + i] - y[9 + i]
-        a[i] = traj[6 + i] + pc.k_p[i] * e_p + pc.k_v[i] * e_v + pc.k_i[i] * ps.integral_m_s[i]
+    a0 = traj[6] + pc.k_p[0] * (traj[0] - y[6]) + pc.k_v[0] * (traj[3] - y[9]) + pc.k_i[0] * ps.integral_m_s[0]
+    a1 = traj[7] + pc.k_p[1] * (traj[1] - y[7]) + pc.k_v[1] * (traj[4] - y[10]) + pc.k_i[1] * ps.integral_m_s[1]
     az = g + traj[8]
-    ax, ay, saturated = _limit(a[0], a[1], az, pc.tan_max_tilt)
+    ax, ay, saturated = _limit(a0, a1, az, pc.tan_max_tilt)
     if not saturated:
         for i in range(2):
             e_p = traj[i] - y[6 + i]

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ParameterError, ValidationIssue
 from ..params import new_record
-from ..rotation import euler_from_quat_core, rotmat_core, wrap_angle_core
+from ..rotation import euler_from_quat_core, quat_exp_core, quat_mul_core, rotmat_core, wrap_angle_core
 from .eskf import BARO, ESKF_LOG_SIZE, HEADING, POSITION, VELOCITY
 
 __all__ = [
@@ -175,18 +175,11 @@ def complementary_imu_into(cp, cs, t_s, gyro_B, accel_B):
     wy = gyro_B[1] - cs.b_g[1] + cp.k_p * ey
     wz = gyro_B[2] - cs.b_g[2] + cp.k_p * ez
     # q <- q (x) exp(w dt)
-    angle = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-    if angle > 0.0:
-        s = math.sin(0.5 * angle) / (angle / dt)
-        dw, dx, dy, dz = math.cos(0.5 * angle), wx * s, wy * s, wz * s
-        qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-        q[0] = qw * dw - qx * dx - qy * dy - qz * dz
-        q[1] = qw * dx + qx * dw + qy * dz - qz * dy
-        q[2] = qw * dy - qx * dz + qy * dw + qz * dx
-        q[3] = qw * dz + qx * dy - qy * dx + qz * dw
-        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        for i in range(4):
-            q[i] /= n
+    dw, dx, dy, dz = quat_exp_core(wx * dt, wy * dt, wz * dt)
+    q[0], q[1], q[2], q[3] = quat_mul_core(q[0], q[1], q[2], q[3], dw, dx, dy, dz)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] /= n
     # position filter prediction with the specific force rotated into W, gravity added back
     fx, fy, fz = accel_B[0], accel_B[1], accel_B[2]
     a = (

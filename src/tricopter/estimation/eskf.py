@@ -89,7 +89,7 @@ import numpy as np
 
 from ..errors import ParameterError, ValidationIssue
 from ..params import new_record
-from ..rotation import euler_from_quat_core, rotmat_core, wrap_angle_core
+from ..rotation import euler_from_quat_core, quat_exp_core, quat_mul_core, rotmat_core, wrap_angle_core
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W, MEAS_W_B
 
 __all__ = [
@@ -207,6 +207,13 @@ ESKF_STATE = np.dtype(
         ("imu_skipped", "i8"),
         ("align_until_s", "f8"),  # the alignment ends when the delayed filter reaches it
         ("test_ratio", "f8", (N_SENSORS, _MAX_MEAS)),  # nu^2 / (gate^2 S) of the last vector
+        # scratch of the propagation and the updates (no allocation on the IMU's path)
+        ("work_F", "f8", (3, 3, 3)),
+        ("work_h", "f8", (_MAX_MEAS, ERR_SIZE)),
+        ("work_nu", "f8", (_MAX_MEAS,)),
+        ("work_r", "f8", (_MAX_MEAS,)),
+        ("work_dx", "f8", (ERR_SIZE,)),
+        ("work_u", "f8", (ERR_SIZE,)),
     ],
     align=True,
 )
@@ -353,32 +360,10 @@ def eskf_params(
 
 # -- quaternion and strapdown kernels ---------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _quat_mul(aw, ax, ay, az, bw, bx, by, bz):
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-@nb.njit(cache=True, inline="always")
-def _quat_exp(x, y, z):
-    """The unit quaternion of the rotation vector ``(x, y, z)`` (rad)."""
-    a2 = x * x + y * y + z * z
-    if a2 < 1e-16:  # sin(a/2)/a and cos(a/2) to rounding
-        s = 0.5 - a2 / 48.0
-        return 1.0 - a2 / 8.0, s * x, s * y, s * z
-    a = math.sqrt(a2)
-    s = math.sin(0.5 * a) / a
-    return math.cos(0.5 * a), s * x, s * y, s * z
-
-
-@nb.njit(cache=True, inline="always")
 def _rotate_by_into(q, x, y, z):
     """``q <- normalize(q ⊗ exp([x, y, z]))`` in place."""
-    dw, dx, dy, dz = _quat_exp(x, y, z)
-    w, qx, qy, qz = _quat_mul(q[0], q[1], q[2], q[3], dw, dx, dy, dz)
+    dw, dx, dy, dz = quat_exp_core(x, y, z)
+    w, qx, qy, qz = quat_mul_core(q[0], q[1], q[2], q[3], dw, dx, dy, dz)
     n = 1.0 / math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
     q[0], q[1], q[2], q[3] = w * n, qx * n, qy * n, qz * n
 
@@ -438,18 +423,16 @@ def _symmetrize(P):
 
 
 @nb.njit(cache=True)
-def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt):
+def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, work):
     """``P <- F P F^T + Q`` for the step of :func:`_strapdown_into` from the attitude ``q`` (before
     the step), in place. ``F`` is applied as block row operations, then the same column operations;
-    only the blocks of ``F`` that differ from the identity are touched."""
+    only the blocks of ``F`` that differ from the identity are touched; ``work`` is (3, 3, 3) scratch."""
     r = rotmat_core(q[0], q[1], q[2], q[3])
     fx = 0.5 * (accel0[0] + accel1[0]) - b_a[0]
     fy = 0.5 * (accel0[1] + accel1[1]) - b_a[1]
     fz = 0.5 * (accel0[2] + accel1[2]) - b_a[2]
     # A = Fvθ = -R [f]x dt, B = Fvba = -R dt, C = Fθθ = R(phi)^T
-    A = np.empty((3, 3))
-    B = np.empty((3, 3))
-    C = np.empty((3, 3))
+    A, B, C = work[0], work[1], work[2]
     for i in range(3):
         ri0, ri1, ri2 = r[3 * i], r[3 * i + 1], r[3 * i + 2]
         A[i, 0] = -dt * (ri1 * fz - ri2 * fy)
@@ -457,7 +440,7 @@ def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt):
         A[i, 2] = -dt * (ri0 * fy - ri1 * fx)
         B[i, 0], B[i, 1], B[i, 2] = -dt * ri0, -dt * ri1, -dt * ri2
     phx, phy, phz = _rotation_increment(gyro0, gyro1, b_g, dt)
-    dw, dx, dy, dz = _quat_exp(phx, phy, phz)
+    dw, dx, dy, dz = quat_exp_core(phx, phy, phz)
     c = rotmat_core(dw, dx, dy, dz)
     for i in range(3):
         for j in range(3):
@@ -567,9 +550,11 @@ def _fuse(ep, es, sensor, value, t_sample_s):
     moving at 3 m/s does not read a 500 Hz grid's 1 ms as 3 mm of error."""
     size = SENSOR_SIZES[sensor]
     dt = max(es.t_s - t_sample_s, 0.0)
-    h = np.zeros((_MAX_MEAS, ERR_SIZE))
-    nu = np.zeros(_MAX_MEAS)
-    r = np.zeros(_MAX_MEAS)
+    h, nu, r = es.work_h, es.work_nu, es.work_r
+    for a in range(_MAX_MEAS):
+        nu[a] = r[a] = 0.0
+        for i in range(ERR_SIZE):
+            h[a, i] = 0.0
     if sensor == POSITION:
         for a in range(3):
             h[a, _DP + a] = 1.0
@@ -612,8 +597,9 @@ def _fuse(ep, es, sensor, value, t_sample_s):
     if not accept:
         es.rejected[sensor] += 1
         return False
-    dx = np.zeros(ERR_SIZE)
-    u = np.empty(ERR_SIZE)
+    dx, u = es.work_dx, es.work_u
+    for i in range(ERR_SIZE):
+        dx[i] = 0.0
     n_est = _DBG if aligning else ERR_SIZE
     for a in range(size):
         _scalar_update(es.P, dx, h[a], nu[a], r[a], u, n_est)
@@ -664,7 +650,7 @@ def _delayed_step(ep, es, slot):
     if not es.has_prev:  # the first interval: its end sample alone
         g0[:] = gyro
         a0[:] = accel
-    _propagate_covariance(ep, es.P, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt)
+    _propagate_covariance(ep, es.P, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, es.work_F)
     _strapdown_into(es.p_W, es.v_W, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, ep.gravity_mps2)
     g0[:] = gyro
     a0[:] = accel

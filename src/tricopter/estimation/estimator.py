@@ -29,6 +29,7 @@ import numba as nb
 import numpy as np
 
 from ..params import new_record
+from ..rotation import quat_exp_core, quat_mul_core
 from ..sensors.flight import BARO, MAG, NEW_IMU, POS, FlightSensorConfig
 from ..streams import standard_normal
 from .complementary import (
@@ -254,14 +255,6 @@ def estimator_record(config: EstimatorConfig, sensors: FlightSensorConfig | None
     return e
 
 
-@nb.njit(cache=True, inline="always")
-def _quat_mul(a, b, out):
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
-
-
 @nb.njit(cache=True)
 def reset_estimator_into(e, stream, x, t_s):
     """Start the estimator at ``t_s`` from the true state ``x`` minus its initial error (9 normals
@@ -277,14 +270,9 @@ def reset_estimator_into(e, stream, x, t_s):
         p[i] = x[i] - err[i]
         v[i] = x[3 + i] - err[3 + i]
     # q_hat = q_true (x) exp(-dtheta)
-    th = -err[6:9]
-    angle = math.sqrt(th[0] * th[0] + th[1] * th[1] + th[2] * th[2])
-    dq = np.array([1.0, 0.0, 0.0, 0.0])
-    if angle > 0.0:
-        s = math.sin(0.5 * angle) / angle
-        dq[0], dq[1], dq[2], dq[3] = math.cos(0.5 * angle), th[0] * s, th[1] * s, th[2] * s
+    dw, dx, dy, dz = quat_exp_core(-err[6], -err[7], -err[8])
     q = np.empty(4)
-    _quat_mul(x[6:10], dq, q)
+    q[0], q[1], q[2], q[3] = quat_mul_core(x[6], x[7], x[8], x[9], dw, dx, dy, dz)
     zero = np.zeros(3)
     if e.kind == ESKF:
         eskf_reset_into(e.eskf_p, e.eskf, t_s, p, v, q, zero, zero, e.P0_diag)

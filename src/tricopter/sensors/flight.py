@@ -154,6 +154,7 @@ FLIGHT_STATE = np.dtype(
         ("avail", "f8", (AIDING, VALUE_SIZE)),
         ("prev_t_s", "f8", (AIDING,)),
         ("prev", "f8", (AIDING, VALUE_SIZE)),
+        ("sample", "f8", (VALUE_SIZE,)),  # scratch: the sample being taken
     ],
     align=True,
 )
@@ -503,7 +504,7 @@ def reset_flight_into(fp, fs, streams, x):
     fs.baro_drift_m = fp.baro_drift_initial_m * standard_normal(streams[STREAM_AIDING])
     _take_imu(fp, fs, streams, 0.0, x, np.zeros(3), x[_Q : _Q + 4])
     fs.next_imu_s = fp.imu_period_s
-    value = np.zeros(VALUE_SIZE)
+    value = fs.sample
     for sensor in range(AIDING):
         fs.fifo_head[sensor] = 0
         fs.fifo_count[sensor] = 0
@@ -542,7 +543,7 @@ def sample_flight_into(fp, fs, streams, t, x, a_W, q_mid):
         _take_imu(fp, fs, streams, t, x, a_W, q_mid)
         fs.next_imu_s += fp.imu_period_s
         new |= NEW_IMU
-    value = np.empty(VALUE_SIZE)
+    value = fs.sample
     for sensor in range(AIDING):
         if t >= fs.next_s[sensor] - _EPS_S:
             n = _take_aiding(fp, fs, streams, sensor, t, x, value)
