@@ -259,7 +259,6 @@ def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
     import time
 
     from .experiments import jin2017
-    from .outputs import save_with_fallback
 
     controllers = tuple(args.controllers) if args.controllers else jin2017.CONTROLLERS
     scenarios = jin2017.experiment_scenarios(
@@ -275,19 +274,51 @@ def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
     results, metrics = jin2017.run_experiment(workers=args.workers, show_progress=not args.quiet, scenarios=scenarios)
     wall = time.perf_counter() - t0
 
-    def write(directory: Path) -> list[Path]:
-        paths = jin2017.write_outputs(results, metrics, directory)
-        # timing is not a result: it goes beside metrics.json, which stays identical for the same seed
-        (directory / "timing.json").write_text(json.dumps({"wall_time_s": wall, "workers": args.workers}) + "\n")
+    return _save_report(
+        lambda d: jin2017.write_outputs(results, metrics, d), out, "jin2017", jin2017.metrics_markdown(metrics),
+        wall, args.workers,
+    )  # fmt: skip
+
+
+def _save_report(write, out: Path, name: str, markdown: str, wall: float, workers: int) -> int:
+    """Write a report with ``write(directory)`` (to a temporary directory if ``out`` fails) and
+    ``timing.json`` beside it (timing is not a result: ``metrics.json`` stays identical for the
+    same seed); print its table."""
+    from .outputs import save_with_fallback
+
+    def write_all(directory: Path) -> list[Path]:
+        paths = write(directory)
+        (directory / "timing.json").write_text(json.dumps({"wall_time_s": wall, "workers": workers}) + "\n")
         return paths
 
-    where, paths, problem = save_with_fallback(write, out, "jin2017")
-    print(jin2017.metrics_markdown(metrics))
+    where, paths, problem = save_with_fallback(write_all, out, name)
+    print(markdown)
     print(f"wall time {wall:.1f} s; wrote {len(paths)} files under {where}")
     if problem:
         _note(f"error: {problem}; the results are in {where}")
         return EXIT_ELSEWHERE
     return EXIT_OK
+
+
+def _cmd_tracking(args: argparse.Namespace) -> int:
+    import time
+
+    from .experiments import tracking
+    from .outputs import check_output_dir
+
+    cases = tuple(args.cases) if args.cases else tracking.CASES
+    kinds = tuple(args.controllers) if args.controllers else tracking.KINDS
+    out = check_output_dir(args.out)
+    _note(f"tracking suite: {len(cases)} cases x {len(kinds)} inner kinds on {args.workers} processes")
+    t0 = time.perf_counter()
+    notify = None if args.quiet else _note
+    metrics, traces = tracking.run_suite(cases, kinds, workers=args.workers, notify=notify)
+    wall = time.perf_counter() - t0
+
+    return _save_report(
+        lambda d: tracking.write_outputs(metrics, traces, d), out, "tracking", tracking.metrics_markdown(metrics),
+        wall, args.workers,
+    )  # fmt: skip
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -356,6 +387,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     _removed_backend_option(p)
     p.set_defaults(func=_cmd_reproduce)
+
+    from .experiments.tracking import CASES, KINDS
+
+    p = sub.add_parser("tracking", help="the position-tracking suite: every case x inner kind (metrics, figures)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--cases", nargs="+", choices=CASES, help="default: all")
+    p.add_argument("--controllers", nargs="+", choices=KINDS, help="default: all inner kinds")
+    p.add_argument("--workers", type=_bounded(int, 0, strict=True, upper=64), default=2, help="parallel processes")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_cmd_tracking)
 
     p = sub.add_parser("linearize", help="hover linear models (12- and 10-state) and per-channel transfer functions")
     p.add_argument("--vehicle", default="yang2013", help="preset name or vehicle TOML file")

@@ -26,6 +26,8 @@ def _seen(result) -> dict:
     from .estimation import has_estimate
 
     return {**_MEAS, "label": "estimated"} if has_estimate(result) else _MEAS
+
+
 _REF = {"color": "k", "lw": 1.0, "ls": "--", "label": "reference"}
 
 

@@ -3,9 +3,13 @@
 Once per control period, from the estimate (what the controller sees: ``p_W``, ``v_W``, yaw) and
 the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, yaw):
 
-1. the desired acceleration ``a = a_d + K_p e_p + K_v e_v + K_i integral(e_p)`` horizontally
-   (``e = desired - estimate``; the integral clamped to ``integral_max_mps2`` and frozen while the
-   tilt is at its limit), ``a_d`` vertically (the inner kind holds the altitude itself);
+1. the desired acceleration ``a = a_d + K_v (v_d + c - v) + K_i integral(e_p)`` horizontally,
+   with the position correction ``c = (K_p / K_v) e_p`` limited in length to
+   ``max_correction_speed_mps`` (``e = desired - estimate``): the PID law ``a_d + K_p e_p + K_v e_v
+   + K_i integral(e_p)`` while the error is small, and a bounded approach speed when it is large
+   (a start metres away, as on GNSS, would otherwise saturate the tilt and overshoot in a limit
+   cycle); the integral clamped to ``integral_max_mps2`` and frozen while the tilt is at its
+   limit; ``a_d`` vertically (the inner kind holds the altitude itself);
 2. the desired specific force ``f = a - g_W`` (``g_W = [0, 0, -g]``), its horizontal part limited
    to the tilt limit ``max_tilt_deg``;
 3. the attitude whose rotor force points along ``f`` at the vehicle's estimated heading (Z-Y-X):
@@ -15,14 +19,20 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    cos alpha)`` from the last command, the allocation's own model), and the roll must be larger by
    ``atan(s)`` (about 2.65 deg at the jin2017 hover) for that force to point along ``f``
    (low-passed over ``lean_tau_s``: the tilt command moves with every yaw correction), with the
-   trajectory's yaw reached at most at ``max_yaw_rate_degps`` from the heading the vehicle starts
-   with;
+   trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
+   or behind) caught up at most ``max_yaw_rate_degps`` faster;
 4. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
    and pitch rates from the feedforward part, the trajectory's acceleration half a period ahead
    and behind: the jerk fed forward), ``eta_ddot_d = [0, 0, 0, a_d,z]``.
 
 The inner kind (adaptive_st, hinf, pid, lqg, cascaded_pid) sees nothing different from a fixed
 set point: ``[trajectory]`` in a scenario adds this loop in front of it.
+
+A mission's landing is detected here, from the estimate alone: once its descent has begun, an
+estimated height within :data:`LANDED_HEIGHT_M` of the landing point's and an estimated vertical
+speed below :data:`LANDED_SPEED_MPS` for :data:`LANDED_HOLD_S` mean the vehicle is down
+(``landed``); from then on the loop (:mod:`tricopter.sim.loop`) holds the motors at idle and the
+tail level, as an autopilot disarms after its land detector fires.
 """
 
 from __future__ import annotations
@@ -38,6 +48,9 @@ from ..references.trajectory import TRAJ_SIZE, trajectory_into
 from ..rotation import wrap_angle_core
 
 __all__ = [
+    "LANDED_HEIGHT_M",
+    "LANDED_HOLD_S",
+    "LANDED_SPEED_MPS",
     "POSITION_CONTROL",
     "POSITION_LOG_NAMES",
     "POSITION_LOG_SIZE",
@@ -56,11 +69,13 @@ POSITION_CONTROL = np.dtype(
         ("k_v", "f8", (2,)),  # 1/s
         ("k_i", "f8", (2,)),  # 1/s^3
         ("integral_max_mps2", "f8"),
+        ("max_correction_mps", "f8"),
+        ("max_feedback_mps2", "f8"),
         ("tan_max_tilt", "f8"),
         ("gravity_mps2", "f8"),
         ("side_force", "i8"),  # whether to lean for the tail's side force (the nominal model has one)
-        ("lean_a", "f8"),
-        ("max_yaw_rate_radps", "f8"),  # the lean's low-pass factor per period (the tilt command chatters with yaw)
+        ("lean_a", "f8"),  # the lean's low-pass factor per period (the tilt command chatters with yaw)
+        ("max_yaw_rate_radps", "f8"),  # catching up beyond the trajectory's own yaw rate
         ("period_s", "f8"),
     ],
     align=True,
@@ -73,6 +88,8 @@ POSITION_STATE = np.dtype(
         ("lean_rad", "f8"),
         ("yaw_rad", "f8"),  # the last yaw set point, unwrapped (the inner kinds do not wrap)
         ("started", "i8"),
+        ("landed", "i8"),  # a mission's landing detected: the motors idle
+        ("land_timer_s", "f8"),  # how long the landing conditions have held
         ("scratch", "f8", (TRAJ_SIZE,)),
     ],
     align=True,
@@ -85,11 +102,15 @@ POSITION_LOG_NAMES: tuple[str, ...] = (
     "pos_ctrl_a_x_mps2",
     "pos_ctrl_a_y_mps2",
     "pos_ctrl_lean_rad",
+    "pos_ctrl_landed",
 )
 """Logged columns of a run with a trajectory: the trajectory, the commanded horizontal
 acceleration and the tail's lean."""
 POSITION_LOG_SIZE = len(POSITION_LOG_NAMES)
 _MAX_LEAN_RAD = math.radians(10.0)
+LANDED_HEIGHT_M = 0.1
+LANDED_SPEED_MPS = 0.05
+LANDED_HOLD_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -105,6 +126,8 @@ class PositionGains:
     k_v: float | None = None
     k_i: float | None = None
     integral_max_mps2: float = 2.0
+    max_correction_speed_mps: float = 2.0
+    max_feedback_accel_mps2: float = 3.0
     max_tilt_deg: float = 30.0
     lean_for_side_force: bool = True
     lean_tau_s: float = 1.0
@@ -125,6 +148,8 @@ def position_params(gains: PositionGains, gravity_mps2: float, side_force: bool,
     k_p, k_v, k_i = gains.resolved()
     pc.k_p[:], pc.k_v[:], pc.k_i[:] = k_p, k_v, k_i
     pc.integral_max_mps2 = gains.integral_max_mps2
+    pc.max_correction_mps = gains.max_correction_speed_mps
+    pc.max_feedback_mps2 = gains.max_feedback_accel_mps2
     pc.tan_max_tilt = math.tan(math.radians(gains.max_tilt_deg))
     pc.gravity_mps2 = gravity_mps2
     pc.side_force = int(side_force and gains.lean_for_side_force)
@@ -142,6 +167,8 @@ def reset_position_into(ps):
         ps.a_cmd_mps2[i] = 0.0
     ps.lean_rad = 0.0
     ps.started = 0
+    ps.landed = 0
+    ps.land_timer_s = 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -174,12 +201,17 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     traj = ps.traj
     trajectory_into(t, tr, traj)
     g = pc.gravity_mps2
+    if t >= tr.land_from_s and not ps.landed:
+        down = y[8] < tr.land_z_m + LANDED_HEIGHT_M and abs(y[11]) < LANDED_SPEED_MPS
+        ps.land_timer_s = ps.land_timer_s + pc.period_s if down else 0.0
+        ps.landed = ps.land_timer_s >= LANDED_HOLD_S - 1e-9
     # the yaw set point: from the estimate's heading at the start, then towards the trajectory's
     # the short way (along a path, atan2 jumps at +-pi) at most max_yaw_rate (a heading that
     # appears only once the path moves must not be a step)
     last = ps.yaw_rad if ps.started else y[2]
     step = wrap_angle_core(traj[12] - last)
-    max_step = pc.max_yaw_rate_radps * pc.period_s
+    # the trajectory's own rate is followed; catching up beyond it is limited
+    max_step = (abs(traj[13]) + pc.max_yaw_rate_radps) * pc.period_s
     if abs(step) > max_step:  # catching up: the inner loop's own yaw feedback, no rate fed forward
         step = max_step if step > 0.0 else -max_step
     yaw_rate = traj[13]
@@ -197,8 +229,28 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     ps.lean_rad = lean
     ps.yaw_rad, ps.started = yaw_d, 1
     # the desired horizontal acceleration
-    a0 = traj[6] + pc.k_p[0] * (traj[0] - y[6]) + pc.k_v[0] * (traj[3] - y[9]) + pc.k_i[0] * ps.integral_m_s[0]
-    a1 = traj[7] + pc.k_p[1] * (traj[1] - y[7]) + pc.k_v[1] * (traj[4] - y[10]) + pc.k_i[1] * ps.integral_m_s[1]
+    # the position correction as a velocity (K_p / K_v e_p), its length limited
+    c0 = pc.k_p[0] / pc.k_v[0] * (traj[0] - y[6]) if pc.k_v[0] > 0.0 else 0.0
+    c1 = pc.k_p[1] / pc.k_v[1] * (traj[1] - y[7]) if pc.k_v[1] > 0.0 else 0.0
+    c = math.sqrt(c0 * c0 + c1 * c1)
+    if c > pc.max_correction_mps:
+        c0, c1 = c0 * pc.max_correction_mps / c, c1 * pc.max_correction_mps / c
+    if pc.k_v[0] > 0.0:
+        a0 = traj[6] + pc.k_v[0] * (traj[3] + c0 - y[9])
+    else:
+        a0 = traj[6] + pc.k_p[0] * (traj[0] - y[6])
+    if pc.k_v[1] > 0.0:
+        a1 = traj[7] + pc.k_v[1] * (traj[4] + c1 - y[10])
+    else:
+        a1 = traj[7] + pc.k_p[1] * (traj[1] - y[7])
+    a0 += pc.k_i[0] * ps.integral_m_s[0]
+    a1 += pc.k_i[1] * ps.integral_m_s[1]
+    # the feedback's part limited in length (the trajectory's own acceleration is not)
+    f0, f1 = a0 - traj[6], a1 - traj[7]
+    f = math.sqrt(f0 * f0 + f1 * f1)
+    if f > pc.max_feedback_mps2:
+        a0 = traj[6] + f0 * pc.max_feedback_mps2 / f
+        a1 = traj[7] + f1 * pc.max_feedback_mps2 / f
     az = g + traj[8]
     ax, ay, saturated = _limit(a0, a1, az, pc.tan_max_tilt)
     if not saturated:
@@ -235,3 +287,4 @@ def position_log_into(ps, out):
     out[9] = ps.traj[12]
     out[10], out[11] = ps.a_cmd_mps2[0], ps.a_cmd_mps2[1]
     out[12] = ps.lean_rad
+    out[13] = ps.landed

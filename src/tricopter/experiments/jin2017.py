@@ -12,20 +12,16 @@ from __future__ import annotations
 
 import copy
 import json
-import multiprocessing
-import signal
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._threads import one_blas_thread, set_one_blas_thread
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
 from ..errors import Interrupted
 from ..params import read_toml
-from ..sim.interrupt import stop_requests
+from ..sim.parallel import run_jobs
 from ..sim.progress import percent_lines
 from ..sim.results import SimResult
 from ..sim.run import run_scenario
@@ -183,45 +179,22 @@ def experiment_metrics(result: SimResult, b_true: float = B_TRUE, r_true: float 
     return out
 
 
-_WORKER: dict[str, Any] = {}
-"""A worker process's stop event (set by the parent on Ctrl-C), from :func:`_worker_init`."""
-
-
-def _worker_init(stop_event) -> None:
-    # the parent decides what Ctrl-C means; the worker stops its run when the event is set
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER["stop"] = stop_event.is_set
-    set_one_blas_thread()
-
-
 def _run_one(args: tuple[str, Any, bool], stop: Callable[[], bool] | None = None) -> SimResult:
     controller, scenario, show_progress = args
     progress = percent_lines(f"  {controller:<12}")
-    stop = stop or _WORKER.get("stop")
     return run_scenario(scenario, progress=progress if show_progress else None, stop=stop)
 
 
 def _fly(jobs: list, workers: int) -> list[SimResult]:
     """Each job in its own process (or here, for one worker); Ctrl-C or SIGTERM stops every run
     at its current moment and raises :class:`~tricopter.errors.Interrupted`."""
-    with stop_requests() as stopped:
-        if workers > 1 and len(jobs) > 1:
-            event = multiprocessing.get_context().Event()
-            with ProcessPoolExecutor(
-                max_workers=min(workers, len(jobs)), initializer=_worker_init, initargs=(event,)
-            ) as pool:
-                pending = [pool.submit(_run_one, j) for j in jobs]
-                while not all(f.done() for f in pending):
-                    wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    if stopped():
-                        event.set()
-                runs = [f.result() for f in pending]
-        else:
-            with one_blas_thread():
-                runs = [_run_one(j, stop=stopped) for j in jobs]
-    cut = [r for r in runs if r.termination == "interrupted"]
-    if cut or stopped():
-        at = ", ".join(f"{j[0]} at t = {r.t_end_s:.2f} s" for j, r in zip(jobs, runs, strict=True))
+    runs, stopped = run_jobs(_run_one, jobs, workers)
+    cut = [r for r in runs if r is None or r.termination == "interrupted"]
+    if cut or stopped:
+        at = ", ".join(
+            f"{j[0]} at t = {r.t_end_s:.2f} s" if r is not None else f"{j[0]} not started"
+            for j, r in zip(jobs, runs, strict=True)
+        )
         raise Interrupted(f"interrupted ({at}): nothing written; run the command again to start over")
     return runs
 

@@ -7,13 +7,15 @@ available at ``t + latency_s``, held until the next one):
 
 IMU (every ``imu.rate_hz``, no latency)
     gyro ``w_B + b_g + n_g`` (rad/s, body) and accelerometer ``R_WB^T (a_W - g_W) + b_a + n_a``
-    (m/s^2, body): the specific force, so that at rest it reads the negated gravity vector ``-g_W =
-    [0, 0, +g]`` expressed in the body (+9.81 m/s^2 on a level body's z axis). ``a_W`` is the truth
-    plant's own acceleration over the plant step just taken, ``(v_W(t) - v_W(t - dt)) / dt``, so it
-    holds drag, wind, disturbances and the ground contact (a vehicle resting on the ground reads
-    ``+g``; a vehicle in free fall reads zero). White noise from noise densities (``sigma =
-    density sqrt(rate)`` per sample); each bias an initial draw per run, then a random walk or a
-    first-order Gauss-Markov process.
+    (m/s^2, body), each the mean over the plant steps since its last sample (as a delta-angle and
+    delta-velocity IMU reports them, so nothing between two samples is lost): the specific force,
+    so that at rest it reads the negated gravity vector ``-g_W = [0, 0, +g]`` expressed in the
+    body (+9.81 m/s^2 on a level body's z axis). ``a_W`` is the truth plant's own acceleration
+    over each plant step, ``(v_W(t) - v_W(t - dt)) / dt``, so it holds drag, wind, disturbances
+    and the ground contact (a vehicle resting on the ground reads ``+g``; a vehicle in free fall
+    reads zero; a touchdown shows as the step that stops it). White noise from noise densities
+    (``sigma = density sqrt(rate)`` per sample); each bias an initial draw per run, then a random
+    walk or a first-order Gauss-Markov process.
 barometer
     altitude ``z + d + n`` with ``d`` a slow random-walk drift.
 magnetometer
@@ -140,7 +142,11 @@ FLIGHT_STATE = np.dtype(
         ("pos_bias_m", "f8", (3,)),
         ("next_imu_s", "f8"),
         ("next_s", "f8", (AIDING,)),
-        # the latest IMU sample
+        # the IMU's sums over its sample interval (it reports their means, as a delta-angle and
+        # delta-velocity IMU does) and its latest sample
+        ("imu_sum_gyro_radps", "f8", (3,)),
+        ("imu_sum_accel_mps2", "f8", (3,)),
+        ("imu_steps", "f8"),
         ("imu_t_s", "f8"),
         ("gyro_radps", "f8", (3,)),
         ("accel_mps2", "f8", (3,)),
@@ -418,21 +424,40 @@ def _bias_step(b, a, drive, stream):
 
 
 @nb.njit(cache=True, inline="always")
-def _take_imu(fp, fs, streams, t, x, a_W, q_mid):
-    """One IMU sample at ``t`` of the state ``x`` that accelerated at ``a_W`` over the last plant
-    step, in the body axes of the attitude ``q_mid`` at the middle of that step (the body turns
-    within the step; its axes at mid-step make the reading exact to second order)."""
+def _sum_imu(fp, fs, x, a_W, q_mid):
+    """Add the plant step just taken to the IMU's sums: the body rate at its end and the specific
+    force ``a_W - g_W`` (``g_W = [0, 0, -g]``) in the body axes of the attitude ``q_mid`` at its
+    middle (the body turns within the step; its axes at mid-step make the reading exact to second
+    order)."""
+    fx, fy, fz = a_W[0], a_W[1], a_W[2] + fp.gravity_mps2
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(q_mid[0], q_mid[1], q_mid[2], q_mid[3])
+    fs.imu_sum_accel_mps2[0] += r00 * fx + r10 * fy + r20 * fz
+    fs.imu_sum_accel_mps2[1] += r01 * fx + r11 * fy + r21 * fz
+    fs.imu_sum_accel_mps2[2] += r02 * fx + r12 * fy + r22 * fz
+    for i in range(3):
+        fs.imu_sum_gyro_radps[i] += x[_W + i]
+    fs.imu_steps += 1.0
+
+
+@nb.njit(cache=True, inline="always")
+def _take_imu(fp, fs, streams, t):
+    """One IMU sample at ``t``: the means of its sums over the plant steps since the last one (so
+    that a short event, such as the ground stopping the vehicle within one plant step, shows in
+    the mean as it does in a real IMU's delta velocity), with biases and noise."""
     s = streams[STREAM_IMU]
     _bias_step(fs.gyro_bias_radps, fp.gyro_bias_a, fp.gyro_bias_drive_radps, s)
     _bias_step(fs.accel_bias_mps2, fp.accel_bias_a, fp.accel_bias_drive_mps2, s)
-    # specific force in W (z up): a - g_W with g_W = [0, 0, -g]; into B with R_WB^T
-    fx, fy, fz = a_W[0], a_W[1], a_W[2] + fp.gravity_mps2
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(q_mid[0], q_mid[1], q_mid[2], q_mid[3])
-    f_B = (r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz)
+    inv = 1.0 / fs.imu_steps
     for i in range(3):
-        fs.gyro_radps[i] = x[_W + i] + fs.gyro_bias_radps[i] + fp.gyro_white_radps * standard_normal(s)
+        w = fs.imu_sum_gyro_radps[i] * inv
+        fs.gyro_radps[i] = w + fs.gyro_bias_radps[i] + fp.gyro_white_radps * standard_normal(s)
     for i in range(3):
-        fs.accel_mps2[i] = f_B[i] + fs.accel_bias_mps2[i] + fp.accel_white_mps2 * standard_normal(s)
+        f = fs.imu_sum_accel_mps2[i] * inv
+        fs.accel_mps2[i] = f + fs.accel_bias_mps2[i] + fp.accel_white_mps2 * standard_normal(s)
+    for i in range(3):
+        fs.imu_sum_gyro_radps[i] = 0.0
+        fs.imu_sum_accel_mps2[i] = 0.0
+    fs.imu_steps = 0.0
     fs.imu_t_s = t
 
 
@@ -502,7 +527,11 @@ def reset_flight_into(fp, fs, streams, x):
     for i in range(3):
         fs.pos_bias_m[i] = fp.pos_bias_initial_m[i] * standard_normal(streams[STREAM_POS])
     fs.baro_drift_m = fp.baro_drift_initial_m * standard_normal(streams[STREAM_AIDING])
-    _take_imu(fp, fs, streams, 0.0, x, np.zeros(3), x[_Q : _Q + 4])
+    for i in range(3):
+        fs.imu_sum_gyro_radps[i] = fs.imu_sum_accel_mps2[i] = 0.0
+    fs.imu_steps = 0.0
+    _sum_imu(fp, fs, x, np.zeros(3), x[_Q : _Q + 4])
+    _take_imu(fp, fs, streams, 0.0)
     fs.next_imu_s = fp.imu_period_s
     value = fs.sample
     for sensor in range(AIDING):
@@ -539,8 +568,9 @@ def sample_flight_into(fp, fs, streams, t, x, a_W, q_mid):
         whose sample became available.
     """
     new = 0
+    _sum_imu(fp, fs, x, a_W, q_mid)
     if t >= fs.next_imu_s - _EPS_S:
-        _take_imu(fp, fs, streams, t, x, a_W, q_mid)
+        _take_imu(fp, fs, streams, t)
         fs.next_imu_s += fp.imu_period_s
         new |= NEW_IMU
     value = fs.sample

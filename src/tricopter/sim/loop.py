@@ -69,7 +69,7 @@ from ..sensors.flight import (
 from ..sensors.suite import MEAS_SIZE, N_SENSOR_STREAMS, SENSOR_PARAMS, SENSOR_STATE, measure_into
 from ..state import EXT_SIZE, INPUT_SIZE, Q_WB, STATE_SIZE, V_W
 from ..streams import STREAM_SIZE
-from .online_metrics import METRICS, fold_sample_into
+from .online_metrics import METRICS, fold_sample_into, fold_touchdown_into
 
 __all__ = [
     "ESTIMATOR_STREAM",
@@ -237,6 +237,10 @@ def _log(run, t, sig, stride, k, log, sig_log, row):
 @nb.njit(cache=True, inline="always")
 def _saturate(run):
     p = run.vehicle
+    if run.position.active and run.position_state.landed:  # a mission is over: the motors idle
+        for i in range(3):
+            run.u[i] = p.speed_min_radps
+        run.u[3] = 0.0
     for i in range(3):
         run.u_applied[i] = min(max(run.u[i], p.speed_min_radps), p.speed_max_radps)
     run.u_applied[3] = min(max(run.u[3], -p.tilt_max_rad), p.tilt_max_rad)
@@ -324,7 +328,7 @@ def fly_period(run, sig, k, stride, log, sig_log, row):
     _sample(run, t, lo, hi, run.ext)
     run.ext_row[:] = run.ext
     row = _log(run, t, sig, stride, k, log, sig_log, row)
-    fold_sample_into(run.metrics, t, run.x, run.y, run.ref, sig)
+    fold_sample_into(run.metrics, t, run.x, run.y, run.ref, sig, run.position_state.traj)
     for i in range(INPUT_SIZE):
         if not math.isfinite(run.u[i]):
             return NONFINITE_COMMAND, t, row
@@ -349,6 +353,7 @@ def fly_period(run, sig, k, stride, log, sig_log, row):
                 run.flight, run.flight_state, run.streams[:N_SENSOR_STREAMS], t_now, run.x, run.a_W, run.q_mid
             )
             estimator_step_into(run.estimator, run.flight_state, new)
+        fold_touchdown_into(run.metrics, impact)
         if impact > run.ground_impact_speed_mps:
             return GROUND_IMPACT, t_now, row
         if _tilt_exceeded(run.x, run.max_tilt_rad, run.tilt_sin_safe, run.tilt_tan_safe):
@@ -381,7 +386,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
         _log_extra(run, r.extra)
         sig_log[row, :] = sig
         row += 1
-    fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig)
+    fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig, run.position_state.traj)
     return row
 
 

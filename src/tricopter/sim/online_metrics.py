@@ -6,8 +6,13 @@ holds) :func:`fold_sample_into` updates, per window and channel (roll, pitch, ya
 altitude in m): the maximum absolute TRUE and MEASURED error against the reference, their sums
 of squares, the sum and the count; per event and channel the recovery tracker of
 :func:`tricopter.analysis.metrics.recovery_time`; and the value of named controller signals at
-given times. :func:`finalize` turns the accumulators (a :data:`METRICS` record) into the same
-numbers the offline functions give on a whole trajectory (:func:`metrics_from_result`, used by
+given times. With a position trajectory (``MetricSpec.position``) the same window statistics are
+kept for the position error against the trajectory, per axis and as a distance (``pos_x_m``,
+``pos_y_m``, ``pos_z_m``, ``pos_m``: TRUE position, and the estimate for the ``_meas``
+statistics), with the vehicle's touchdowns (arrivals on the ground from the air, each plant
+step: their number and the last and the largest speed). :func:`finalize` turns the
+accumulators (a :data:`METRICS` record) into the same numbers the offline functions give on a
+whole trajectory (:func:`metrics_from_result`, used by
 the tests to check the online code), so a batch of thousands of runs keeps only a row of numbers
 per run.
 """
@@ -23,7 +28,7 @@ import numpy as np
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
 from ..params import new_record
 from ..rotation import euler_from_quat_core, wrap_angle_core
-from ..state import I_P_Z, Q_WB
+from ..state import I_P_Z, P_W, Q_WB
 
 __all__ = [
     "MAX_EVENTS",
@@ -42,6 +47,9 @@ MAX_WINDOWS = 16
 MAX_EVENTS = 16
 MAX_SIGNALS = 16
 _N_CH = len(CHANNELS)
+POSITION_CHANNELS = ("pos_x_m", "pos_y_m", "pos_z_m", "pos_m")
+"""The position channels: the error of each axis and the distance to the trajectory (m)."""
+_N_POS = len(POSITION_CHANNELS)
 _DEG = 180.0 / math.pi
 _Q, _PZ = Q_WB.start, I_P_Z
 
@@ -78,6 +86,11 @@ METRICS = np.dtype(
         ("signal_index", "i8", (MAX_SIGNALS,)),  # -1: the controller has no such signal (stays NaN)
         ("signal_time_s", "f8", (MAX_SIGNALS,)),
         ("signal_value", "f8", (MAX_SIGNALS,)),
+        ("position", "i8"),  # fold the position channels
+        ("pos_window", WINDOW_STATS, (MAX_WINDOWS, _N_POS)),
+        ("touchdowns", "f8"),
+        ("touchdown_speed_mps", "f8"),  # the last arrival's (NaN: none)
+        ("max_touchdown_speed_mps", "f8"),
     ],
     align=True,
 )
@@ -100,6 +113,8 @@ class MetricSpec:
     signals : dict of str to (str, float)
         Output name -> ``(controller signal name, time_s)``: the signal at the first sample with
         ``t >= time_s``.
+    position : bool
+        Keep the position channels and touchdowns (runs with a trajectory).
     """
 
     windows: dict[str, tuple[float, float]] = field(default_factory=lambda: {"all": (0.0, math.inf)})
@@ -107,6 +122,7 @@ class MetricSpec:
     bands: tuple[float, float, float, float] = (1.0, 1.0, 3.0, 0.05)
     hold_s: float = 2.0
     signals: dict[str, tuple[str, float]] = field(default_factory=dict)
+    position: bool = False
 
     def __post_init__(self) -> None:
         for what, items, limit in (
@@ -137,6 +153,11 @@ def metrics_record(spec: MetricSpec, signal_names: tuple[str, ...], strict: bool
     rec.recovery["last_s"] = np.nan
     rec.band[:] = spec.bands
     rec.hold_s = spec.hold_s
+    rec.position = int(spec.position)
+    rec.pos_window["max_abs"] = -np.inf
+    rec.pos_window["max_abs_meas"] = -np.inf
+    rec.touchdown_speed_mps = np.nan
+    rec.max_touchdown_speed_mps = np.nan
     rec.n_signals = len(spec.signals)
     rec.signal_value[:] = np.nan
     for k, (out_name, (name, t_s)) in enumerate(spec.signals.items()):
@@ -150,20 +171,26 @@ def metrics_record(spec: MetricSpec, signal_names: tuple[str, ...], strict: bool
 
 
 @nb.njit(cache=True, inline="always")
+def _fold_window(s, e, em):
+    """One error ``e`` (true) and ``em`` (measured) into a window's statistics ``s``."""
+    ae, aem = abs(e), abs(em)
+    if ae > s.max_abs:
+        s.max_abs = ae
+    s.sum_sq += e * e
+    s.sum_e += e
+    s.n += 1.0
+    if aem > s.max_abs_meas:
+        s.max_abs_meas = aem
+    s.sum_sq_meas += em * em
+
+
+@nb.njit(cache=True, inline="always")
 def _fold(m, c, e, em, t):
     """One channel's error ``e`` (true) and ``em`` (measured) into every window and event."""
-    ae, aem = abs(e), abs(em)
+    ae = abs(e)
     for w in range(m.n_windows):
         if t >= m.window_s[w, 0] and t < m.window_s[w, 1]:
-            s = m.window[w, c]
-            if ae > s.max_abs:
-                s.max_abs = ae
-            s.sum_sq += e * e
-            s.sum_e += e
-            s.n += 1.0
-            if aem > s.max_abs_meas:
-                s.max_abs_meas = aem
-            s.sum_sq_meas += em * em
+            _fold_window(m.window[w, c], e, em)
     for k in range(m.n_events):
         if t < m.event_s[k]:
             continue
@@ -180,10 +207,37 @@ def _fold(m, c, e, em, t):
             r.candidate_s = t
 
 
+@nb.njit(cache=True, inline="always")
+def _fold_position(m, t, x, y, p_ref):
+    for w in range(m.n_windows):
+        if t >= m.window_s[w, 0] and t < m.window_s[w, 1]:
+            d2 = d2m = 0.0
+            for a in range(3):
+                e, em = x[a] - p_ref[a], y[6 + a] - p_ref[a]
+                _fold_window(m.pos_window[w, a], e, em)
+                d2 += e * e
+                d2m += em * em
+            _fold_window(m.pos_window[w, 3], math.sqrt(d2), math.sqrt(d2m))
+
+
+@nb.njit(cache=True, inline="always")
+def fold_touchdown_into(m, impact_mps):
+    """A plant step's ground contact (:func:`~tricopter.dynamics.integrate.ground_contact_into`'s
+    result: > 0 an arrival from the air at that downward speed)."""
+    if impact_mps > 0.0:
+        m.touchdowns += 1.0
+        m.touchdown_speed_mps = impact_mps
+        if not impact_mps <= m.max_touchdown_speed_mps:  # NaN at first
+            m.max_touchdown_speed_mps = impact_mps
+
+
 @nb.njit(cache=True)
-def fold_sample_into(m, t, x, y, ref, sig):
+def fold_sample_into(m, t, x, y, ref, sig, p_ref):
     """Fold one logged sample (true state ``x``, measurement ``y``, reference ``ref``, controller
-    signals ``sig`` at time ``t``) into the :data:`METRICS` record ``m``."""
+    signals ``sig`` at time ``t``; the trajectory's position ``p_ref``, used with
+    ``m.position``) into the :data:`METRICS` record ``m``."""
+    if m.position:
+        _fold_position(m, t, x, y, p_ref)
     roll, pitch, yaw = euler_from_quat_core(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
     _fold(m, 0, wrap_angle_core(roll - ref[0]) * _DEG, wrap_angle_core(y[0] - ref[0]) * _DEG, t)
     _fold(m, 1, wrap_angle_core(pitch - ref[1]) * _DEG, wrap_angle_core(y[1] - ref[1]) * _DEG, t)
@@ -205,7 +259,27 @@ def metric_columns(spec: MetricSpec) -> list[str]:
     for ev in spec.events:
         cols += [f"recovery.{ev}.{ch}_s" for ch in CHANNELS]
     cols += list(spec.signals)
+    if spec.position:
+        for w in spec.windows:
+            for ch in POSITION_CHANNELS:
+                cols += [f"{w}.{ch}.{stat}" for stat in _STATS]
+        cols += ["touchdowns", "touchdown_speed_mps", "max_touchdown_speed_mps"]
     return cols
+
+
+_STATS = ("max_abs", "rms", "mean", "max_abs_meas", "rms_meas")
+
+
+def _window_values(s) -> dict[str, float]:
+    n = float(s["n"])
+    has = n > 0
+    return {
+        "max_abs": float(s["max_abs"]) if has else math.nan,
+        "rms": math.sqrt(s["sum_sq"] / n) if has else math.nan,
+        "mean": float(s["sum_e"] / n) if has else math.nan,
+        "max_abs_meas": float(s["max_abs_meas"]) if has else math.nan,
+        "rms_meas": math.sqrt(s["sum_sq_meas"] / n) if has else math.nan,
+    }
 
 
 def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
@@ -213,14 +287,7 @@ def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
     out: dict[str, float] = {}
     for wi, w in enumerate(spec.windows):
         for c, ch in enumerate(CHANNELS):
-            s = m.window[wi, c]
-            n = float(s["n"])
-            has = n > 0
-            out[f"{w}.{ch}.max_abs"] = float(s["max_abs"]) if has else math.nan
-            out[f"{w}.{ch}.rms"] = math.sqrt(s["sum_sq"] / n) if has else math.nan
-            out[f"{w}.{ch}.mean"] = float(s["sum_e"] / n) if has else math.nan
-            out[f"{w}.{ch}.max_abs_meas"] = float(s["max_abs_meas"]) if has else math.nan
-            out[f"{w}.{ch}.rms_meas"] = math.sqrt(s["sum_sq_meas"] / n) if has else math.nan
+            out.update({f"{w}.{ch}.{k}": v for k, v in _window_values(m.window[wi, c]).items()})
     for k, ev in enumerate(spec.events):
         t_ev = spec.events[ev]
         for c, ch in enumerate(CHANNELS):
@@ -231,6 +298,13 @@ def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
             out[f"recovery.{ev}.{ch}_s"] = float(found - t_ev) if not math.isnan(found) else math.nan
     for k, name in enumerate(spec.signals):
         out[name] = float(m.signal_value[k])
+    if spec.position:
+        for wi, w in enumerate(spec.windows):
+            for c, ch in enumerate(POSITION_CHANNELS):
+                out.update({f"{w}.{ch}.{k}": v for k, v in _window_values(m.pos_window[wi, c]).items()})
+        out["touchdowns"] = float(m.touchdowns)
+        out["touchdown_speed_mps"] = float(m.touchdown_speed_mps)
+        out["max_touchdown_speed_mps"] = float(m.max_touchdown_speed_mps)
     return out
 
 
@@ -261,4 +335,18 @@ def metrics_from_result(result, spec: MetricSpec) -> dict[str, float]:
         series = result.signals[:, result.signal_names.index(sig)]
         i = int(np.searchsorted(t, t_s))
         out[name] = float(series[i]) if i < t.size else math.nan
+    if spec.position:
+        p_ref = np.column_stack([result.extra[:, result.extra_names.index(f"traj_p_W_{a}_m")] for a in "xyz"])
+        e_true = result.state[:, P_W] - p_ref
+        e_meas = result.measurement[:, 6:9] - p_ref
+        errors = [(e_true[:, a], e_meas[:, a]) for a in range(3)]
+        errors.append((np.linalg.norm(e_true, axis=1), np.linalg.norm(e_meas, axis=1)))
+        for w, (t0, t1) in spec.windows.items():
+            for ch, (et, em) in zip(POSITION_CHANNELS, errors, strict=True):
+                st, me = error_stats(t, et, t0, t1), error_stats(t, em, t0, t1)
+                out[f"{w}.{ch}.max_abs"] = num(st["max_abs"])
+                out[f"{w}.{ch}.rms"] = num(st["rms"])
+                out[f"{w}.{ch}.mean"] = num(st["mean"])
+                out[f"{w}.{ch}.max_abs_meas"] = num(me["max_abs"])
+                out[f"{w}.{ch}.rms_meas"] = num(me["rms"])
     return out

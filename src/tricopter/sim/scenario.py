@@ -433,9 +433,11 @@ def scenario_from_table(
     c.finish()
 
     end = (duration, r.where("duration_s"))
+    initial = _read_initial(r.table("initial"))
     trajectory = position_gains = None
     if r.has("trajectory"):
-        trajectory = read_trajectory(r.table("trajectory"), duration)
+        start = initial.position_m if initial is not None else None
+        trajectory = read_trajectory(r.table("trajectory"), duration, start)
         position_gains = read_position_gains(r.table("position_control"))
         if r.has("reference"):
             r.add_issue(
@@ -453,7 +455,6 @@ def scenario_from_table(
             r.add_issue("position_control", "is used only with a [trajectory]")
             r.skip("position_control")
         reference = _read_reference(r.table("reference", required=True), end)
-    initial = _read_initial(r.table("initial"))
     sensors = read_sensors(r.table("sensors"), rate, dt, duration)
     estimator = read_estimator(r.table("estimator"), sensors)
     disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]

@@ -338,9 +338,20 @@ def simulate(
         extra=np.ascontiguousarray(log["extra"][:, extra_index]),
         extra_names=extra_names,
     )
+    m = run.metrics
+
+    def speed(v):
+        return None if np.isnan(v) else float(v)
+
+    contact = {
+        "touchdowns": int(m.touchdowns),
+        "touchdown_speed_mps": speed(m.touchdown_speed_mps),
+        "max_touchdown_speed_mps": speed(m.max_touchdown_speed_mps),
+    }
+    metrics = {"contact": contact}
     if metric_spec is not None:
-        result = result.with_metadata(metrics={"online": finalize(metric_spec, run.metrics)})
-    return result
+        metrics["online"] = finalize(metric_spec, run.metrics)
+    return result.with_metadata(metrics=metrics)
 
 
 def _fly_compiled(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop):

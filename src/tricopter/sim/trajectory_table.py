@@ -6,20 +6,53 @@ import math
 
 from .._schema import TableReader
 from ..control.position import PositionGains
-from ..references.trajectory import KINDS, MAX_POSITION_STEPS, Trajectory
+from ..references.trajectory import KINDS, MAX_POSITION_STEPS, MAX_WAYPOINTS, MAX_YAW_TURNS, YAW_POLICIES, Trajectory
 
 __all__ = ["read_position_gains", "read_trajectory"]
 
+_PATH_KEYS = ("waypoints_m", "max_speed_mps", "max_accel_mps2", "start_s")
 _KIND_KEYS = {
     "hold": ("point_m",),
     "steps": ("point_m", "steps", "smoothing_s"),
     "circle": ("center_m", "radius_m", "speed_mps", "phase_deg", "ramp_s", "start_s"),
     "figure_eight": ("center_m", "amplitude_m", "speed_mps", "phase_deg", "ramp_s", "start_s"),
+    "waypoints": _PATH_KEYS,
+    "mission": (*_PATH_KEYS, "takeoff_height_m", "land_m", "hover_s", "max_descent_speed_mps", "touchdown_speed_mps"),
 }
 
 
-def read_trajectory(r: TableReader, duration_s: float | None) -> Trajectory | None:
-    """The validated ``[trajectory]`` table (``None`` with issues recorded when invalid)."""
+def _waypoints(r: TableReader, least: int) -> tuple | None:
+    raw = r.raw("waypoints_m")
+    if raw is None:
+        r.add_issue("waypoints_m", f"is required: a list of at least {least} [x, y, z] points (m)")
+        return None
+    ok = isinstance(raw, list) and least <= len(raw) <= MAX_WAYPOINTS
+    ok = ok and all(
+        isinstance(p, list) and len(p) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
+        for p in raw
+    )
+    if not ok:
+        r.add_issue(
+            "waypoints_m", f"must be a list of {least} to {MAX_WAYPOINTS} [x, y, z] points (m), got {raw!r}"[:300]
+        )
+        return None
+    points = tuple(tuple(float(c) for c in p) for p in raw)
+    for i, p in enumerate(points):
+        if not all(math.isfinite(c) and abs(c) <= 1e4 for c in p):
+            r.add_issue(f"waypoints_m[{i}]", f"must be finite and within +-1e4 m, got {list(p)}")
+            return None
+    for i in range(1, len(points)):
+        if math.dist(points[i], points[i - 1]) < 1e-3:
+            r.add_issue(f"waypoints_m[{i}]", f"is within 1 mm of the previous point {list(points[i - 1])}")
+            return None
+    return points
+
+
+def read_trajectory(
+    r: TableReader, duration_s: float | None, start_m: tuple[float, float, float] | None = None
+) -> Trajectory | None:
+    """The validated ``[trajectory]`` table (``None`` with issues recorded when invalid);
+    ``start_m`` is the vehicle's initial position (where a mission takes off)."""
     kind = r.string("kind", choices=tuple(KINDS))
     if kind is None:
         r.finish()
@@ -32,6 +65,24 @@ def read_trajectory(r: TableReader, duration_s: float | None) -> Trajectory | No
             values["bad"] = True
     if kind in ("hold", "steps"):
         values["point_m"] = r.vector("point_m", 3, (0.0, 0.0, 1.5), ge=-1e4, le=1e4)
+    elif kind in ("waypoints", "mission"):
+        values["waypoints_m"] = _waypoints(r, 2 if kind == "waypoints" else 1)
+        values["max_speed_mps"] = r.number("max_speed_mps", 2.0, gt=0.0, le=30.0)
+        values["max_accel_mps2"] = r.number("max_accel_mps2", 2.0, gt=0.0, le=30.0)
+        values["start_s"] = r.number("start_s", 0.0, ge=0.0, le=1e6)
+        if kind == "waypoints" and values["waypoints_m"] is not None:
+            values["point_m"] = values["waypoints_m"][0]
+        if kind == "mission":
+            values["point_m"] = start_m
+            values["takeoff_height_m"] = r.number("takeoff_height_m", 1.5, gt=0.1, le=1e3)
+            values["land_m"] = r.vector("land_m", 3, start_m or (0.0, 0.0, 0.0), ge=-1e4, le=1e4)
+            values["hover_s"] = r.number("hover_s", 1.0, ge=0.0, le=1e3)
+            values["max_descent_speed_mps"] = r.number("max_descent_speed_mps", 0.8, gt=0.0, le=10.0)
+            values["touchdown_speed_mps"] = r.number("touchdown_speed_mps", 0.2, gt=0.0, le=1.0)
+            v_td, v_down = values["touchdown_speed_mps"], values["max_descent_speed_mps"]
+            if v_td is not None and v_down is not None and v_td >= v_down:
+                r.add_issue("touchdown_speed_mps", f"must be below max_descent_speed_mps = {v_down:g}, got {v_td:g}")
+                values["bad"] = True
     else:
         values["point_m"] = r.vector("center_m", 3, (0.0, 0.0, 1.5), ge=-1e4, le=1e4)
         values["speed_mps"] = r.number("speed_mps", 2.0, ge=-50.0, le=50.0)
@@ -77,15 +128,63 @@ def read_trajectory(r: TableReader, duration_s: float | None) -> Trajectory | No
             last = t
             steps.append((t, p))
         values["steps"] = tuple(steps)
-    values["yaw"] = r.string("yaw", "fixed", choices=("fixed", "along_path"))
+    values["yaw"] = r.string("yaw", "fixed", choices=tuple(YAW_POLICIES))
     values["yaw_deg"] = r.number("yaw_deg", 0.0, ge=-180.0, le=180.0)
-    if values["yaw"] == "along_path" and r.has("yaw_deg"):
+    if values["yaw"] != "fixed" and r.has("yaw_deg"):
         r.add_issue("yaw_deg", "is used only with yaw = 'fixed'")
+        values["bad"] = True
+    turns = r.tables("yaw_turns")
+    if turns and values["yaw"] != "fixed":
+        r.add_issue("yaw_turns", "are used only with yaw = 'fixed'")
+        values["bad"] = True
+    if len(turns) > MAX_YAW_TURNS:
+        r.add_issue("yaw_turns", f"at most {MAX_YAW_TURNS} turns, got {len(turns)}")
+        values["bad"] = True
+    parsed = []
+    for turn in turns:
+        t0 = turn.number("time_s", ge=0.0)
+        length = turn.number("duration_s", gt=0.0, le=1e3)
+        change = turn.number("change_deg", ge=-3600.0, le=3600.0)
+        turn.finish()
+        if None in (t0, length, change):
+            values["bad"] = True
+            continue
+        if change == 0.0:
+            turn.add_issue("change_deg", "must not be 0 (the turn would do nothing)")
+            values["bad"] = True
+        if duration_s is not None and t0 >= duration_s:
+            turn.add_issue("time_s", f"must be < duration_s = {duration_s:g} (it would never act), got {t0:g}")
+            values["bad"] = True
+        if parsed and t0 < parsed[-1][0] + parsed[-1][1]:
+            end = parsed[-1][0] + parsed[-1][1]
+            turn.add_issue("time_s", f"must be at or after the previous turn's end ({end:g} s), got {t0:g}")
+            values["bad"] = True
+        parsed.append((t0, length, change))
+    values["yaw_turns"] = tuple(parsed)
+    if values["yaw"] == "look_at":
+        values["look_at_m"] = r.vector("look_at_m", 2, ge=-1e4, le=1e4)
+    elif r.has("look_at_m"):
+        r.add_issue("look_at_m", "is used only with yaw = 'look_at'")
+        r.skip("look_at_m")
         values["bad"] = True
     r.finish()
     if values.pop("bad", False) or any(v is None for v in values.values()):
         return None
-    return Trajectory(**values)
+    trajectory = Trajectory(**values)
+    try:
+        trajectory.segments  # noqa: B018 (plan a waypoint path now: its problems are the file's)
+    except ValueError as exc:
+        r.add_issue("waypoints_m", str(exc))
+        return None
+    end = trajectory.end_s
+    if kind in ("waypoints", "mission") and duration_s is not None and end > duration_s:
+        what = "the path" if kind == "waypoints" else "the descent"
+        r.add_issue(
+            "waypoints_m",
+            f"{what} needs {end:.2f} s at max_speed_mps and max_accel_mps2, longer than duration_s = {duration_s:g}",
+        )
+        return None
+    return trajectory
 
 
 def read_position_gains(r: TableReader) -> PositionGains | None:
@@ -97,15 +196,15 @@ def read_position_gains(r: TableReader) -> PositionGains | None:
         "k_v": r.number("k_v", None, ge=0.0, le=1e3),
         "k_i": r.number("k_i", None, ge=0.0, le=1e4),
         "integral_max_mps2": r.number("integral_max_mps2", d.integral_max_mps2, ge=0.0, le=50.0),
+        "max_correction_speed_mps": r.number("max_correction_speed_mps", d.max_correction_speed_mps, gt=0.0, le=50.0),
+        "max_feedback_accel_mps2": r.number("max_feedback_accel_mps2", d.max_feedback_accel_mps2, gt=0.0, le=100.0),
         "max_tilt_deg": r.number("max_tilt_deg", d.max_tilt_deg, gt=0.0, le=60.0),
         "lean_for_side_force": r.boolean("lean_for_side_force", True),
         "lean_tau_s": r.number("lean_tau_s", d.lean_tau_s, ge=0.0, le=10.0),
         "max_yaw_rate_degps": r.number("max_yaw_rate_degps", d.max_yaw_rate_degps, gt=0.0, le=1e3),
     }
     r.finish()
-    required = (
-        "bandwidth_hz", "integral_max_mps2", "max_tilt_deg", "lean_for_side_force", "lean_tau_s", "max_yaw_rate_degps"
-    )  # fmt: skip
+    required = [k for k in values if k not in ("k_p", "k_v", "k_i")]
     if any(values[k] is None for k in required) or any(r.has(k) and values[k] is None for k in ("k_p", "k_v", "k_i")):
         return None
     return PositionGains(**values)
