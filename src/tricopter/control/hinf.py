@@ -332,4 +332,7 @@ def _build(config: HinfConfig, model: VehicleParams, rate_hz: float) -> HinfCont
     return HinfController(model, config, rate_hz)
 
 
-HINF_KIND = ControllerKind(name="hinf", read=read_config, build=_build)
+# the spec's design (error feedback, a slow integral mode) lags the roll set point by 25 deg at
+# 1 rad/s and 80 deg at 2 rad/s: a position loop of 0.1 Hz (crossover 1.7 rad/s) keeps 17 deg of
+# phase margin, one of 0.15 Hz none
+HINF_KIND = ControllerKind(name="hinf", read=read_config, build=_build, position_bandwidth_hz=0.1)

@@ -34,11 +34,17 @@ class ControllerKind:
         ``read(table_reader) -> config`` (records issues on the reader, returns None if invalid).
     build : callable
         ``build(config, model, rate_hz) -> Controller``.
+    position_bandwidth_hz : float
+        Default ``[position_control] bandwidth_hz`` in front of the kind with its default gains.
+        The position loop crosses over near ``1.9 * 2 pi * bandwidth_hz``; there the kind's closed
+        attitude loop must lag by well under the loop's 73 deg (its phase margin with an ideal inner
+        loop).
     """
 
     name: str
     read: Callable[[TableReader], Any]
     build: Callable[[Any, VehicleParams, float], Controller]
+    position_bandwidth_hz: float = 0.8
 
 
 def read_gains(reader: TableReader, cls: type) -> Any:

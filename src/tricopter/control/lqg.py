@@ -330,6 +330,11 @@ def _read(reader: TableReader) -> LQGGains | None:
     return read_gains(reader.table("gains"), LQGGains)
 
 
+# the default weights lag the roll set point by 45 deg at 2 rad/s and 66 deg at 3 rad/s: a position
+# loop of 0.2 Hz (crossover 2.4 rad/s) keeps 19 deg of phase margin, one of 0.3 Hz none
 LQG_KIND = ControllerKind(
-    name="lqg", read=_read, build=lambda gains, model, rate_hz: LQGController(model, gains, rate_hz)
+    name="lqg",
+    read=_read,
+    build=lambda gains, model, rate_hz: LQGController(model, gains, rate_hz),
+    position_bandwidth_hz=0.2,
 )

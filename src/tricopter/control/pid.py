@@ -153,4 +153,11 @@ def _read(reader: TableReader) -> ChannelPIDGains | None:
     return read_gains(reader.table("gains"), ChannelPIDGains)
 
 
-PID_KIND = ControllerKind(name="pid", read=_read, build=lambda gains, model, rate_hz: ChannelPID(model, gains, rate_hz))
+# the 2 s design lags its roll set point by 39 deg at 1 rad/s and 85 deg at 2 rad/s: a position loop
+# of 0.1 Hz (crossover 1.4 rad/s) keeps 17 deg of phase margin, one of 0.15 Hz none
+PID_KIND = ControllerKind(
+    name="pid",
+    read=_read,
+    build=lambda gains, model, rate_hz: ChannelPID(model, gains, rate_hz),
+    position_bandwidth_hz=0.1,
+)

@@ -8,8 +8,9 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    ``max_correction_speed_mps`` (``e = desired - estimate``): the PID law ``a_d + K_p e_p + K_v e_v
    + K_i integral(e_p)`` while the error is small, and a bounded approach speed when it is large
    (a start metres away, as on GNSS, would otherwise saturate the tilt and overshoot in a limit
-   cycle); the integral clamped to ``integral_max_mps2`` and frozen while the tilt is at its
-   limit; ``a_d`` vertically (the inner kind holds the altitude itself);
+   cycle), the feedback's part of it limited to ``max_feedback_accel_mps2``; the integral
+   clamped to ``integral_max_mps2`` and frozen while any of these limits or the tilt's acts;
+   ``a_d`` vertically (the inner kind holds the altitude itself);
 2. the desired specific force ``f = a - g_W`` (``g_W = [0, 0, -g]``), its horizontal part limited
    to the tilt limit ``max_tilt_deg``;
 3. the attitude whose rotor force points along ``f`` at the vehicle's estimated heading (Z-Y-X):
@@ -23,7 +24,8 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    or behind) caught up at most ``max_yaw_rate_degps`` faster;
 4. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
    and pitch rates from the feedforward part, the trajectory's acceleration half a period ahead
-   and behind: the jerk fed forward), ``eta_ddot_d = [0, 0, 0, a_d,z]``.
+   and behind: the jerk fed forward), ``eta_ddot_d`` the second difference of the same three roll
+   and pitch angles (for the kinds that feed it forward: pid, lqg, adaptive_st), ``a_d,z``.
 
 The inner kind (adaptive_st, hinf, pid, lqg, cascaded_pid) sees nothing different from a fixed
 set point: ``[trajectory]`` in a scenario adds this loop in front of it.
@@ -233,7 +235,8 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     c0 = pc.k_p[0] / pc.k_v[0] * (traj[0] - y[6]) if pc.k_v[0] > 0.0 else 0.0
     c1 = pc.k_p[1] / pc.k_v[1] * (traj[1] - y[7]) if pc.k_v[1] > 0.0 else 0.0
     c = math.sqrt(c0 * c0 + c1 * c1)
-    if c > pc.max_correction_mps:
+    limited = c > pc.max_correction_mps
+    if limited:
         c0, c1 = c0 * pc.max_correction_mps / c, c1 * pc.max_correction_mps / c
     if pc.k_v[0] > 0.0:
         a0 = traj[6] + pc.k_v[0] * (traj[3] + c0 - y[9])
@@ -249,11 +252,12 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     f0, f1 = a0 - traj[6], a1 - traj[7]
     f = math.sqrt(f0 * f0 + f1 * f1)
     if f > pc.max_feedback_mps2:
+        limited = True
         a0 = traj[6] + f0 * pc.max_feedback_mps2 / f
         a1 = traj[7] + f1 * pc.max_feedback_mps2 / f
     az = g + traj[8]
     ax, ay, saturated = _limit(a0, a1, az, pc.tan_max_tilt)
-    if not saturated:
+    if not (saturated or limited):  # conditional integration: no windup while a limit acts
         for i in range(2):
             e_p = traj[i] - y[6 + i]
             ps.integral_m_s[i] += e_p * pc.period_s
@@ -264,8 +268,9 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     # the tilt must point the force the right way now
     yaw_now = y[2]
     roll, pitch = _angles(ax, ay, az, yaw_now)
-    # roll and pitch rates from the feedforward alone, half a period either side (at the same
-    # heading: one that jumps as a path starts to move must not show as a roll rate)
+    # roll and pitch rates and accelerations from the feedforward alone, half a period either side
+    # and now (at the same heading: one that jumps as a path starts to move must not show as a
+    # roll rate)
     h = 0.5 * pc.period_s
     s = ps.scratch
     trajectory_into(t + h, tr, s)
@@ -274,9 +279,12 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     trajectory_into(t - h, tr, s)
     fx, fy, _ = _limit(s[6], s[7], g + s[8], pc.tan_max_tilt)
     r0, p0 = _angles(fx, fy, g + s[8], yaw_now)
+    fx, fy, _ = _limit(traj[6], traj[7], az, pc.tan_max_tilt)
+    rm, pm = _angles(fx, fy, az, yaw_now)
     ref[0], ref[1], ref[2], ref[3] = roll + lean, pitch, yaw_d, traj[2]
     ref[4], ref[5], ref[6], ref[7] = (r1 - r0) / pc.period_s, (p1 - p0) / pc.period_s, yaw_rate, traj[5]
-    ref[8], ref[9], ref[10], ref[11] = 0.0, 0.0, 0.0, traj[8]
+    ref[8], ref[9] = (r1 - 2.0 * rm + r0) / (h * h), (p1 - 2.0 * pm + p0) / (h * h)
+    ref[10], ref[11] = 0.0, traj[8]
 
 
 @nb.njit(cache=True, inline="always")

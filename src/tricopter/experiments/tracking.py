@@ -170,6 +170,15 @@ def run_suite(
     return metrics, traces
 
 
+_GOAL_NAMES = {"rms_pos_m": "RMS", "max_pos_m": "max", "mean_offset_m": "offset", "final_error_m": "final"}
+
+
+def _goal(key: str, bound: float) -> str:
+    if key == "touchdown_speed_mps":
+        return f"touchdown ≤ {bound:g} m/s"
+    return f"{_GOAL_NAMES[key]} ≤ {100 * bound:g} cm"
+
+
 def _cm(v: Any) -> str:
     return "—" if v is None else f"{100.0 * v:.2f}"
 
@@ -188,7 +197,7 @@ def metrics_markdown(metrics: dict[str, Any]) -> str:
         "|---|---|" + "---|" * len(kinds),
     ]
     for case, by_kind in metrics.items():
-        goal = ", ".join(f"{k.replace('_m', '').replace('_mps', '')} ≤ {v:g}" for k, v in GOALS.get(case, {}).items())
+        goal = ", ".join(_goal(k, v) for k, v in GOALS.get(case, {}).items())
         cells = []
         for kind in kinds:
             m = by_kind.get(kind)

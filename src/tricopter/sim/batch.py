@@ -292,7 +292,9 @@ def simulate_batch(
         raise ValueError(f"workers must be an integer >= 1 (or None for every core), got {workers!r}")
     if not (isinstance(stride, int) and stride >= 0):
         raise ValueError(f"stride must be an integer >= 0 (0: no trajectories), got {stride!r}")
-    spec = metric_spec or MetricSpec(windows={"all": (scenario.metrics_from_s, math.inf)})
+    spec = metric_spec or MetricSpec(
+        windows={"all": (scenario.metrics_from_s, math.inf)}, position=scenario.trajectory is not None
+    )
     workers = workers or usable_cores()
     controller = build_controller(scenario)
     kernel = batch_for(controller)

@@ -438,7 +438,8 @@ def scenario_from_table(
     if r.has("trajectory"):
         start = initial.position_m if initial is not None else None
         trajectory = read_trajectory(r.table("trajectory"), duration, start)
-        position_gains = read_position_gains(r.table("position_control"))
+        bandwidth = CONTROLLER_KINDS[kind].position_bandwidth_hz if kind is not None else PositionGains.bandwidth_hz
+        position_gains = read_position_gains(r.table("position_control"), bandwidth)
         if r.has("reference"):
             r.add_issue(
                 "reference", "cannot be given together with [trajectory] (the position loop makes the set points)"

@@ -187,9 +187,9 @@ def read_trajectory(
     return trajectory
 
 
-def read_position_gains(r: TableReader) -> PositionGains | None:
-    """The validated ``[position_control]`` table."""
-    d = PositionGains()
+def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.bandwidth_hz) -> PositionGains | None:
+    """The validated ``[position_control]`` table; ``bandwidth_hz`` is the default of the inner kind."""
+    d = PositionGains(bandwidth_hz=bandwidth_hz)
     values = {
         "bandwidth_hz": r.number("bandwidth_hz", d.bandwidth_hz, gt=0.0, le=20.0),
         "k_p": r.number("k_p", None, ge=0.0, le=1e4),

@@ -300,6 +300,8 @@ def sweep_from_table(
             scenarios[kind] = scen
             duration, from_s = scen.sim.duration_s, scen.metrics_from_s
     metrics = _read_metrics(r.table("metrics"), from_s, duration)
+    if metrics is not None and any(scen.trajectory is not None for scen in scenarios.values()):
+        metrics = dataclasses.replace(metrics, position=True)  # the position channels and touchdowns
     if metrics is not None and metrics.signals and scenarios:
         known = set()
         for scen in scenarios.values():
