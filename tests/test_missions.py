@@ -211,9 +211,9 @@ def test_land_detector_does_not_fire_before_the_descent(mission):
 
 def test_a_far_start_approaches_at_the_bounded_speed():
     """A hold point 4 m away: the approach speed stays near max_correction_speed_mps (2 m/s) and
-    it arrives without overshooting far or winding up. (At the default 0.8 Hz the cascaded PID's
-    outer loop keeps only about 5 deg of phase margin and falls into a limit cycle of some 0.4 m
-    after such a transient, with the feedback acceleration at its limit; 0.45 Hz keeps 30 deg.)"""
+    it arrives without overshooting far or winding up. (At 0.8 Hz the cascaded PID's outer loop
+    keeps only about 5 deg of phase margin and falls into a limit cycle of some 0.4 m after such a
+    transient, with the feedback acceleration at its limit; 0.45 Hz keeps 30 deg.)"""
     table = with_changes(MISSION, duration_s=14.0, **{"initial.position_m": [0.0, 0.0, 1.5]})
     table["trajectory"] = {"kind": "hold", "point_m": [4.0, 0.0, 1.5]}
     table["position_control"] = {"bandwidth_hz": 0.45}
@@ -295,3 +295,45 @@ def test_tracking_cli_writes_the_suite(tmp_path):
     assert "| circle |" in (out / "metrics.md").read_text()
     for name in ("overview.png", "circle.png", "mission.png"):
         assert (out / name).stat().st_size > 20_000
+
+
+# -- the inner kinds under the position loop --------------------------------------------------
+@pytest.mark.parametrize(("kind", "bandwidth"), [("cascaded_pid", 0.5), ("adaptive_st", 0.4), ("lqg", 0.2),
+                                                 ("pid", 0.1), ("hinf", 0.1)])  # fmt: skip
+def test_each_kind_brings_its_outer_bandwidth_and_a_file_can_override_it(kind, bandwidth):
+    table = with_changes(MISSION, **{"controller.kind": kind})
+    assert scenario_from_table(table).position_gains.bandwidth_hz == bandwidth
+    table["position_control"] = {"bandwidth_hz": 0.33}
+    assert scenario_from_table(table).position_gains.bandwidth_hz == 0.33
+
+
+def test_roll_and_pitch_accelerations_are_fed_forward():
+    """On a circle the set points' roll and pitch accelerations are the rates' derivatives."""
+    table = with_changes(MISSION, duration_s=8.0, **{"sensors.noiseless": True})
+    table["initial"] = {"position_m": [0.0, 0.0, 1.5]}
+    table["trajectory"] = {"kind": "circle", "center_m": [-2.0, 0.0, 1.5], "radius_m": 2.0, "speed_mps": 2.0}
+    r = run_scenario(scenario_from_table(table))
+    t, rate, acc = r.t_s, r.reference[:, 4:6], r.reference[:, 8:10]
+    sel = (t > 0.5) & (t < 1.5)  # the speed ramps up: the feed-forward angles change
+    numeric = np.gradient(rate, t, axis=0)
+    assert np.abs(acc[sel]).max() > 0.05
+    np.testing.assert_allclose(acc[sel], numeric[sel], atol=0.02 * np.abs(numeric[sel]).max() + 1e-3)
+
+
+def test_a_yaw_turn_leans_for_the_tails_side_force():
+    """A 180 deg turn in 3 s needs up to J_zz yaw'' / l1 = 0.6 N from the tail sideways; with the
+    lean fed forward from the nominal model the cascaded PID holds the point within 5 cm."""
+    from tricopter.analysis.tracking import tracking_position_metrics
+
+    table = with_changes(MISSION, duration_s=12.0, **{"initial.position_m": [0.0, 0.0, 1.5]})
+    table["trajectory"] = {"kind": "hold", "point_m": [0.0, 0.0, 1.5],
+                           "yaw_turns": [{"time_s": 5.0, "duration_s": 3.0, "change_deg": 180.0}]}  # fmt: skip
+    r = run_scenario(scenario_from_table(table))
+    m = tracking_position_metrics(r, 3.0)
+    assert r.termination == "completed" and m["max_pos_m"] < 0.05
+    lean = r.extra[:, r.extra_names.index("pos_ctrl_lean_rad")]
+    t = r.t_s
+    # accelerating the turn (yaw'' > 0) needs F_y < 0: the lean goes more negative, then positive
+    before = lean[(t > 3.0) & (t < 5.0)].mean()
+    assert lean[(t > 5.4) & (t < 5.9)].mean() < before - math.radians(2.0)
+    assert lean[(t > 7.1) & (t < 7.6)].mean() > before + math.radians(2.0)

@@ -94,9 +94,10 @@ def test_without_the_lean_and_the_integrator_the_tail_pushes_it_off_by_g_tan_rol
     expected = scenario.vehicle.gravity_mps2 * math.tan(roll) / k_p  # the side force's acceleration over k_p
     assert abs(expected) > 0.01
     assert err.mean(axis=0)[1] == pytest.approx(expected, rel=0.2)
-    # either the lean or the integrator takes it away
+    # either the lean or the integrator takes it away (the integrator within these 12 s at 0.8 Hz:
+    # at the cascaded PID's default 0.5 Hz it is four times slower)
     for change in ({"position_control.k_i": 0.0}, {"position_control.lean_for_side_force": False}):
-        _, err = _fly(with_changes(HOLD, **change))
+        _, err = _fly(with_changes(HOLD, **change, **{"position_control.bandwidth_hz": 0.8}))
         assert abs(err.mean(axis=0)[1]) < 0.003
 
 

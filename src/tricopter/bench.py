@@ -117,7 +117,7 @@ def _single_file(path: Path, repeats: int = 2) -> float:
         run = pack_run(
             s.vehicle, s.sensors, disturbances, s.reference, initial_state(s), s.sim, streams, mount=s.mount,
             limits=s.limits, signal_names=tuple(ctrl.signal_names), estimator=s.estimator, trajectory=s.trajectory,
-            position_gains=s.position_gains, nominal_side_force=s.controller_model.effects.tail_side_force,
+            position_gains=s.position_gains, nominal_model=s.controller_model,
         )  # fmt: skip
         ctrl.reset()
         sig = np.zeros(len(ctrl.signal_names))

@@ -578,8 +578,11 @@ class _NumericGains:
     dead_zone: float = 0.0
 
 
+# the super-twisting roll loop (-3 dB at 5.5 rad/s) lags 24 deg at 2 rad/s and 52 deg at 5: a
+# position loop of 0.4 Hz (crossover 4.7 rad/s) keeps about 25 deg of phase margin, 0.8 Hz 4 deg
 ADAPTIVE_ST_KIND = ControllerKind(
     name="adaptive_st",
     read=_read,
     build=lambda gains, model, rate_hz: AdaptiveSuperTwisting(model, gains, rate_hz),
+    position_bandwidth_hz=0.4,
 )

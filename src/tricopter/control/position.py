@@ -18,8 +18,10 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    tail's side force needs**: with the tail tilted by ``alpha`` its thrust has a side component, so
    the rotors' net force in the body is ``[0, s, 1]`` (``s = w3^2 sin alpha / (w1^2 + w2^2 + w3^2
    cos alpha)`` from the last command, the allocation's own model), and the roll must be larger by
-   ``atan(s)`` (about 2.65 deg at the jin2017 hover) for that force to point along ``f``
-   (low-passed over ``lean_tau_s``: the tilt command moves with every yaw correction), with the
+   ``atan(s)`` (about 2.65 deg at the jin2017 hover) for that force to point along ``f``: ``s`` is
+   the trim's part low-passed over ``lean_tau_s`` from the first command (the tilt command moves with every yaw
+   correction) plus a turn's part fed forward, ``-J_zz yaw'' / (l1 m |f|)`` of the nominal model
+   (the side force a yaw acceleration of the trajectory needs from a tail at ``x = -l1``), with the
    trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
    or behind) caught up at most ``max_yaw_rate_degps`` faster;
 4. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
@@ -77,6 +79,7 @@ POSITION_CONTROL = np.dtype(
         ("gravity_mps2", "f8"),
         ("side_force", "i8"),  # whether to lean for the tail's side force (the nominal model has one)
         ("lean_a", "f8"),  # the lean's low-pass factor per period (the tilt command chatters with yaw)
+        ("yaw_lean_m", "f8"),  # J_zz / (l1 m) of the nominal model: a yaw acceleration's side force
         ("max_yaw_rate_radps", "f8"),  # catching up beyond the trajectory's own yaw rate
         ("period_s", "f8"),
     ],
@@ -88,6 +91,9 @@ POSITION_STATE = np.dtype(
         ("traj", "f8", (TRAJ_SIZE,)),  # the trajectory now (logged)
         ("a_cmd_mps2", "f8", (2,)),
         ("lean_rad", "f8"),
+        ("lean_trim", "f8"),  # the side force's ratio s of the trim (low-passed, the turns' part removed)
+        ("lean_ff", "f8"),  # the turns' part of s fed forward with the last command
+        ("lean_primed", "i8"),
         ("yaw_rad", "f8"),  # the last yaw set point, unwrapped (the inner kinds do not wrap)
         ("started", "i8"),
         ("landed", "i8"),  # a mission's landing detected: the motors idle
@@ -109,7 +115,7 @@ POSITION_LOG_NAMES: tuple[str, ...] = (
 """Logged columns of a run with a trajectory: the trajectory, the commanded horizontal
 acceleration and the tail's lean."""
 POSITION_LOG_SIZE = len(POSITION_LOG_NAMES)
-_MAX_LEAN_RAD = math.radians(10.0)
+_TAN_MAX_LEAN = math.tan(math.radians(10.0))
 LANDED_HEIGHT_M = 0.1
 LANDED_SPEED_MPS = 0.05
 LANDED_HOLD_S = 0.25
@@ -143,8 +149,12 @@ class PositionGains:
         return k_p, k_v, k_i
 
 
-def position_params(gains: PositionGains, gravity_mps2: float, side_force: bool, rate_hz: float) -> np.record:
-    """The :data:`POSITION_CONTROL` record (active) of ``gains``."""
+def position_params(gains: PositionGains, model, rate_hz: float) -> np.record:
+    """The :data:`POSITION_CONTROL` record (active) of ``gains`` for the controller's NOMINAL
+    ``model`` (a :class:`~tricopter.params.VehicleParams`: its gravity, whether it has the tail's
+    side force, and ``J_zz / (l1 m)`` for the yaw turns' lean)."""
+    gravity_mps2 = model.gravity_mps2
+    side_force = model.effects.tail_side_force
     pc = new_record(POSITION_CONTROL)
     pc.active = 1
     k_p, k_v, k_i = gains.resolved()
@@ -155,6 +165,7 @@ def position_params(gains: PositionGains, gravity_mps2: float, side_force: bool,
     pc.tan_max_tilt = math.tan(math.radians(gains.max_tilt_deg))
     pc.gravity_mps2 = gravity_mps2
     pc.side_force = int(side_force and gains.lean_for_side_force)
+    pc.yaw_lean_m = model.J[2, 2] / (model.geometry.l1_tail_m * model.mass_kg)
     pc.lean_a = math.exp(-1.0 / (rate_hz * gains.lean_tau_s)) if gains.lean_tau_s > 0.0 else 0.0
     pc.max_yaw_rate_radps = math.radians(gains.max_yaw_rate_degps)
     pc.period_s = 1.0 / rate_hz
@@ -168,6 +179,9 @@ def reset_position_into(ps):
         ps.integral_m_s[i] = 0.0
         ps.a_cmd_mps2[i] = 0.0
     ps.lean_rad = 0.0
+    ps.lean_trim = 0.0
+    ps.lean_ff = 0.0
+    ps.lean_primed = 0
     ps.started = 0
     ps.landed = 0
     ps.land_timer_s = 0.0
@@ -218,17 +232,19 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
         step = max_step if step > 0.0 else -max_step
     yaw_rate = traj[13]
     yaw_d = last + step
-    # the tail's lean: the rotors' net force in the body is [0, s, 1]; low-passed from 0, from the
-    # first command on (before it, no command has been given), and bounded
-    lean = ps.lean_rad
+    # the tail's lean: the rotors' net force in the body is [0, s, 1]. Its trim part (what the
+    # last command held beyond the turn's feed-forward it was given) low-passed from the first
+    # command on (before it, no command has been given: no lean), and bounded
     if pc.side_force and ps.started:
         w1, w2, w3, tilt = u_last[0], u_last[1], u_last[2], u_last[3]
         axial = w1 * w1 + w2 * w2 + w3 * w3 * math.cos(tilt)
         if axial > 0.0:
-            now = math.atan(w3 * w3 * math.sin(tilt) / axial)
-            now = min(max(now, -_MAX_LEAN_RAD), _MAX_LEAN_RAD)  # a yaw transient's tilt is no lean
-            lean = pc.lean_a * lean + (1.0 - pc.lean_a) * now
-    ps.lean_rad = lean
+            now = w3 * w3 * math.sin(tilt) / axial - ps.lean_ff
+            now = min(max(now, -_TAN_MAX_LEAN), _TAN_MAX_LEAN)  # a yaw transient's tilt is no trim
+            if ps.lean_primed:
+                ps.lean_trim = pc.lean_a * ps.lean_trim + (1.0 - pc.lean_a) * now
+            else:  # the filter starts at its first input
+                ps.lean_trim, ps.lean_primed = now, 1
     ps.yaw_rad, ps.started = yaw_d, 1
     # the desired horizontal acceleration
     # the position correction as a velocity (K_p / K_v e_p), its length limited
@@ -276,9 +292,19 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     trajectory_into(t + h, tr, s)
     fx, fy, _ = _limit(s[6], s[7], g + s[8], pc.tan_max_tilt)
     r1, p1 = _angles(fx, fy, g + s[8], yaw_now)
+    yaw_rate_ahead = s[13]
     trajectory_into(t - h, tr, s)
     fx, fy, _ = _limit(s[6], s[7], g + s[8], pc.tan_max_tilt)
     r0, p0 = _angles(fx, fy, g + s[8], yaw_now)
+    # a turn's yaw acceleration needs the tail's side force F_y = -J_zz yaw'' / l1 (the tail sits at
+    # x = -l1): fed forward as its ratio to the rotors' force m |f|, leaned for with the trim's
+    lean = 0.0
+    if pc.side_force:
+        yaw_acc = (yaw_rate_ahead - s[13]) / pc.period_s
+        f_norm = math.sqrt(ax * ax + ay * ay + az * az)
+        ps.lean_ff = -pc.yaw_lean_m * yaw_acc / f_norm if f_norm > 0.0 else 0.0
+        lean = math.atan(ps.lean_trim + ps.lean_ff)
+    ps.lean_rad = lean
     fx, fy, _ = _limit(traj[6], traj[7], az, pc.tan_max_tilt)
     rm, pm = _angles(fx, fy, az, yaw_now)
     ref[0], ref[1], ref[2], ref[3] = roll + lean, pitch, yaw_d, traj[2]

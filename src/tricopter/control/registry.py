@@ -28,11 +28,15 @@ def _read_cascaded(reader: TableReader) -> CascadedPIDGains | None:
     return read_gains(reader.table("gains"), CascadedPIDGains)
 
 
+# the cascaded PID's roll loop (-3 dB at 13.8 rad/s) lags 18 deg at 2 rad/s and 41 deg at 5: a
+# position loop of 0.5 Hz (crossover 5.9 rad/s) keeps about 25 deg of phase margin; 0.8 Hz keeps 5
+# deg, tracks a little better but falls into a limit cycle after a yaw turn or a far start
 register(
     ControllerKind(
         name="cascaded_pid",
         read=_read_cascaded,
         build=lambda gains, model, rate_hz: CascadedPID(model, gains, rate_hz),
+        position_bandwidth_hz=0.5,
     )
 )
 register(ADAPTIVE_ST_KIND)

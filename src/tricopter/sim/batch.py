@@ -236,7 +236,7 @@ def _template(scenario: Scenario, controller, spec: MetricSpec) -> np.record:
         estimator=scenario.estimator,
         trajectory=scenario.trajectory,
         position_gains=scenario.position_gains,
-        nominal_side_force=scenario.controller_model.effects.tail_side_force,
+        nominal_model=scenario.controller_model,
     )
 
 

@@ -120,7 +120,7 @@ def run_scenario(
             estimator=scenario.estimator,
             trajectory=scenario.trajectory,
             position_gains=scenario.position_gains,
-            nominal_side_force=scenario.controller_model.effects.tail_side_force,
+            nominal_model=scenario.controller_model,
         )
     metrics = dict(result.metrics)
     metrics["from_s"] = scenario.metrics_from_s

@@ -163,7 +163,7 @@ def pack_run(
     estimator: EstimatorConfig | None = None,
     trajectory: Trajectory | None = None,
     position_gains: PositionGains | None = None,
-    nominal_side_force: bool = True,
+    nominal_model: VehicleParams | None = None,
 ) -> np.record:
     """A :data:`~tricopter.sim.loop.RUN` record of the parts, ready to fly: the sensors' drifts and
     the disturbances' gust and turbulence states drawn from ``streams``.
@@ -206,7 +206,7 @@ def pack_run(
     if trajectory is not None:
         run.trajectory = trajectory.record
         run.position = position_params(
-            position_gains or PositionGains(), params.gravity_mps2, nominal_side_force, config.control_rate_hz
+            position_gains or PositionGains(), nominal_model or params, config.control_rate_hz
         )
     run.streams[:] = streams
     run.metrics = metrics_record(metric_spec or MetricSpec(), tuple(signal_names), strict_signals)
@@ -240,7 +240,7 @@ def simulate(
     estimator: EstimatorConfig | None = None,
     trajectory: Trajectory | None = None,
     position_gains: PositionGains | None = None,
-    nominal_side_force: bool = True,
+    nominal_model: VehicleParams | None = None,
 ) -> SimResult:
     """Run one closed-loop simulation.
 
@@ -276,9 +276,9 @@ def simulate(
         A position trajectory: the position loop (:mod:`tricopter.control.position`, with
         ``position_gains``) makes the controller's set points from it and the estimate.
     position_gains : PositionGains, optional
-    nominal_side_force : bool
-        Whether the position loop leans for the tail's side force (the controller's model's
-        ``effects.tail_side_force``).
+    nominal_model : VehicleParams, optional
+        The controller's nominal model, which the position loop uses too (whether to lean for the
+        tail's side force, and how much a yaw turn needs); default ``params``.
 
     Returns
     -------
@@ -308,7 +308,7 @@ def simulate(
         estimator=estimator,
         trajectory=trajectory,
         position_gains=position_gains,
-        nominal_side_force=nominal_side_force,
+        nominal_model=nominal_model,
     )
     controller.reset(controller_rng)
     n_ctrl = int(run.n_ctrl)
