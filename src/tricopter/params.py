@@ -40,7 +40,7 @@ __all__ = [
     "vehicle_record",
 ]
 
-PRESETS: tuple[str, ...] = ("jin2017", "yang2013")
+PRESETS: tuple[str, ...] = ("jin2017", "yang2013", "generic_y3")
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from ..errors import ParameterError, ScenarioError, ValidationIssue
 from ..estimation.estimator import EstimatorConfig
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
 from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
+from ..sitl.config import SitlConfig, read_sitl
 from ..references.trajectory import Trajectory
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
@@ -105,6 +106,8 @@ class Scenario:
     trajectory : Trajectory or None
         A position trajectory flown by the position loop in front of the controller.
     position_gains : PositionGains
+    sitl : SitlConfig or None
+        The ``[sitl]`` table: the actuator side ArduPilot assumes, for ``tricopter sitl``.
     """
 
     vehicle: VehicleParams
@@ -125,6 +128,7 @@ class Scenario:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     trajectory: Trajectory | None = None
     position_gains: PositionGains = field(default_factory=PositionGains)
+    sitl: SitlConfig | None = None
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -460,6 +464,7 @@ def scenario_from_table(
     estimator = read_estimator(r.table("estimator"), sensors)
     disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]
 
+    sitl = read_sitl(r.table("sitl")) if r.has("sitl") else None
     t = r.table("termination")
     max_tilt = t.number("max_tilt_deg", 80.0, gt=0.0, le=180.0)
     impact = t.number("ground_impact_speed_mps", 1.0, gt=0.0)
@@ -523,6 +528,7 @@ def scenario_from_table(
         source=source,
         estimator=estimator,
         trajectory=trajectory,
+        sitl=sitl,
         position_gains=position_gains if position_gains is not None else PositionGains(),
     )
 

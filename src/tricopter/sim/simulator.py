@@ -58,6 +58,7 @@ __all__ = [
     "TerminationLimits",
     "extra_columns_of",
     "pack_run",
+    "result_from_log",
     "run_streams",
     "simulate",
     "substeps_for",
@@ -321,7 +322,27 @@ def simulate(
     reason, t_end, row, interrupted = fly(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop)
     if progress is not None:
         progress(1.0)
-    log, sig_log = log[:row], sig_log[:row]
+    termination = Termination.INTERRUPTED.value if interrupted else REASONS[reason]
+    result = result_from_log(run, log[:row], sig_log[:row], names, termination, t_end)
+    if metric_spec is not None:
+        result = result.with_metadata(metrics={**result.metrics, "online": finalize(metric_spec, run.metrics)})
+    return result
+
+
+def result_from_log(run, log, sig_log, signal_names, termination: str, t_end_s: float) -> SimResult:
+    """A :class:`SimResult` of the rows ``log`` (:data:`~tricopter.sim.loop.LOG_ROW`) and
+    ``sig_log`` of ``run``, with its ground contacts in ``metrics["contact"]``.
+
+    Parameters
+    ----------
+    run : numpy.record
+        The :data:`~tricopter.sim.loop.RUN` record that was flown.
+    log, sig_log : numpy.ndarray
+        Its rows, as many as were written.
+    signal_names : tuple of str
+    termination : str
+    t_end_s : float
+    """
     extra_names, extra_index = extra_columns_of(run)
     result = SimResult(
         t_s=np.ascontiguousarray(log["t_s"]),
@@ -332,9 +353,9 @@ def simulate(
         applied=np.ascontiguousarray(log["applied"]),
         external=np.ascontiguousarray(log["external"]),
         signals=np.ascontiguousarray(sig_log),
-        signal_names=names,
-        termination=Termination.INTERRUPTED.value if interrupted else REASONS[reason],
-        t_end_s=float(t_end),
+        signal_names=tuple(signal_names),
+        termination=termination,
+        t_end_s=float(t_end_s),
         extra=np.ascontiguousarray(log["extra"][:, extra_index]),
         extra_names=extra_names,
     )
@@ -348,10 +369,7 @@ def simulate(
         "touchdown_speed_mps": speed(m.touchdown_speed_mps),
         "max_touchdown_speed_mps": speed(m.max_touchdown_speed_mps),
     }
-    metrics = {"contact": contact}
-    if metric_spec is not None:
-        metrics["online"] = finalize(metric_spec, run.metrics)
-    return result.with_metadata(metrics=metrics)
+    return result.with_metadata(metrics={"contact": contact})
 
 
 def _fly_compiled(advance, controller, run, sig, n_ctrl, stride, log, sig_log, progress, stop):

@@ -1,0 +1,362 @@
+"""The bridge: ArduPilot's servo frames step the TRUE vehicle, its state goes back, in lockstep.
+
+One frame (:mod:`tricopter.sitl.protocol`) is one physics step of ``1 / frame_rate``: the PWM
+becomes the plant's command (:func:`~tricopter.sitl.config.command_from_pwm_into`), the loop's own
+period (:func:`~tricopter.sim.loop.fly_period`: disturbances, wind, RK4 sub-steps, ground
+contact, termination, the log) flies it, and :func:`sitl_frame_into` writes what ArduPilot reads,
+in its frames (world north-east-down from the home point, body forward-right-down):
+
+- ``gyro``: the body rates at the end of the step, ``(p, -q, -r)`` of ours (FLU to FRD);
+- ``accel_body``: the specific force over the step, ``R^T ((v1 - v0) / T - g_W)`` (FRD): what an
+  IMU measures (at rest ``[0, 0, -g]``), never the acceleration;
+- ``position`` and ``velocity``: ours (ENU) as north ``y``, east ``x``, down ``-z``;
+- ``quaternion``: body FRD to NED, ``q_NED_ENU (x) q_WB (x) q_FLU_FRD``;
+- ``timestamp``: the physics time, one step per frame.
+
+The peer can send anything. :class:`Bridge` answers a repeated frame count with the same reply
+without stepping, steps over missed frames (holding the new command), starts a new segment of the
+log from the initial state when the count goes back (ArduPilot restarted) or jumps more than
+``max_frame_jump``, counts and ignores datagrams that are not frames, and ends cleanly when the
+peer goes silent (``peer_timeout``), when interrupted, or when the physics ends the run
+(``ground_impact``, ``attitude_limit``, a non-finite state).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from ..params import new_records
+from ..rotation import quat_mul_core, rotmat_core
+from ..sim.loop import GOING_ON, LOG_ROW, REASONS, final_row, fly_period
+from ..sim.results import SimResult
+from ..state import P_W, Q_WB, V_W, W_B
+from .config import SitlConfig, command_from_pwm_into
+from .protocol import FRAME_16, FRAME_32, MAGIC_16, MAGIC_32, format_reply
+
+__all__ = ["BASE_PORT", "OUT_SIZE", "Bridge", "BridgeStats", "sitl_frame_into"]
+
+BASE_PORT = 9002
+"""ArduPilot sends instance ``N``'s frames to UDP ``9002 + 10 N``."""
+OUT_SIZE = 17
+"""``[t, gyro (3), accel (3), position (3), velocity (3), quaternion (4)]``."""
+_P, _V, _Q, _W = P_W.start, V_W.start, Q_WB.start, W_B.start
+_H = math.sqrt(0.5)
+_CHUNK_ROWS = 20_000
+
+
+@nb.njit(cache=True, error_model="numpy")
+def sitl_frame_into(runs, sps, pwm, sig, k, stride, log, sig_log, row, home, out):
+    """Fly frame ``k`` of ``runs[0]`` with ArduPilot's ``pwm`` (µs) and write its reply values
+    into ``out`` (:data:`OUT_SIZE`, the module docstring's frames; position from ``home``, W).
+    The run and the :data:`~tricopter.sitl.config.SITL` record come as one-element arrays
+    (``runs``, ``sps``): a record argument costs numba tens of microseconds to type per call, an
+    array well under one.
+
+    Returns
+    -------
+    reason : int
+        -1 while the run goes on, else an index of :data:`~tricopter.sim.loop.REASONS`.
+    t_end : float
+    row : int
+    """
+    run, sp = runs[0], sps[0]
+    command_from_pwm_into(sp, pwm, run.u)
+    for i in range(sig.shape[0]):
+        sig[i] = pwm[i]
+    for i in range(3):
+        out[10 + i] = run.x[_V + i]  # the velocity before the step (scratch)
+    reason, t_end, row = fly_period(run, sig, k, stride, log, sig_log, row)
+    x = run.x
+    T = run.t_ctrl_s
+    g = run.vehicle.gravity_mps2
+    fx = (x[_V] - out[10]) / T
+    fy = (x[_V + 1] - out[11]) / T
+    fz = (x[_V + 2] - out[12]) / T + g
+    w, qx, qy, qz = x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(w, qx, qy, qz)
+    bx = r00 * fx + r10 * fy + r20 * fz  # R^T f: FLU
+    by = r01 * fx + r11 * fy + r21 * fz
+    bz = r02 * fx + r12 * fy + r22 * fz
+    out[0] = t_end
+    out[1], out[2], out[3] = x[_W], -x[_W + 1], -x[_W + 2]
+    out[4], out[5], out[6] = bx, -by, -bz
+    out[7], out[8], out[9] = x[_P + 1] - home[1], x[_P] - home[0], -(x[_P + 2] - home[2])
+    out[10], out[11], out[12] = x[_V + 1], x[_V], -x[_V + 2]
+    # q_NED_FRD = q_NED_ENU (x) q_WB (x) q_FLU_FRD, q_NED_ENU = [0, 1/sqrt2, 1/sqrt2, 0], q_FLU_FRD = [0, 1, 0, 0]
+    a0, a1, a2, a3 = quat_mul_core(0.0, _H, _H, 0.0, w, qx, qy, qz)
+    out[13], out[14], out[15], out[16] = quat_mul_core(a0, a1, a2, a3, 0.0, 1.0, 0.0, 0.0)
+    if out[13] < 0.0:  # the same rotation with w >= 0
+        for i in range(13, 17):
+            out[i] = -out[i]
+    for i in range(OUT_SIZE):  # ArduPilot's scanner has no NaN (the run has ended on it anyway)
+        if not math.isfinite(out[i]):
+            out[i] = 0.0
+    return reason, t_end, row
+
+
+@dataclass
+class BridgeStats:
+    """What the peer did: frames stepped, duplicates answered, frames missed and stepped over,
+    restarts, datagrams that were not frames (by reason), segments of the log."""
+
+    frames: int = 0
+    duplicates: int = 0
+    missed: int = 0
+    restarts: int = 0
+    rate_changes: int = 0
+    not_frames: dict[str, int] = field(default_factory=dict)
+    send_errors: int = 0
+    first_frame_wall_s: float | None = None
+    last_frame_wall_s: float | None = None
+    sim_time_s: float = 0.0
+
+    def as_dict(self) -> dict:
+        wall = (
+            self.last_frame_wall_s - self.first_frame_wall_s
+            if self.first_frame_wall_s is not None and self.last_frame_wall_s is not None
+            else 0.0
+        )
+        return {
+            "frames": self.frames,
+            "duplicates": self.duplicates,
+            "missed": self.missed,
+            "restarts": self.restarts,
+            "rate_changes": self.rate_changes,
+            "not_frames": dict(self.not_frames),
+            "send_errors": self.send_errors,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": wall,
+            "real_time_factor": self.sim_time_s / wall if wall > 0 else None,
+        }
+
+
+class _Segment:
+    """One stretch of physics from the initial state (a new one on every peer restart)."""
+
+    def __init__(self, make_run, rate_hz: int, log_rate_hz: float, n_signals: int):
+        packed = make_run(rate_hz)
+        self.runs = np.zeros(1, dtype=packed.dtype).view(np.recarray)
+        self.runs[0] = packed
+        self.run = self.runs[0]  # a view: what the compiled step changes
+        self.runs_nd = self.runs.view(np.ndarray)  # numba types a plain array faster than a recarray
+        self.rate_hz = rate_hz
+        self.stride = max(1, round(rate_hz / log_rate_hz))
+        self.k = 0
+        self.last_count: int | None = None
+        self.reply = b""
+        self.reason = GOING_ON
+        self.t_end = 0.0
+        self.n_signals = n_signals
+        self.chunks: list[tuple[np.ndarray, np.ndarray]] = []
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self.log = new_records(LOG_ROW, _CHUNK_ROWS).view(np.ndarray)
+        self.sig_log = np.zeros((_CHUNK_ROWS, self.n_signals))
+        self.row = 0
+        self.chunks.append((self.log, self.sig_log))
+
+    def room(self) -> None:
+        """A new chunk when the next row might not fit (two rows: a period's and a final one)."""
+        if self.row >= _CHUNK_ROWS - 2:
+            self.chunks[-1] = (self.log[: self.row], self.sig_log[: self.row])
+            self._new_chunk()
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        self.chunks[-1] = (self.log[: self.row], self.sig_log[: self.row])
+        logs = [c[0] for c in self.chunks]
+        sigs = [c[1] for c in self.chunks]
+        return np.concatenate(logs), np.concatenate(sigs)
+
+
+class Bridge:
+    """Serve ArduPilot's JSON interface with a packed truth plant (see the module docstring).
+
+    Parameters
+    ----------
+    make_run : callable
+        ``make_run(frame_rate_hz) -> RUN record`` at the initial state (the scenario's TRUE
+        vehicle, disturbances and wind; its own random streams), for every new segment.
+    sitl : SitlConfig
+    sitl_record : numpy.record
+        :data:`~tricopter.sitl.config.SITL` of ``sitl`` for the vehicle.
+    home_m : array_like, shape (3,)
+        The position (W) reported as ArduPilot's home (the initial position).
+    address : str
+    instance : int
+        ArduPilot's ``-I``: the bridge listens on UDP ``9002 + 10 instance``.
+    n_channels : int
+        PWM channels logged (``pwm1_us`` ...).
+    """
+
+    def __init__(self, make_run, sitl: SitlConfig, sitl_record, home_m, address: str = "127.0.0.1", instance: int = 0,
+                 n_channels: int = 16):  # fmt: skip
+        self.make_run = make_run
+        self.sitl = sitl
+        self.sps = np.zeros(1, dtype=sitl_record.dtype).view(np.recarray)
+        self.sps[0] = sitl_record
+        self.sps = self.sps.view(np.ndarray)
+        self.home = np.asarray(home_m, dtype=float)
+        self.address, self.port = address, BASE_PORT + 10 * instance
+        self.signal_names = tuple(f"pwm{i + 1}_us" for i in range(n_channels))
+        self.stats = BridgeStats()
+        self.segments: list[_Segment] = []
+        self.termination = "interrupted"
+        self.out = np.zeros(OUT_SIZE)
+        self.pwm = np.zeros(32)
+        self.sig = np.zeros(n_channels)
+        self.sock: socket.socket | None = None
+
+    # -- the socket -----------------------------------------------------------------------
+    def open(self) -> tuple[str, int]:
+        """Bind the UDP socket (raises OSError with the reason when the port cannot be had)."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((self.address, self.port))
+        return self.sock.getsockname()
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    # -- one datagram -----------------------------------------------------------------------
+    def _not_frame(self, why: str) -> None:
+        self.stats.not_frames[why] = self.stats.not_frames.get(why, 0) + 1
+
+    def handle(self, data: bytes) -> bytes | None:
+        """The reply to one datagram (``None``: not a frame, nothing to send), stepping the
+        physics as the frame count says."""
+        n = len(data)
+        if n == FRAME_16.size:
+            magic, channels = MAGIC_16, 16
+        elif n == FRAME_32.size:
+            magic, channels = MAGIC_32, 32
+        else:
+            self._not_frame("size")
+            return None
+        if int.from_bytes(data[0:2], "little") != magic:
+            self._not_frame("magic")
+            return None
+        rate = int.from_bytes(data[2:4], "little")
+        count = int.from_bytes(data[4:8], "little")
+        if rate == 0:
+            self._not_frame("frame_rate_0")
+            return None
+        seg = self.segments[-1] if self.segments else None
+        if seg is not None and seg.reason != GOING_ON:
+            return seg.reply  # the physics has ended: the last state, unchanged
+        if seg is not None and seg.last_count is not None:
+            if count == seg.last_count:
+                self.stats.duplicates += 1
+                return seg.reply
+            jump = count - seg.last_count
+            if jump < 0 or jump > self.sitl.max_frame_jump:
+                self.stats.restarts += 1
+                seg = None
+            elif rate != seg.rate_hz:
+                self.stats.rate_changes += 1
+                seg = None
+        if seg is None:
+            seg = _Segment(self.make_run, rate, self.sitl.log_rate_hz, len(self.sig))
+            self.segments.append(seg)
+            jump = 1
+        pwm = self.pwm
+        pwm[:channels] = np.frombuffer(data, dtype="<u2", count=channels, offset=8)
+        pwm[channels:] = 0.0
+        self.stats.missed += jump - 1
+        for _ in range(jump):
+            seg.room()
+            seg.reason, seg.t_end, seg.row = sitl_frame_into(
+                seg.runs_nd, self.sps, pwm, self.sig, seg.k, seg.stride, seg.log, seg.sig_log, seg.row, self.home,
+                self.out,
+            )  # fmt: skip
+            seg.k += 1
+            self.stats.frames += 1
+            if seg.reason != GOING_ON:
+                seg.row = final_row(seg.run, self.sig, seg.reason, seg.t_end, seg.stride, seg.log, seg.sig_log, seg.row)
+                break
+        seg.last_count = count
+        self.stats.sim_time_s = seg.t_end
+        seg.reply = format_reply(self.out)
+        return seg.reply
+
+    # -- the loop ---------------------------------------------------------------------------
+    def serve(
+        self,
+        stop: Callable[[], bool] | None = None,
+        progress: Callable[[BridgeStats], None] | None = None,
+        max_frames: int | None = None,
+    ) -> str:
+        """Answer frames until the peer goes silent, ``stop()`` turns true, the physics ends the
+        run, or ``max_frames`` have been stepped; returns the termination reason."""
+        sock = self.sock
+        assert sock is not None, "open() first"
+        sock.settimeout(0.2)
+        started = time.monotonic()
+        last_frame = None
+        last_report = started
+        while True:
+            if stop is not None and stop():
+                self.termination = "interrupted"
+                break
+            now = time.monotonic()
+            if progress is not None and now - last_report >= 2.0:
+                progress(self.stats)
+                last_report = now
+            try:
+                data, peer = sock.recvfrom(4096)
+            except TimeoutError:
+                now = time.monotonic()
+                if last_frame is None and now - started > self.sitl.wait_s:
+                    self.termination = "peer_timeout"
+                    break
+                if last_frame is not None and now - last_frame > self.sitl.timeout_s:
+                    self.termination = "peer_timeout"
+                    break
+                continue
+            except OSError:  # e.g. ICMP port unreachable from a vanished peer
+                continue
+            reply = self.handle(data)
+            if reply is None:
+                continue
+            last_frame = time.monotonic()
+            if self.stats.first_frame_wall_s is None:
+                self.stats.first_frame_wall_s = last_frame
+            self.stats.last_frame_wall_s = last_frame
+            try:
+                sock.sendto(reply, peer)
+            except OSError:
+                self.stats.send_errors += 1
+            seg = self.segments[-1]
+            if seg.reason != GOING_ON:
+                self.termination = REASONS[seg.reason]
+                break
+            if max_frames is not None and self.stats.frames >= max_frames:
+                self.termination = "completed"
+                break
+        return self.termination
+
+    def results(self) -> list[SimResult]:
+        """Each segment's :class:`SimResult` (the last one ending with the bridge's termination)."""
+        from ..sim.simulator import result_from_log
+
+        out = []
+        for i, seg in enumerate(self.segments):
+            last = i == len(self.segments) - 1
+            if seg.reason == GOING_ON:  # a segment the peer left (restart) or the bridge's end
+                seg.row = final_row(seg.run, self.sig, REASONS.index("completed"), seg.k * seg.run.t_ctrl_s,
+                                    seg.stride, seg.log, seg.sig_log, seg.row)  # fmt: skip
+                reason = self.termination if last else "peer_restart"
+                t_end = seg.k * seg.run.t_ctrl_s
+            else:
+                reason, t_end = REASONS[seg.reason], seg.t_end
+            log, sig_log = seg.rows()
+            out.append(result_from_log(seg.run, log, sig_log, self.signal_names, reason, t_end))
+        return out

@@ -1,0 +1,178 @@
+"""The actuator side ArduPilot assumes, and the bridge's own settings: a scenario's ``[sitl]`` table.
+
+ArduPilot's outputs are PWM pulse widths (µs). The bridge turns them into the truth plant's
+commands the way a vehicle's electronics would:
+
+motors (channels ``motor_channels``, default 1, 2, 4: front-right, front-left, rear)
+    throttle ``t = (pwm - pwm_min_us) / (pwm_max_us - pwm_min_us)`` clipped to [0, 1]; the ESC and
+    rotor give a thrust fraction ``(1 - e) t + e t^2`` of the rotor's maximum (``e`` =
+    ``thrust_expo``, the curve ArduPilot's ``MOT_THST_EXPO`` linearises), i.e. a commanded rotor
+    speed ``speed_max sqrt((1 - e) t + e t^2)``, followed by the plant's motor lag and limits;
+    a channel at 0 µs (not driven) is a stopped motor.
+tail servo (channel ``servo_channel``, default 7)
+    the angle ``(pwm - trim) / (max - trim)`` (above trim) or ``(pwm - trim) / (trim - min)``
+    (below) of the servo's full deflection, which is the vehicle's tilt limit (``MOT_YAW_SV_ANGLE``),
+    reversed with ``servo_reversed``; a positive angle tilts the tail so that the vehicle yaws
+    nose-right (clockwise seen from above: positive yaw in NED), as ArduPilot's mixer expects of
+    PWM above trim. Then the plant's servo rate limit and lag.
+
+Bridge settings: ``log_rate_hz`` (rows of the log per second of physics), ``timeout_s`` (a peer
+silent this long after its first frame ends the run: ``peer_timeout``), ``wait_s`` (how long to
+wait for the first frame), ``max_frame_jump`` (missed frames stepped over at once; a larger jump
+starts a new segment).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .._schema import TableReader
+from ..params import new_record
+
+__all__ = ["SITL", "SitlConfig", "command_from_pwm_into", "read_sitl"]
+
+SITL = np.dtype(
+    [
+        ("motor_channel", "i8", (3,)),  # 0-based indices into pwm
+        ("servo_channel", "i8"),
+        ("pwm_min_us", "f8"),
+        ("pwm_max_us", "f8"),
+        ("thrust_expo", "f8"),
+        ("speed_max_radps", "f8"),
+        ("servo_min_us", "f8"),
+        ("servo_trim_us", "f8"),
+        ("servo_max_us", "f8"),
+        ("servo_sign", "f8"),  # -1 when reversed
+        ("tilt_max_rad", "f8"),
+    ],
+    align=True,
+)
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    """A validated ``[sitl]`` table (see the module docstring)."""
+
+    motor_channels: tuple[int, int, int] = (1, 2, 4)
+    servo_channel: int = 7
+    pwm_min_us: float = 1000.0
+    pwm_max_us: float = 2000.0
+    thrust_expo: float = 0.65
+    spin_arm: float = 0.10
+    spin_min: float = 0.15
+    spin_max: float = 0.95
+    servo_min_us: float = 1000.0
+    servo_trim_us: float = 1500.0
+    servo_max_us: float = 2000.0
+    servo_reversed: bool = False
+    log_rate_hz: float = 100.0
+    timeout_s: float = 5.0
+    wait_s: float = 120.0
+    max_frame_jump: int = 1000
+
+    def record(self, speed_max_radps: float, tilt_max_rad: float) -> np.record:
+        """The :data:`SITL` record for a vehicle with these rotor and tilt limits."""
+        sp = new_record(SITL)
+        sp.motor_channel[:] = [c - 1 for c in self.motor_channels]
+        sp.servo_channel = self.servo_channel - 1
+        sp.pwm_min_us, sp.pwm_max_us = self.pwm_min_us, self.pwm_max_us
+        sp.thrust_expo = self.thrust_expo
+        sp.speed_max_radps = speed_max_radps
+        sp.servo_min_us, sp.servo_trim_us, sp.servo_max_us = self.servo_min_us, self.servo_trim_us, self.servo_max_us
+        sp.servo_sign = -1.0 if self.servo_reversed else 1.0
+        sp.tilt_max_rad = tilt_max_rad
+        return sp
+
+    def throttle_for_speed(self, speed_radps: float, speed_max_radps: float) -> float:
+        """The throttle ``t`` whose thrust fraction ``(1 - e) t + e t^2`` gives ``speed_radps``."""
+        f = (speed_radps / speed_max_radps) ** 2
+        e = self.thrust_expo
+        if e == 0.0:
+            return f
+        return (-(1.0 - e) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * f)) / (2.0 * e)
+
+
+@nb.njit(cache=True)
+def command_from_pwm_into(sp, pwm, u):
+    """The plant's command ``u = [w1, w2, w3, tilt]`` from ArduPilot's ``pwm`` (µs)."""
+    e = sp.thrust_expo
+    for i in range(3):
+        p = pwm[sp.motor_channel[i]]
+        t = (p - sp.pwm_min_us) / (sp.pwm_max_us - sp.pwm_min_us) if p > 0.0 else 0.0
+        t = min(max(t, 0.0), 1.0)
+        u[i] = sp.speed_max_radps * math.sqrt((1.0 - e) * t + e * t * t)
+    s = pwm[sp.servo_channel]
+    if s <= 0.0:  # not driven: the servo holds its centre
+        a = 0.0
+    elif s >= sp.servo_trim_us:
+        a = (s - sp.servo_trim_us) / (sp.servo_max_us - sp.servo_trim_us)
+    else:
+        a = (s - sp.servo_trim_us) / (sp.servo_trim_us - sp.servo_min_us)
+    u[3] = sp.servo_sign * min(max(a, -1.0), 1.0) * sp.tilt_max_rad
+
+
+def _channel(r: TableReader, key: str, default: int, n: int):
+    return r.integer(key, default, ge=1, le=n)
+
+
+def read_sitl(r: TableReader) -> SitlConfig | None:
+    """The validated ``[sitl]`` table (every key has a default)."""
+    d = SitlConfig()
+    raw = r.raw("motor_channels")
+    motors = d.motor_channels
+    ok = True
+    if raw is not None:
+        if not (isinstance(raw, list) and len(raw) == 3 and all(isinstance(c, int) and not isinstance(c, bool)
+                                                                 and 1 <= c <= 32 for c in raw)):  # fmt: skip
+            r.add_issue(
+                "motor_channels", f"must be 3 channel numbers in [1, 32] (front-right, front-left, rear), got {raw!r}"
+            )
+            ok = False
+        else:
+            motors = tuple(raw)
+        r.skip("motor_channels")
+    values = {
+        "servo_channel": _channel(r, "servo_channel", d.servo_channel, 32),
+        "pwm_min_us": r.number("pwm_min_us", d.pwm_min_us, ge=500.0, le=2500.0),
+        "pwm_max_us": r.number("pwm_max_us", d.pwm_max_us, ge=500.0, le=2500.0),
+        "thrust_expo": r.number("thrust_expo", d.thrust_expo, ge=-1.0, le=1.0),
+        "spin_arm": r.number("spin_arm", d.spin_arm, ge=0.0, le=1.0),
+        "spin_min": r.number("spin_min", d.spin_min, ge=0.0, le=1.0),
+        "spin_max": r.number("spin_max", d.spin_max, ge=0.0, le=1.0),
+        "servo_min_us": r.number("servo_min_us", d.servo_min_us, ge=500.0, le=2500.0),
+        "servo_trim_us": r.number("servo_trim_us", d.servo_trim_us, ge=500.0, le=2500.0),
+        "servo_max_us": r.number("servo_max_us", d.servo_max_us, ge=500.0, le=2500.0),
+        "servo_reversed": r.boolean("servo_reversed", d.servo_reversed),
+        "log_rate_hz": r.number("log_rate_hz", d.log_rate_hz, gt=0.0, le=10_000.0),
+        "timeout_s": r.number("timeout_s", d.timeout_s, gt=0.0, le=3600.0),
+        "wait_s": r.number("wait_s", d.wait_s, gt=0.0, le=86_400.0),
+        "max_frame_jump": r.integer("max_frame_jump", d.max_frame_jump, ge=1, le=1_000_000),
+    }
+    r.finish()
+    if not ok or any(v is None for v in values.values()):
+        return None
+    v = values
+    if not v["pwm_min_us"] < v["pwm_max_us"]:
+        r.add_issue("pwm_max_us", f"must be above pwm_min_us = {v['pwm_min_us']:g}, got {v['pwm_max_us']:g}")
+        return None
+    if not v["servo_min_us"] < v["servo_trim_us"] < v["servo_max_us"]:
+        r.add_issue(
+            "servo_trim_us",
+            f"must be strictly between servo_min_us = {v['servo_min_us']:g} and servo_max_us = "
+            f"{v['servo_max_us']:g}, got {v['servo_trim_us']:g}",
+        )
+        return None
+    if not v["spin_arm"] <= v["spin_min"] < v["spin_max"]:
+        r.add_issue(
+            "spin_min",
+            f"needs spin_arm <= spin_min < spin_max, got {v['spin_arm']:g}, {v['spin_min']:g}, {v['spin_max']:g}",
+        )
+        return None
+    if v["servo_channel"] in motors:
+        r.add_issue("servo_channel", f"is one of the motor channels {list(motors)}, got {v['servo_channel']}")
+        return None
+    return SitlConfig(motor_channels=motors, **v)
