@@ -263,6 +263,48 @@ def _machine_peak_gflops() -> dict[str, Any]:
     return {"cores": cores, "ghz": ghz, "dp_flop_per_cycle_per_core": per_cycle, "peak_gflops": cores * ghz * per_cycle}
 
 
+def _sitl_frames_per_s(n_frames: int) -> dict[str, float]:
+    """Frames/s of the ArduPilot bridge alone on ``scenarios/sitl_tri.toml`` hovering at 1 kHz:
+    ``in_process`` (parse, step, reply: :meth:`~tricopter.sitl.bridge.Bridge.handle`) and
+    ``loopback`` (a peer in another process sending each frame over UDP and waiting for its reply,
+    as ArduPilot does in lockstep)."""
+    import struct
+
+    from .sitl.serve import load_sitl_scenario
+
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "sitl_tri.toml"
+    if not path.is_file():
+        return {}
+    from .sitl.bridge import free_instance
+    from .sitl.serve import bridge_for
+
+    scenario = load_sitl_scenario(path)
+    pwm = [1600, 1600, 0, 1600, 0, 0, 1450] + [0] * 9
+    frames = [struct.pack("<HHI16H", 18458, 1000, i, *pwm) for i in range(1, n_frames + 2)]
+    bridge = bridge_for(scenario)
+    bridge.handle(frames[0])  # compile
+    t0 = time.perf_counter()
+    for f in frames[1:]:
+        bridge.handle(f)
+    in_process = n_frames / (time.perf_counter() - t0)
+    code = (
+        "import socket,struct,sys,time\n"
+        "s=socket.socket(socket.AF_INET,socket.SOCK_DGRAM);s.settimeout(5);a=('127.0.0.1',int(sys.argv[1]))\n"
+        f"pwm={pwm!r};n={n_frames}\n"
+        "fs=[struct.pack('<HHI16H',18458,1000,i,*pwm) for i in range(1,n+2)]\n"
+        "s.sendto(fs[0],a);s.recvfrom(4096);t=time.perf_counter()\n"
+        "for f in fs[1:]:\n s.sendto(f,a);s.recvfrom(4096)\n"
+        "print(n/(time.perf_counter()-t))\n"
+    )
+    bridge = bridge_for(scenario, instance=free_instance())
+    bridge.open()
+    peer = subprocess.Popen([sys.executable, "-c", code, str(bridge.port)], stdout=subprocess.PIPE, text=True)
+    bridge.serve(max_frames=n_frames + 1)
+    bridge.close()
+    loopback = float(peer.communicate(timeout=120)[0].strip() or "nan")
+    return {"in_process": in_process, "loopback": loopback}
+
+
 def run_bench(quick: bool = False) -> dict[str, Any]:
     """Measure and return the benchmark figures (see the module docstring)."""
     import numba
@@ -278,6 +320,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     if quick:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
     batched = {str(n): _batched(n, d) for n, d in sizes.items()}
+    sitl = _sitl_frames_per_s(20_000 if quick else 100_000)
     mc_runs = 40 if quick else 1000
     mc = _monte_carlo(mc_runs) * (1000 / mc_runs)
     peak_mb = _peak_memory_mb(10000, 0.1 if quick else 1.0)
@@ -295,6 +338,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "eskf_share_of_a_step": 1.0 - flight["eskf"] / flight["none"],
         "batched_vehicle_steps_per_s": {n: b["vehicle_steps_per_s"] for n, b in batched.items()},
         "batched_detail": batched,
+        "sitl_bridge_frames_per_s": sitl,
         "monte_carlo_1000x200s_wall_s": mc,
         "monte_carlo_measured_runs": mc_runs,
         "peak_memory_mb_n10000": peak_mb,
@@ -311,6 +355,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
             "peak_memory_mb_n10000": 1024.0,
             "cached_start_s": 2.0,
             "flight_sensors_eskf_plant_steps_per_s": 300_000,
+            "sitl_bridge_frames_per_s": 20_000,
         },
     }
 
@@ -331,6 +376,8 @@ def format_bench(result: dict[str, Any]) -> str:
     lines.append("batched (adaptive_st, sampled vehicles, all cores, setup included):")
     for n, v in result["batched_vehicle_steps_per_s"].items():
         lines.append(f"  N = {n:>5}     {v:12,.0f} vehicle-steps/s")
+    for k, v in result.get("sitl_bridge_frames_per_s", {}).items():
+        lines.append(f"ArduPilot bridge alone ({k}): {v:12,.0f} frames/s")
     extra = "" if result["monte_carlo_measured_runs"] == 1000 else f" (from {result['monte_carlo_measured_runs']} runs)"
     lines.append(f"Monte Carlo 1000 x 200 s: {result['monte_carlo_1000x200s_wall_s']:.1f} s{extra}")
     lines.append(f"peak memory at N = 10000: {result['peak_memory_mb_n10000']:.0f} MB")

@@ -24,10 +24,10 @@ from ..errors import ParameterError, ScenarioError, ValidationIssue
 from ..estimation.estimator import EstimatorConfig
 from ..params import PRESETS, VehicleParams, preset_table, read_toml, vehicle_from_table
 from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
-from ..sitl.config import SitlConfig, read_sitl
 from ..references.trajectory import Trajectory
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
+from ..sitl.config import SitlConfig, read_sitl
 from ..units import rad
 from .sensor_tables import read_estimator, read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for

@@ -40,7 +40,7 @@ from ..state import P_W, Q_WB, V_W, W_B
 from .config import SitlConfig, command_from_pwm_into
 from .protocol import FRAME_16, FRAME_32, MAGIC_16, MAGIC_32, format_reply
 
-__all__ = ["BASE_PORT", "OUT_SIZE", "Bridge", "BridgeStats", "sitl_frame_into"]
+__all__ = ["BASE_PORT", "OUT_SIZE", "Bridge", "BridgeStats", "free_instance", "sitl_frame_into"]
 
 BASE_PORT = 9002
 """ArduPilot sends instance ``N``'s frames to UDP ``9002 + 10 N``."""
@@ -49,6 +49,20 @@ OUT_SIZE = 17
 _P, _V, _Q, _W = P_W.start, V_W.start, Q_WB.start, W_B.start
 _H = math.sqrt(0.5)
 _CHUNK_ROWS = 20_000
+
+
+def free_instance(address: str = "127.0.0.1", first: int = 50, last: int = 200) -> int:
+    """An instance ``N`` in ``[first, last)`` whose UDP port ``9002 + 10 N`` is free now."""
+    for n in range(first, last):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind((address, BASE_PORT + 10 * n))
+            return n
+        except OSError:
+            continue
+        finally:
+            s.close()
+    raise OSError(f"no free UDP port for instances {first}-{last - 1} on {address}")
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -302,18 +316,25 @@ class Bridge:
         started = time.monotonic()
         last_frame = None
         last_report = started
+        recv, send, handle, monotonic = sock.recvfrom, sock.sendto, self.handle, time.monotonic
+        n = 0
         while True:
-            if stop is not None and stop():
-                self.termination = "interrupted"
-                break
-            now = time.monotonic()
-            if progress is not None and now - last_report >= 2.0:
-                progress(self.stats)
-                last_report = now
+            n += 1
+            if n % 256 == 0 or last_frame is None:  # the slow checks, not every frame
+                if stop is not None and stop():
+                    self.termination = "interrupted"
+                    break
+                now = monotonic()
+                if progress is not None and now - last_report >= 2.0:
+                    progress(self.stats)
+                    last_report = now
             try:
-                data, peer = sock.recvfrom(4096)
+                data, peer = recv(4096)
             except TimeoutError:
-                now = time.monotonic()
+                now = monotonic()
+                if stop is not None and stop():
+                    self.termination = "interrupted"
+                    break
                 if last_frame is None and now - started > self.sitl.wait_s:
                     self.termination = "peer_timeout"
                     break
@@ -323,20 +344,19 @@ class Bridge:
                 continue
             except OSError:  # e.g. ICMP port unreachable from a vanished peer
                 continue
-            reply = self.handle(data)
+            reply = handle(data)
             if reply is None:
                 continue
-            last_frame = time.monotonic()
+            last_frame = monotonic()
             if self.stats.first_frame_wall_s is None:
                 self.stats.first_frame_wall_s = last_frame
             self.stats.last_frame_wall_s = last_frame
             try:
-                sock.sendto(reply, peer)
+                send(reply, peer)
             except OSError:
                 self.stats.send_errors += 1
-            seg = self.segments[-1]
-            if seg.reason != GOING_ON:
-                self.termination = REASONS[seg.reason]
+            if self.segments[-1].reason != GOING_ON:
+                self.termination = REASONS[self.segments[-1].reason]
                 break
             if max_frames is not None and self.stats.frames >= max_frames:
                 self.termination = "completed"
