@@ -12,6 +12,7 @@ import math
 import re
 import socket
 import struct
+import time
 
 import numpy as np
 
@@ -57,9 +58,10 @@ class Peer:
     def __init__(self, port: int, timeout_s: float = 2.0):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(timeout_s)
+        self.timeout_s = timeout_s
         self.to = ("127.0.0.1", port)
-        self.count = 0
+        self.count = self.count_sent = 0
+        self.last = b""
 
     def send_raw(self, data: bytes) -> None:
         self.sock.sendto(data, self.to)
@@ -67,9 +69,25 @@ class Peer:
     def step(self, pwm, rate_hz: int = 1000, count: int | None = None, channels: int = 16) -> dict:
         """Send a frame (the next count unless given) and return the parsed reply."""
         self.count = self.count + 1 if count is None else count
-        self.send_raw(frame(self.count, pwm, rate_hz, channels))
-        data, _ = self.sock.recvfrom(4096)
-        return parse_reply(data)
+        data = frame(self.count, pwm, rate_hz, channels)
+        # as ArduPilot does: the same frame again every 0.5 s until a reply comes
+        end = time.monotonic() + self.timeout_s
+        self.sock.settimeout(min(0.5, self.timeout_s))
+        repeat = count is not None and count == self.count_sent
+        self.count_sent = self.count
+        while True:
+            self.send_raw(data)
+            try:
+                while True:
+                    reply, _ = self.sock.recvfrom(4096)
+                    # a late answer to a frame sent again is the previous reply: not this frame's
+                    if reply != self.last or repeat:
+                        break
+                self.last = reply
+                return parse_reply(reply)
+            except TimeoutError:
+                if time.monotonic() > end:
+                    raise
 
     def close(self) -> None:
         self.sock.close()

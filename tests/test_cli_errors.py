@@ -464,7 +464,7 @@ def test_files_of_every_wrong_kind(tmp_path, monkeypatch, capsys, kind, role):
     if kind == "empty" and role == "trim vehicle":
         needle = "name is required"
     if kind in ("missing", "symlink loop", "NUL in the name") and role == "trim vehicle":
-        needle = "is neither a preset (jin2017, yang2013) nor an existing vehicle file"
+        needle = "is neither a preset (jin2017, yang2013, generic_y3) nor an existing vehicle file"
     if kind == "empty" and role in ("sweep", "sweep scenario"):
         needle = "is required" if role == "sweep" else "controllers is not given"
     if role == "validate":
@@ -543,7 +543,7 @@ OPTION_CASES = [
     ("run no file", lambda t: ["run"], ["the following arguments are required: file"]),
     ("run unknown option", lambda t: ["run", _scenario(t), "--fast"], ["unrecognized arguments: --fast"]),
     ("validate nothing", lambda t: ["validate"], ["the following arguments are required"]),
-    ("trim preset", lambda t: ["trim", "--vehicle", "jin2018"], ["jin2018", "is neither a preset (jin2017, yang2013)"]),
+    ("trim preset", lambda t: ["trim", "--vehicle", "jin2018"], ["jin2018", "is neither a preset (jin2017, yang2013"]),
     ("trim mount", lambda t: ["trim", "--mount", "ceiling"], ["--mount", "invalid choice"]),
     (
         "trim cannot hover",

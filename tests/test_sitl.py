@@ -31,7 +31,7 @@ AIRBORNE = {
     "mount": "free",
     "vehicle": {"preset": "generic_y3"},
     "initial": {"position_m": [0.0, 0.0, 10.0]},
-    "sitl": {"timeout_s": 0.5, "wait_s": 5.0},
+    "sitl": {"timeout_s": 0.5, "wait_s": 30.0},
     "termination": {"max_tilt_deg": 120.0},
 }
 G = 9.80665
@@ -42,11 +42,6 @@ class Served:
 
     def __init__(self, table: dict):
         self.scenario = sitl_scenario_from_table(table)
-        self.bridge = bridge_for(self.scenario, instance=free_instance())
-        self.bridge.open()
-        self.thread = threading.Thread(target=self.bridge.serve, daemon=True)
-        self.thread.start()
-        self.peer = Peer(self.bridge.port)
         v = self.scenario.vehicle
         op = trim(v, Mount.FREE)
         sitl = SitlConfig()
@@ -54,6 +49,12 @@ class Served:
         self.hover_pwm = np.array([1000.0 + 1000.0 * x for x in t])
         self.tilt_max = v.servo.tilt_max_rad
         self.servo_trim_pwm = 1500.0 + op.tilt_rad / self.tilt_max * 500.0
+        # everything that may compile first (the trim above, the bridge's warm-up), then serve
+        self.bridge = bridge_for(self.scenario, instance=free_instance())
+        self.bridge.open()
+        self.thread = threading.Thread(target=self.bridge.serve, daemon=True)
+        self.thread.start()
+        self.peer = Peer(self.bridge.port, timeout_s=60.0)
 
     def hover(self, **offsets) -> list[int]:
         pwm = [self.hover_pwm[0], self.hover_pwm[1], 0, self.hover_pwm[2], 0, 0, self.servo_trim_pwm]
@@ -160,8 +161,9 @@ def test_a_pd_hover_loop_in_the_peer_holds_the_vehicle_up(served):
 # -- a peer that misbehaves ----------------------------------------------------------------------
 def test_duplicates_are_answered_without_stepping(served):
     a = served.peer.step(served.hover())
+    before = served.bridge.stats.duplicates
     b = served.peer.step(served.hover(), count=served.peer.count)  # the same frame again
-    assert a == b and served.bridge.stats.duplicates == 1
+    assert a == b and served.bridge.stats.duplicates == before + 1
     c = served.peer.step(served.hover())
     assert c["timestamp"] == pytest.approx(a["timestamp"] + 1e-3)
 
@@ -291,3 +293,51 @@ def test_ardupilot_arms_takes_off_yaws_and_lands(tmp_path):
     assert truth["max_height_m"] == pytest.approx(5.0, abs=0.3)
     assert truth["yaw_span_deg"] >= 80.0
     assert truth["final_height_m"] == 0.0 and truth["touchdown_speed_mps"] < 1.0
+
+
+# -- the command line ---------------------------------------------------------------------------------
+def _sitl_table_file(tmp_path: Path) -> Path:
+    import tomli_w
+
+    path = tmp_path / "sitl.toml"
+    path.write_bytes(tomli_w.dumps(AIRBORNE).encode())
+    return path
+
+
+def test_tricopter_sitl_serves_until_the_peer_is_silent_and_saves_the_flight(tmp_path):
+    scenario = _sitl_table_file(tmp_path)
+    n = free_instance()
+    out = tmp_path / "flight"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tricopter", "sitl", str(scenario), "--instance", str(n), "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    peer = Peer(9002 + 10 * n, timeout_s=60.0)  # the first reply waits for the bridge to start
+    try:
+        for _ in range(500):
+            r = peer.step([1450, 1450, 0, 1450, 0, 0, 1440])
+    finally:
+        peer.close()
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert "peer_timeout after 500 frames" in stdout and "serving" in stderr
+    assert r["timestamp"] == pytest.approx(0.5)
+    assert {"timeseries.parquet", "summary.json", "sitl.json", "sitl.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_a_sitl_scenario_is_refused_by_run_and_a_taken_port_by_sitl(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "tricopter", "run", str(ROOT / "scenarios/sitl_tri.toml"),
+                           "--out", str(tmp_path / "r")], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 2 and "tricopter sitl" in done.stderr and not (tmp_path / "r").exists()
+    import socket
+
+    n = free_instance()
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    holder.bind(("127.0.0.1", 9002 + 10 * n))
+    try:
+        done = subprocess.run([sys.executable, "-m", "tricopter", "sitl", str(ROOT / "scenarios/sitl_tri.toml"),
+                               "--instance", str(n), "--out", str(tmp_path / "s")],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    finally:
+        holder.close()
+    assert done.returncode == 2 and f"--instance {n}" in done.stderr and "Traceback" not in done.stderr

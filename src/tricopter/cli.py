@@ -54,9 +54,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .sim.interrupt import stop_requests
     from .sim.progress import progress_bar
     from .sim.run import run_scenario
-    from .sim.scenario import load_scenario
+    from .sim.scenario import is_sitl_only, load_scenario
 
     scenario = load_scenario(args.file, _overrides(seed=("--seed", args.seed)))
+    if is_sitl_only(scenario):
+        raise TricopterError(
+            f"{args.file} is an ArduPilot SITL scenario ([sitl] and no [controller]: ArduPilot is the controller); "
+            f"serve it with: tricopter sitl {args.file}"
+        )
     out = check_output_dir(args.out if args.out is not None else Path("out") / Path(args.file).stem)
     total_s = scenario.sim.duration_s
     bar = None if args.quiet else progress_bar(total_s, Path(args.file).stem, "sim s")
@@ -452,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_validate)
 
     p = sub.add_parser("trim", help="hover equilibrium of a vehicle: rotor speeds, tilt, roll")
-    p.add_argument("--vehicle", default="jin2017", help="preset name (jin2017, yang2013) or vehicle TOML file")
+    p.add_argument("--vehicle", default="jin2017", help="preset (jin2017, yang2013, generic_y3) or vehicle TOML file")
     p.add_argument("--mount", choices=("free", "testbed"), default="free")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_trim)

@@ -165,4 +165,8 @@ def save_figures(result, out_dir: str | Path) -> list[Path]:
         from .estimation_plots import plot_estimation
 
         paths.append(plot_estimation(result, out / "estimation.png"))
+    from .sitl_plots import is_sitl_flight, plot_sitl
+
+    if is_sitl_flight(result):
+        paths.append(plot_sitl(result, out / "sitl.png"))
     return paths

@@ -37,6 +37,7 @@ __all__ = [
     "MAX_CONTROL_RATE_HZ",
     "Scenario",
     "build_disturbances",
+    "is_sitl_only",
     "load_scenario",
     "scenario_from_table",
     "with_controller",
@@ -349,6 +350,22 @@ def build_disturbances(specs: tuple[dict[str, Any], ...]) -> DisturbanceSet:
     return DisturbanceSet(members)
 
 
+def _sitl_defaults(table: dict[str, Any]) -> dict[str, Any]:
+    """An ArduPilot SITL scenario (``[sitl]``, no ``[controller]``: ArduPilot is the controller)
+    read with a placeholder controller and set point, which nothing uses (``is_sitl_only``)."""
+    t = copy.deepcopy(table)
+    t["controller"] = {"kind": "cascaded_pid"}
+    if "reference" not in t and "trajectory" not in t:
+        t["reference"] = {"altitude_m": 0.0}
+    return t
+
+
+def is_sitl_only(scenario: Scenario) -> bool:
+    """Whether the scenario is for ArduPilot SITL only (a ``[sitl]`` table and no
+    ``[controller]``): ``tricopter sitl`` serves it, ``tricopter run`` refuses it."""
+    return scenario.sitl is not None and "controller" not in scenario.table
+
+
 def scenario_from_table(
     table: dict[str, Any],
     *,
@@ -378,6 +395,9 @@ def scenario_from_table(
     """
     issues: list[ValidationIssue] = []
     base = Path(base_dir)
+    as_written = table
+    if isinstance(table.get("sitl"), dict) and "controller" not in table:
+        table = _sitl_defaults(table)
     r = TableReader(table, "", issues, overrides)
     r.string("description", "")
     duration = r.number("duration_s", gt=0.0, le=1e6)
@@ -524,7 +544,7 @@ def scenario_from_table(
         disturbance_specs=tuple(disturbances),
         limits=TerminationLimits(max_tilt_rad=float(rad(max_tilt)), ground_impact_speed_mps=impact, ground_z_m=ground),
         metrics_from_s=from_s,
-        table=copy.deepcopy(table),
+        table=copy.deepcopy(as_written),
         source=source,
         estimator=estimator,
         trajectory=trajectory,

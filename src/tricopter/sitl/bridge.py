@@ -228,6 +228,13 @@ class Bridge:
         self.sig = np.zeros(n_channels)
         self.sock: socket.socket | None = None
 
+    def warm_up(self) -> None:
+        """Compile (or load) the frame step before any peer waits for it: one frame on a scratch
+        segment, forgotten with its counts."""
+        self.handle(FRAME_16.pack(MAGIC_16, 1000, 1, *([0] * 16)))
+        self.segments.clear()
+        self.stats = BridgeStats()
+
     # -- the socket -----------------------------------------------------------------------
     def open(self) -> tuple[str, int]:
         """Bind the UDP socket (raises OSError with the reason when the port cannot be had)."""

@@ -10,7 +10,6 @@ sends frames.
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 from typing import Any
@@ -32,12 +31,9 @@ _HORIZON_S = 1e7  # the physics runs as long as the peer sends frames
 
 
 def sitl_scenario_from_table(table: dict[str, Any], *, base_dir: str | Path = ".", source: str = "") -> Scenario:
-    """A scenario for the bridge: ``[controller]`` may be absent (it is not used)."""
-    t = copy.deepcopy(table)
-    t.setdefault("controller", {"kind": "cascaded_pid"})
-    if "reference" not in t and "trajectory" not in t:
-        t["reference"] = {"altitude_m": 0.0}
-    return scenario_from_table(t, base_dir=base_dir, source=source)
+    """A scenario for the bridge (:func:`~tricopter.sim.scenario.scenario_from_table`: with a
+    ``[sitl]`` table the ``[controller]`` may be left out, as it is not used)."""
+    return scenario_from_table(table, base_dir=base_dir, source=source)
 
 
 def load_sitl_scenario(path: str | Path) -> Scenario:
@@ -65,7 +61,9 @@ def bridge_for(scenario: Scenario, address: str = "127.0.0.1", instance: int = 0
         )  # fmt: skip
 
     record = sitl.record(vehicle.rotor.speed_max_radps, vehicle.servo.tilt_max_rad)
-    return Bridge(make_run, sitl, record, x0[:3], address=address, instance=instance)
+    bridge = Bridge(make_run, sitl, record, x0[:3], address=address, instance=instance)
+    bridge.warm_up()
+    return bridge
 
 
 def save_flight(bridge: Bridge, scenario: Scenario, out: Path) -> list[Path]:
