@@ -181,19 +181,46 @@ def test_missed_frames_are_stepped_over(served):
 
 
 def test_garbage_is_counted_and_ignored(served):
+    """Over the socket the bridge goes on answering frames among garbage; through its handler
+    every datagram that is not a frame is counted by its reason."""
     rng = random.Random(7)
     first = served.peer.step(served.hover())
-    for n in range(300):
-        size = rng.choice([0, 1, 7, 39, 40, 41, 71, 72, 73, 200])
-        data = bytes(rng.randrange(256) for _ in range(size))
-        if n % 3 == 0 and size in (40, 72):
-            data = b"\x00\x00" + data[2:]  # the right size, the wrong magic
-        served.peer.send_raw(data)
-    served.peer.send_raw(frame(served.peer.count + 1, served.hover())[:-2])  # truncated
-    served.peer.send_raw(frame(served.peer.count + 1, served.hover(), rate_hz=0))
+    for _ in range(100):
+        served.peer.send_raw(bytes(rng.randrange(256) for _ in range(rng.choice([0, 1, 39, 41, 200]))))
     r = served.peer.step(served.hover())
     assert r["timestamp"] == pytest.approx(first["timestamp"] + 1e-3)
-    assert sum(served.bridge.stats.not_frames.values()) >= 290
+    b = served.bridge
+    before = dict(b.stats.not_frames)
+    sizes = [0, 1, 7, 39, 41, 71, 73, 200] * 10
+    for size in sizes:
+        assert b.handle(bytes(rng.randrange(256) for _ in range(size))) is None
+    for channels in (16, 32):
+        good = frame(served.peer.count + 1, served.hover(), channels=channels)
+        assert b.handle(b"\x00\x00" + good[2:]) is None  # the right size, the wrong magic
+        assert b.handle(good[:-2]) is None  # truncated
+        assert b.handle(frame(served.peer.count + 1, served.hover(), rate_hz=0, channels=channels)) is None
+    after = b.stats.not_frames
+    assert after.get("size", 0) - before.get("size", 0) == len(sizes) + 2
+    assert after.get("magic", 0) - before.get("magic", 0) == 2
+    assert after.get("frame_rate_0", 0) - before.get("frame_rate_0", 0) == 2
+
+
+def test_a_late_datagram_is_answered_without_restarting(served):
+    for _ in range(50):
+        last = served.peer.step(served.hover())
+    stale = served.bridge.handle(frame(30, served.hover()))  # an old frame arriving late
+    assert parse_reply(stale) == last
+    assert served.bridge.stats.stale == 1 and served.bridge.stats.restarts == 0
+    r = served.peer.step(served.hover())
+    assert r["timestamp"] == pytest.approx(last["timestamp"] + 1e-3)
+
+
+def test_the_frame_count_wraps_at_2_to_the_32(served):
+    b = served.bridge
+    b.handle(frame(2**32 - 2, served.hover()))
+    r1 = parse_reply(b.handle(frame(2**32 - 1, served.hover())))
+    r2 = parse_reply(b.handle(frame(0, served.hover())))  # the next count after the wrap
+    assert r2["timestamp"] == pytest.approx(r1["timestamp"] + 1e-3) and b.stats.restarts == 0
 
 
 def test_32_channel_frames_are_accepted(served):
@@ -229,21 +256,28 @@ def test_a_silent_peer_ends_the_run_cleanly_with_its_flight_saved(served, tmp_pa
 
 
 def test_nothing_a_peer_sends_raises():
-    """Random datagrams, valid frames with random fields among them, straight into the handler."""
+    """Random datagrams and frames (repeats, jumps, late ones, restarts, rate changes, wild PWM,
+    on and after a crash) straight into the handler: a reply ArduPilot reads, or nothing."""
     s = Served(AIRBORNE)
     s.close()
     rng = np.random.default_rng(11)
     b = s.bridge
-    for _ in range(3000):
-        kind = rng.integers(4)
+    count = 0
+    for _ in range(4000):
+        kind = rng.integers(6)
         if kind == 0:
             data = rng.bytes(int(rng.integers(0, 100)))
         else:
-            count = int(rng.integers(0, 2**32))
-            pwm = rng.integers(0, 65536, 16)
-            data = frame(count, pwm, rate_hz=int(rng.integers(0, 65536)))
+            step = {1: 1, 2: 0, 3: int(rng.integers(2, 50)), 4: -int(rng.integers(1, 20)), 5: 1}[int(kind)]
+            count = max(0, count + step) if rng.random() > 0.01 else int(rng.integers(0, 5))
+            pwm = rng.integers(0, 65536, 16) if rng.random() < 0.2 else rng.integers(1000, 2001, 16)
+            rate = 1000 if rng.random() > 0.02 else int(rng.integers(0, 65536))
+            data = frame(count, pwm, rate_hz=rate)
         reply = b.handle(data)
         assert reply is None or parse_reply(reply)
+    results = b.results()
+    assert results and all(r.t_s.size >= 1 for r in results)
+    assert [r.t_s.size for r in b.results()] == [r.t_s.size for r in results]  # closed once
 
 
 # -- the parameters --------------------------------------------------------------------------------

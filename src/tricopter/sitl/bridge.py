@@ -49,6 +49,9 @@ OUT_SIZE = 17
 _P, _V, _Q, _W = P_W.start, V_W.start, Q_WB.start, W_B.start
 _H = math.sqrt(0.5)
 _CHUNK_ROWS = 20_000
+_RESTART_COUNT = 10
+"""A frame count behind the last one and at most this is a restart of ArduPilot; a larger one is
+a late datagram."""
 
 
 def free_instance(address: str = "127.0.0.1", first: int = 50, last: int = 200) -> int:
@@ -122,6 +125,7 @@ class BridgeStats:
 
     frames: int = 0
     duplicates: int = 0
+    stale: int = 0
     missed: int = 0
     restarts: int = 0
     rate_changes: int = 0
@@ -140,6 +144,7 @@ class BridgeStats:
         return {
             "frames": self.frames,
             "duplicates": self.duplicates,
+            "stale": self.stale,
             "missed": self.missed,
             "restarts": self.restarts,
             "rate_changes": self.rate_changes,
@@ -168,6 +173,8 @@ class _Segment:
         self.reason = GOING_ON
         self.t_end = 0.0
         self.n_signals = n_signals
+        self.sig = np.zeros(n_signals)  # this segment's last PWM (for its final row)
+        self.result: SimResult | None = None
         self.chunks: list[tuple[np.ndarray, np.ndarray]] = []
         self._new_chunk()
 
@@ -277,8 +284,14 @@ class Bridge:
             if count == seg.last_count:
                 self.stats.duplicates += 1
                 return seg.reply
-            jump = count - seg.last_count
-            if jump < 0 or jump > self.sitl.max_frame_jump:
+            jump = (count - seg.last_count) & 0xFFFFFFFF  # the count wraps at 2^32
+            if jump > 0x7FFFFFFF:  # behind the last frame
+                if count > _RESTART_COUNT:  # a late or reordered datagram: not a frame to fly
+                    self.stats.stale += 1
+                    return seg.reply
+                self.stats.restarts += 1  # ArduPilot restarted: its count starts again near 0
+                seg = None
+            elif jump > self.sitl.max_frame_jump:
                 self.stats.restarts += 1
                 seg = None
             elif rate != seg.rate_hz:
@@ -299,8 +312,10 @@ class Bridge:
                 self.out,
             )  # fmt: skip
             seg.k += 1
+            seg.sig[:] = self.sig
             self.stats.frames += 1
             if seg.reason != GOING_ON:
+                seg.room()
                 seg.row = final_row(seg.run, self.sig, seg.reason, seg.t_end, seg.stride, seg.log, seg.sig_log, seg.row)
                 break
         seg.last_count = count
@@ -349,7 +364,10 @@ class Bridge:
                     self.termination = "peer_timeout"
                     break
                 continue
-            except OSError:  # e.g. ICMP port unreachable from a vanished peer
+            except OSError:  # e.g. ICMP port unreachable from a vanished peer, or the socket closed
+                if self.sock is None or sock.fileno() < 0:
+                    self.termination = "interrupted"
+                    break
                 continue
             reply = handle(data)
             if reply is None:
@@ -371,19 +389,23 @@ class Bridge:
         return self.termination
 
     def results(self) -> list[SimResult]:
-        """Each segment's :class:`SimResult` (the last one ending with the bridge's termination)."""
+        """Each segment's :class:`SimResult` (the last one ending with the bridge's termination);
+        a segment is closed with its final row once, so calling this again gives the same."""
         from ..sim.simulator import result_from_log
 
         out = []
         for i, seg in enumerate(self.segments):
-            last = i == len(self.segments) - 1
-            if seg.reason == GOING_ON:  # a segment the peer left (restart) or the bridge's end
-                seg.row = final_row(seg.run, self.sig, REASONS.index("completed"), seg.k * seg.run.t_ctrl_s,
-                                    seg.stride, seg.log, seg.sig_log, seg.row)  # fmt: skip
-                reason = self.termination if last else "peer_restart"
-                t_end = seg.k * seg.run.t_ctrl_s
-            else:
-                reason, t_end = REASONS[seg.reason], seg.t_end
-            log, sig_log = seg.rows()
-            out.append(result_from_log(seg.run, log, sig_log, self.signal_names, reason, t_end))
+            if seg.result is None:
+                last = i == len(self.segments) - 1
+                if seg.reason == GOING_ON:  # a segment the peer left (restart) or the bridge's end
+                    seg.room()
+                    t_end = seg.k * seg.run.t_ctrl_s
+                    seg.row = final_row(seg.run, seg.sig, REASONS.index("completed"), t_end, seg.stride, seg.log,
+                                        seg.sig_log, seg.row)  # fmt: skip
+                    reason = self.termination if last else "peer_restart"
+                else:
+                    reason, t_end = REASONS[seg.reason], seg.t_end
+                log, sig_log = seg.rows()
+                seg.result = result_from_log(seg.run, log, sig_log, self.signal_names, reason, t_end)
+            out.append(seg.result)
         return out

@@ -4,14 +4,17 @@ ArduPilot's outputs are PWM pulse widths (µs). The bridge turns them into the t
 commands the way a vehicle's electronics would:
 
 motors (channels ``motor_channels``, default 1, 2, 4: front-right, front-left, rear)
-    throttle ``t = (pwm - pwm_min_us) / (pwm_max_us - pwm_min_us)`` clipped to [0, 1]; the ESC and
-    rotor give a thrust fraction ``(1 - e) t + e t^2`` of the rotor's maximum (``e`` =
-    ``thrust_expo``, the curve ArduPilot's ``MOT_THST_EXPO`` linearises), i.e. a commanded rotor
-    speed ``speed_max sqrt((1 - e) t + e t^2)``, followed by the plant's motor lag and limits;
-    a channel at 0 µs (not driven) is a stopped motor.
+    throttle ``t = (pwm - pwm_min_us) / (pwm_max_us - pwm_min_us)`` clipped to [0, 1]; the rotor
+    makes thrust from ``spin_min`` on and its maximum at ``spin_max``: with ``a = (t - spin_min) /
+    (spin_max - spin_min)`` clipped to [0, 1] the thrust fraction is ``(1 - e) a + e a^2`` of the
+    rotor's maximum (``e`` = ``thrust_expo``), i.e. a commanded rotor speed ``speed_max sqrt((1 -
+    e) a + e a^2)``, then the plant's motor lag and limits. That is the model ArduPilot's
+    ``MOT_THST_EXPO``, ``MOT_SPIN_MIN`` and ``MOT_SPIN_MAX`` linearise, so its thrust demand is the
+    thrust. A channel at 0 µs (not driven) is a stopped motor.
 tail servo (channel ``servo_channel``, default 7)
     the angle ``(pwm - trim) / (max - trim)`` (above trim) or ``(pwm - trim) / (trim - min)``
-    (below) of the servo's full deflection, which is the vehicle's tilt limit (``MOT_YAW_SV_ANGLE``),
+    (below) of the servo's full deflection, which is the vehicle's tilt limit within ArduPilot's
+    5-80 deg (``MOT_YAW_SV_ANGLE``),
     reversed with ``servo_reversed``; a positive angle tilts the tail so that the vehicle yaws
     nose-right (clockwise seen from above: positive yaw in NED), as ArduPilot's mixer expects of
     PWM above trim. Then the plant's servo rate limit and lag.
@@ -42,6 +45,8 @@ SITL = np.dtype(
         ("pwm_min_us", "f8"),
         ("pwm_max_us", "f8"),
         ("thrust_expo", "f8"),
+        ("spin_min", "f8"),
+        ("spin_max", "f8"),
         ("speed_max_radps", "f8"),
         ("servo_min_us", "f8"),
         ("servo_trim_us", "f8"),
@@ -81,19 +86,19 @@ class SitlConfig:
         sp.servo_channel = self.servo_channel - 1
         sp.pwm_min_us, sp.pwm_max_us = self.pwm_min_us, self.pwm_max_us
         sp.thrust_expo = self.thrust_expo
+        sp.spin_min, sp.spin_max = self.spin_min, self.spin_max
         sp.speed_max_radps = speed_max_radps
         sp.servo_min_us, sp.servo_trim_us, sp.servo_max_us = self.servo_min_us, self.servo_trim_us, self.servo_max_us
         sp.servo_sign = -1.0 if self.servo_reversed else 1.0
-        sp.tilt_max_rad = tilt_max_rad
+        sp.tilt_max_rad = min(max(tilt_max_rad, math.radians(5.0)), math.radians(80.0))  # MOT_YAW_SV_ANGLE
         return sp
 
     def throttle_for_speed(self, speed_radps: float, speed_max_radps: float) -> float:
-        """The throttle ``t`` whose thrust fraction ``(1 - e) t + e t^2`` gives ``speed_radps``."""
+        """The throttle ``t`` (fraction of the PWM range) that commands ``speed_radps``."""
         f = (speed_radps / speed_max_radps) ** 2
         e = self.thrust_expo
-        if e == 0.0:
-            return f
-        return (-(1.0 - e) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * f)) / (2.0 * e)
+        a = f if e == 0.0 else (-(1.0 - e) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * f)) / (2.0 * e)
+        return self.spin_min + (self.spin_max - self.spin_min) * a
 
 
 @nb.njit(cache=True)
@@ -103,8 +108,8 @@ def command_from_pwm_into(sp, pwm, u):
     for i in range(3):
         p = pwm[sp.motor_channel[i]]
         t = (p - sp.pwm_min_us) / (sp.pwm_max_us - sp.pwm_min_us) if p > 0.0 else 0.0
-        t = min(max(t, 0.0), 1.0)
-        u[i] = sp.speed_max_radps * math.sqrt((1.0 - e) * t + e * t * t)
+        a = min(max((t - sp.spin_min) / (sp.spin_max - sp.spin_min), 0.0), 1.0)
+        u[i] = sp.speed_max_radps * math.sqrt((1.0 - e) * a + e * a * a)
     s = pwm[sp.servo_channel]
     if s <= 0.0:  # not driven: the servo holds its centre
         a = 0.0

@@ -3,10 +3,11 @@
 ArduCopter flies a tricopter with ``FRAME_CLASS = 7``: motors on the channels of the ``[sitl]``
 table (functions 33, 34 and 36: front-right, front-left, rear), the tail servo with function 39
 and its PWM range and reversal, ``MOT_YAW_SV_ANGLE`` the vehicle's tilt limit (ArduPilot's range
-5–80°), the motor PWM range, ``MOT_THST_EXPO`` the ESC model's own curve (so that ArduPilot's
-linearisation is exact), its spin fractions, and ``MOT_THST_HOVER`` the thrust fraction a rotor
-needs in hover (the mean of the three at the TRUE vehicle's hover trim; ArduPilot goes on learning
-it in flight). Everything else stays at ArduPilot's defaults (its ``copter.parm`` for SITL).
+5–80°), the motor PWM range, ``MOT_THST_EXPO``, ``MOT_SPIN_MIN`` and ``MOT_SPIN_MAX`` the ESC
+model's own (so that ArduPilot's thrust linearisation is exact, :mod:`tricopter.sitl.config`),
+and ``MOT_THST_HOVER`` the thrust fraction a rotor needs in hover (the mean of the three at the
+TRUE vehicle's hover trim; ArduPilot goes on learning it in flight). Everything else stays at
+ArduPilot's defaults (its ``copter.parm`` for SITL).
 """
 
 from __future__ import annotations
