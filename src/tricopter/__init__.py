@@ -9,6 +9,10 @@ try:
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
+from .rl.registration import install as _install_envs
+
+_install_envs()  # tricopter/Hover-v0 for Gymnasium, once it is imported (it is not imported here)
+
 _EXPORTS = {
     "ParameterError": "errors",
     "ScenarioError": "errors",

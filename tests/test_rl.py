@@ -1,0 +1,121 @@
+"""Gymnasium environments (skipped without the optional extra: pip install tricopter[rl])."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium", reason="the rl extra (gymnasium) is not installed")
+
+import tricopter  # noqa: E402,F401  (registers the environments)
+from tricopter.control.position import POSITION_STATE, PositionGains, position_control_into, position_params  # noqa: E402
+from tricopter.params import new_record  # noqa: E402
+from tricopter.references.setpoint import REF_SIZE  # noqa: E402
+from tricopter.references.trajectory import Trajectory  # noqa: E402
+from tricopter.rl.hover import HoverEnv  # noqa: E402
+from tricopter.rotation import euler_from_quat  # noqa: E402
+from tricopter.sim.run import build_controller  # noqa: E402
+
+
+def test_the_checker_passes_and_make_works():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("tricopter/Hover-v0", render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs) and obs.dtype == np.float32
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8 and frame.std() > 0
+
+
+def test_the_same_seed_gives_the_same_episode():
+    def episode(seed):
+        env = HoverEnv()
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(200):
+            obs, r, term, trunc, _ = env.step(rng.uniform(-0.2, 0.2, 4).astype(np.float32))
+            out.append(np.append(obs, r))
+            if term or trunc:
+                break
+        return np.concatenate(out), info
+
+    a, ia = episode(7)
+    b, ib = episode(7)
+    c, _ = episode(8)
+    np.testing.assert_array_equal(a, b)
+    assert ia == ib and not np.array_equal(a[:17], c[:17])
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(ValueError, match="agent_rate_hz"):
+        HoverEnv(agent_rate_hz=70.0)
+    with pytest.raises(ValueError, match="render_mode"):
+        HoverEnv(render_mode="human")
+
+
+def test_actions_map_to_the_trim_and_the_limits_and_back():
+    env = HoverEnv()
+    np.testing.assert_allclose(env.command(np.zeros(4)), env._trim)
+    np.testing.assert_allclose(env.command(np.ones(4)), env._high)
+    np.testing.assert_allclose(env.command(-np.ones(4)), env._low)
+    a = np.array([0.3, -0.7, 0.9, -0.2], dtype=np.float32)
+    np.testing.assert_allclose(env.action_for(env.command(a)), a, atol=1e-6)
+
+
+def _expert(env: HoverEnv):
+    """The shipped cascaded PID under the position loop, on the observation (the estimate)."""
+    controller = build_controller(env.scenario)
+    pc = position_params(PositionGains(bandwidth_hz=0.5), env.scenario.controller_model, env.agent_rate_hz)
+    ps = new_record(POSITION_STATE)
+    tr = Trajectory("hold", point_m=tuple(env.goal)).record
+    ref = np.zeros(REF_SIZE)
+    controller.reset(np.random.default_rng(0))
+    u_last = env._trim.copy()
+    t = [0.0]
+
+    def act(obs):
+        y = np.zeros(12)
+        y[0:3] = euler_from_quat(obs[6:10].astype(float))
+        y[3:6] = obs[10:13]
+        y[6:9] = env.goal - obs[0:3]
+        y[9:12] = obs[3:6]
+        position_control_into(pc, ps, tr, t[0], y, u_last, ref)
+        for _ in range(env.periods):  # the controller at its own rate, on the agent's measurement
+            u = np.asarray(controller.update(t[0], y, ref), dtype=float)
+        u_last[:] = u
+        t[0] += 1.0 / env.agent_rate_hz
+        return env.action_for(u)
+
+    return act
+
+
+def _score(policy, seed: int) -> tuple[float, int]:
+    env = HoverEnv()
+    obs, _ = env.reset(seed=seed)
+    total, n = 0.0, 0
+    while True:
+        obs, r, term, trunc, _ = env.step(policy(obs))
+        total += r
+        n += 1
+        if term or trunc:
+            return total, n
+
+
+def test_the_reward_prefers_the_expert_to_a_random_policy():
+    rng = np.random.default_rng(3)
+    expert_returns, random_returns = [], []
+    for seed in (1, 2):
+        env = HoverEnv()
+        env.reset(seed=seed)
+        r_exp, n_exp = _score(_expert(env), seed)
+        r_rand, _ = _score(lambda obs: rng.uniform(-1, 1, 4).astype(np.float32), seed)
+        expert_returns.append(r_exp)
+        random_returns.append(r_rand)
+        assert n_exp == env.max_steps  # the expert flies the whole episode
+    assert min(expert_returns) > 0.5 * env.max_steps  # mostly alive and near the goal
+    assert max(random_returns) < 0.0 < min(expert_returns)
+    assert math.isfinite(sum(expert_returns))
