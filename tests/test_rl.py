@@ -19,10 +19,11 @@ from tricopter.rotation import euler_from_quat  # noqa: E402
 from tricopter.sim.run import build_controller  # noqa: E402
 
 
-def test_the_checker_passes_and_make_works():
+@pytest.mark.parametrize("env_id", ["tricopter/Hover-v0", "tricopter/Track-v0"])
+def test_the_checker_passes_and_make_works(env_id):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("tricopter/Hover-v0", render_mode="rgb_array")
+    env = gym.make(env_id, render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs) and obs.dtype == np.float32
@@ -71,7 +72,8 @@ def _expert(env: HoverEnv):
     controller = build_controller(env.scenario)
     pc = position_params(PositionGains(bandwidth_hz=0.5), env.scenario.controller_model, env.agent_rate_hz)
     ps = new_record(POSITION_STATE)
-    tr = Trajectory("hold", point_m=tuple(env.goal)).record
+    trajectory = env.scenario.trajectory or Trajectory("hold", point_m=tuple(env.goal))
+    tr = trajectory.record
     ref = np.zeros(REF_SIZE)
     controller.reset(np.random.default_rng(0))
     u_last = env._trim.copy()
@@ -81,8 +83,9 @@ def _expert(env: HoverEnv):
         y = np.zeros(12)
         y[0:3] = euler_from_quat(obs[6:10].astype(float))
         y[3:6] = obs[10:13]
-        y[6:9] = env.goal - obs[0:3]
-        y[9:12] = obs[3:6]
+        p_ref, v_ref = env.reference()  # the observation is relative to the reference
+        y[6:9] = p_ref - obs[0:3]
+        y[9:12] = obs[3:6] + v_ref
         position_control_into(pc, ps, tr, t[0], y, u_last, ref)
         for _ in range(env.periods):  # the controller at its own rate, on the agent's measurement
             u = np.asarray(controller.update(t[0], y, ref), dtype=float)
@@ -93,9 +96,11 @@ def _expert(env: HoverEnv):
     return act
 
 
-def _score(policy, seed: int) -> tuple[float, int]:
-    env = HoverEnv()
+def _score(make_policy, seed: int, cls=HoverEnv) -> tuple[float, int]:
+    """The return and length of one episode of ``make_policy(env)`` on a fresh ``cls()``."""
+    env = cls()
     obs, _ = env.reset(seed=seed)
+    policy = make_policy(env)
     total, n = 0.0, 0
     while True:
         obs, r, term, trunc, _ = env.step(policy(obs))
@@ -108,14 +113,31 @@ def _score(policy, seed: int) -> tuple[float, int]:
 def test_the_reward_prefers_the_expert_to_a_random_policy():
     rng = np.random.default_rng(3)
     expert_returns, random_returns = [], []
+    env = HoverEnv()
     for seed in (1, 2):
-        env = HoverEnv()
-        env.reset(seed=seed)
-        r_exp, n_exp = _score(_expert(env), seed)
-        r_rand, _ = _score(lambda obs: rng.uniform(-1, 1, 4).astype(np.float32), seed)
+        r_exp, n_exp = _score(_expert, seed)
+        r_rand, _ = _score(lambda env: lambda obs: rng.uniform(-1, 1, 4).astype(np.float32), seed)
         expert_returns.append(r_exp)
         random_returns.append(r_rand)
         assert n_exp == env.max_steps  # the expert flies the whole episode
     assert min(expert_returns) > 0.5 * env.max_steps  # mostly alive and near the goal
     assert max(random_returns) < 0.0 < min(expert_returns)
     assert math.isfinite(sum(expert_returns))
+
+
+def test_track_follows_the_trajectory_and_rewards_the_expert():
+    from tricopter.rl.hover import TrackEnv
+
+    env = TrackEnv()
+    env.reset(seed=4)
+    p0, _ = env.reference()
+    for _ in range(300):
+        env.step(np.zeros(4, dtype=np.float32))
+    p1, v1 = env.reference()
+    assert np.linalg.norm(p1 - p0) > 1.0 and np.linalg.norm(v1) == pytest.approx(1.0, rel=1e-6)  # on the circle
+    r_exp, n_exp = _score(_expert, 5, TrackEnv)
+    rng = np.random.default_rng(1)
+    r_rand, _ = _score(lambda env: lambda o: rng.uniform(-1, 1, 4).astype(np.float32), 5, TrackEnv)
+    assert n_exp == env.max_steps and r_exp > 0.5 * env.max_steps and r_rand < 0.0
+    with pytest.raises(ValueError, match="trajectory"):
+        TrackEnv(scenario=HoverEnv().scenario.source)

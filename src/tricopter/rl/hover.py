@@ -1,4 +1,5 @@
-"""``tricopter/Hover-v0``: reach and hold a point with the rotor speeds and the tail tilt.
+"""``tricopter/Hover-v0`` and ``tricopter/Track-v0``: reach and hold a point, or follow a
+trajectory, with the rotor speeds and the tail tilt.
 
 A Gymnasium environment on the same compiled parts as every run (the truth plant, the flight
 sensors, the estimator, the disturbances and wind of a scenario file; :mod:`tricopter.sim.loop`):
@@ -9,8 +10,14 @@ Action (float32, [-1, 1]^4, mode ``"motors"``): rotor speeds 1-3 and the tail ti
 NOMINAL model's hover trim and +-1 at the rotor's and servo's limits (piecewise linear either side
 of the trim), then the plant's lags and limits.
 
-Observation (float32, 17): the goal minus the estimated position (m, W), the estimated velocity
-(m/s, W), the estimated attitude as a quaternion ``[w, x, y, z]`` (body FLU to world ENU, ``w >=
+A scenario with a ``[trajectory]`` (``Track-v0``'s default ``scenarios/rl/track.toml``: a circle)
+makes the reference move: the compiled loop evaluates it every period
+(:mod:`tricopter.references.trajectory`), and the episode starts near its first point; without one
+the reference is the point ``[initial] position_m``.
+
+Observation (float32, 17): the reference minus the estimated position (m, W), the estimated
+velocity minus the reference's (m/s, W; the velocity itself when holding a point), the estimated
+attitude as a quaternion ``[w, x, y, z]`` (body FLU to world ENU, ``w >=
 0``), the estimated body rates (rad/s), and the previous action; each clipped to its finite bound
 (10 m, 20 m/s, 1, 20 rad/s, 1). What the controller of a scenario would see (the estimate, with an
 ``[estimator]``), never the truth.
@@ -46,9 +53,10 @@ from ..sim.run import initial_state
 from ..sim.scenario import build_disturbances, scenario_from_table
 from ..sim.simulator import SimConfig, pack_run, run_streams
 
-__all__ = ["DEFAULT_SCENARIO", "OBS_SIZE", "HoverEnv"]
+__all__ = ["DEFAULT_SCENARIO", "OBS_SIZE", "TRACK_SCENARIO", "HoverEnv", "TrackEnv"]
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "rl" / "hover.toml"
+TRACK_SCENARIO = DEFAULT_SCENARIO.parent / "track.toml"
 OBS_SIZE = 17
 _BOUNDS = np.array([10.0] * 3 + [20.0] * 3 + [1.0] * 4 + [20.0] * 3 + [1.0] * 4, dtype=np.float32)
 _CRASH_PENALTY = -100.0
@@ -150,19 +158,29 @@ class HoverEnv(gym.Env):
         down = (c - self._trim) / np.maximum(self._trim - self._low, 1e-12)
         return np.clip(np.where(c >= self._trim, up, down), -1.0, 1.0).astype(np.float32)
 
+    def reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference position and velocity now (m, m/s, W): the trajectory's as the loop
+        evaluated it for this period, or the held point."""
+        if self.scenario.trajectory is None or self.runs is None:
+            return self.goal, np.zeros(3)
+        traj = self.runs[0]["position_state"]["traj"]
+        return traj[0:3].copy(), traj[3:6].copy()
+
     def _observe(self) -> np.ndarray:
         y = self.runs[0]["y"]
         q = quat_from_euler(y[0:3])
         if q[0] < 0.0:
             q = -q
-        obs = np.concatenate([self.goal - y[6:9], y[9:12], q, y[3:6], self._prev])
+        p_ref, v_ref = self.reference()
+        obs = np.concatenate([p_ref - y[6:9], y[9:12] - v_ref, q, y[3:6], self._prev])
         return np.clip(obs, -_BOUNDS, _BOUNDS).astype(np.float32)
 
     # -- the Gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         rng = self.np_random
-        start = self.goal + rng.uniform(-self.start_spread_m, self.start_spread_m, 3)
+        first = self.goal if self.scenario.trajectory is None else self.scenario.trajectory.at(0.0)[0:3]
+        start = first + rng.uniform(-self.start_spread_m, self.start_spread_m, 3)
         start[2] = max(start[2], self.scenario.limits.ground_z_m + 0.3)
         x0 = initial_state(self.scenario)
         x0[0:3] = start
@@ -171,7 +189,8 @@ class HoverEnv(gym.Env):
         packed = pack_run(
             self.scenario.vehicle, self.scenario.sensors, self._disturbances, self.scenario.reference, x0,
             self._config, streams, mount=self.scenario.mount, limits=self.scenario.limits,
-            estimator=self.scenario.estimator,
+            estimator=self.scenario.estimator, trajectory=self.scenario.trajectory,
+            position_gains=self.scenario.position_gains, nominal_model=self.scenario.controller_model,
         )  # fmt: skip
         self.runs = np.zeros(1, dtype=packed.dtype)
         self.runs[0] = packed
@@ -179,7 +198,7 @@ class HoverEnv(gym.Env):
         self._steps = 0
         self._prev = np.zeros(4)
         _fly_periods(self.runs, self._u, 0, 0, self._sig, self._log, self._sig_log)
-        info = {"start_m": start.tolist(), "run_seed": run_seed, "goal_m": self.goal.tolist()}
+        info = {"start_m": start.tolist(), "run_seed": run_seed, "reference_m": first.tolist()}
         return self._observe(), info
 
     def step(self, action):
@@ -193,7 +212,7 @@ class HoverEnv(gym.Env):
         run = self.runs[0]
         x = run["x"]
         y = run["y"]
-        distance = float(np.linalg.norm(self.goal - y[6:9]))
+        distance = float(np.linalg.norm(self.reference()[0] - y[6:9]))
         tilt = float(math.acos(max(-1.0, min(1.0, math.cos(y[0]) * math.cos(y[1])))))
         rate_pen = float(np.sum((a - self._prev) ** 2))
         parts = {"alive": 1.0, "distance": -distance, "attitude": -0.3 * tilt, "action_rate": -0.05 * rate_pen}
@@ -214,4 +233,14 @@ class HoverEnv(gym.Env):
             return None
         from .render import vehicle_image
 
-        return vehicle_image(self.runs[0]["x"], self.scenario.vehicle, self.goal)
+        return vehicle_image(self.runs[0]["x"], self.scenario.vehicle, self.reference()[0])
+
+
+class TrackEnv(HoverEnv):
+    """``tricopter/Track-v0``: :class:`HoverEnv` on a scenario with a ``[trajectory]`` (default
+    ``scenarios/rl/track.toml``, a circle of 1.5 m radius at 1 m/s)."""
+
+    def __init__(self, scenario: str | Path | None = None, **kwargs):
+        super().__init__(TRACK_SCENARIO if scenario is None else scenario, **kwargs)
+        if self.scenario.trajectory is None:
+            raise ValueError(f"{scenario}: Track-v0 needs a scenario with a [trajectory]")

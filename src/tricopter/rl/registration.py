@@ -13,7 +13,7 @@ import sys
 
 __all__ = ["ENV_IDS", "install", "register_envs"]
 
-ENV_IDS = {"tricopter/Hover-v0": "tricopter.rl.hover:HoverEnv"}
+ENV_IDS = {"tricopter/Hover-v0": "tricopter.rl.hover:HoverEnv", "tricopter/Track-v0": "tricopter.rl.hover:TrackEnv"}
 
 
 def register_envs() -> None:
