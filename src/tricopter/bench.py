@@ -71,54 +71,35 @@ def _packed(s, controller, seed: int = 1):
     return pack_run(
         s.vehicle, s.sensors, disturbances, s.reference, initial_state(s), s.sim, streams,
         mount=s.mount, limits=s.limits, signal_names=tuple(controller.signal_names), estimator=s.estimator,
+        trajectory=s.trajectory, position_gains=s.position_gains, nominal_model=s.controller_model,
     )  # fmt: skip
 
 
 def _single_compiled(controller: str, duration_s: float, repeats: int = 2, estimator: str | None = None) -> float:
     """Best steps/s of one vehicle over the experiment with the loop compiled (no trajectory kept);
     with ``estimator``, on the flight sensors through it."""
+    return _best_steps_per_s(_experiment_scenario(controller, duration_s, estimator), repeats)
+
+
+def _single_file(path: Path, repeats: int = 2) -> float:
+    """Best control steps/s of one vehicle flying a shipped scenario with the loop compiled."""
+    from .sim.scenario import load_scenario
+
+    return _best_steps_per_s(load_scenario(path), repeats)
+
+
+def _best_steps_per_s(s, repeats: int) -> float:
+    """Best control steps/s of scenario ``s`` flown whole with the loop compiled (nothing logged)."""
     from .params import new_records
     from .sim.kernels import advance_for
     from .sim.loop import LOG_ROW
     from .sim.run import build_controller
 
-    s = _experiment_scenario(controller, duration_s, estimator)
     ctrl = build_controller(s)
     advance = advance_for(ctrl)
     best = 0.0
     for _ in range(repeats + 1):  # the first call loads the compiled code
         run = _packed(s, ctrl)
-        ctrl.reset()
-        sig = np.zeros(len(ctrl.signal_names))
-        log, sig_log = new_records(LOG_ROW, 1), np.zeros((1, sig.size))
-        n = int(run.n_ctrl)
-        t0 = time.perf_counter()
-        advance(run, ctrl.params, ctrl.state, sig, 0, n, n, 0, log, sig_log, 0)
-        best = max(best, n / (time.perf_counter() - t0))
-    return best
-
-
-def _single_file(path: Path, repeats: int = 2) -> float:
-    """Best control steps/s of one vehicle flying a shipped scenario with the loop compiled."""
-    from .params import new_records
-    from .sim.kernels import advance_for
-    from .sim.loop import LOG_ROW
-    from .sim.run import build_controller, initial_state
-    from .sim.scenario import build_disturbances, load_scenario
-    from .sim.simulator import pack_run, run_streams
-
-    s = load_scenario(path)
-    ctrl = build_controller(s)
-    advance = advance_for(ctrl)
-    best = 0.0
-    for _ in range(repeats + 1):
-        disturbances = build_disturbances(s.disturbance_specs)
-        streams, _ = run_streams(np.random.default_rng(1), len(disturbances.members))
-        run = pack_run(
-            s.vehicle, s.sensors, disturbances, s.reference, initial_state(s), s.sim, streams, mount=s.mount,
-            limits=s.limits, signal_names=tuple(ctrl.signal_names), estimator=s.estimator, trajectory=s.trajectory,
-            position_gains=s.position_gains, nominal_model=s.controller_model,
-        )  # fmt: skip
         ctrl.reset()
         sig = np.zeros(len(ctrl.signal_names))
         log, sig_log = new_records(LOG_ROW, 1), np.zeros((1, sig.size))
