@@ -39,7 +39,17 @@ from .channels import (
 )
 from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
-__all__ = ["CASCADED_PID_PARAMS", "CASCADED_PID_STATE", "CascadedPID", "CascadedPIDGains", "reset", "update"]
+__all__ = [
+    "CASCADED_PID_PARAMS",
+    "CASCADED_PID_STATE",
+    "CascadedPID",
+    "CascadedPIDGains",
+    "body_rate_setpoint",
+    "rate_loop_commit",
+    "rate_loop_into",
+    "reset",
+    "update",
+]
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,60 @@ CASCADED_PID_STATE = np.dtype(
 )
 
 
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def body_rate_setpoint(kp, e0, e1, e2, f0, f1, f2, roll, pitch):
+    """The angle loop: the body-rate set point ``Psi(roll, pitch) (kp e + f)`` of the Euler-angle
+    errors ``e`` and the Euler-rate feed-forward ``f``, with
+    ``Psi = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]``."""
+    v0 = kp[0] * e0 + f0
+    v1 = kp[1] * e1 + f1
+    v2 = kp[2] * e2 + f2
+    sf, cf = math.sin(roll), math.cos(roll)
+    st, ct = math.sin(pitch), math.cos(pitch)
+    return v0 + -st * v2, cf * v1 + ct * sf * v2, -sf * v1 + ct * cf * v2
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def rate_loop_into(cp, cs, wd0, wd1, wd2, y, effort):
+    """The rate loop: the body-rate errors' PI (D) as angular accelerations, times the NOMINAL
+    inertia, into the torque efforts ``effort[0:3]`` (before the gyroscopic term)."""
+    a0 = pid_update(cp.rate_pid[0], cs.rate_pid[0], wd0 - y[3], False, 0.0)
+    a1 = pid_update(cp.rate_pid[1], cs.rate_pid[1], wd1 - y[4], False, 0.0)
+    a2 = pid_update(cp.rate_pid[2], cs.rate_pid[2], wd2 - y[5], False, 0.0)
+    J = cp.mix.J_kgm2
+    effort[0] = J[0, 0] * a0 + J[0, 1] * a1 + J[0, 2] * a2
+    effort[1] = J[1, 0] * a0 + J[1, 1] * a1 + J[1, 2] * a2
+    effort[2] = J[2, 0] * a0 + J[2, 1] * a1 + J[2, 2] * a2
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def rate_loop_commit(cp, cs, saturated, applied):
+    """Back-calculation of the rate integrators with the torques the mixer could realise."""
+    Ji = cp.J_inv_per_kgm2
+    for i in range(3):
+        acc_applied = Ji[i, 0] * applied[0] + Ji[i, 1] * applied[1] + Ji[i, 2] * applied[2]
+        pid_commit(cp.rate_pid[i], cs.rate_pid[i], saturated, acc_applied)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def demand_signals_into(cp, y, effort, wd0, wd1, wd2, saturated, sig):
+    """The signals ``[tau_des (3), thrust_des, w_des (3), saturated]`` of an update."""
+    J = cp.mix.J_kgm2
+    w0, w1, w2 = y[3], y[4], y[5]
+    h0 = J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
+    h1 = J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
+    h2 = J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
+    tilt_comp = max(math.cos(y[0]) * math.cos(y[1]), MIN_TILT_COMPENSATION)
+    sig[0] = effort[0] + (w1 * h2 - w2 * h1)
+    sig[1] = effort[1] + (w2 * h0 - w0 * h2)
+    sig[2] = effort[2] + (w0 * h1 - w1 * h0)
+    sig[3] = (cp.mix.mass_kg * cp.mix.gravity_mps2 + effort[I_ALT]) / tilt_comp
+    sig[4] = wd0
+    sig[5] = wd1
+    sig[6] = wd2
+    sig[7] = 1.0 if saturated else 0.0
+
+
 @nb.njit(cache=True, error_model="numpy")
 def update(t_s, y, ref, cp, cs, u, sig):
     """One update: the command into ``u`` (4), the signals ``[tau_des (3), thrust_des, w_des (3),
@@ -108,51 +172,19 @@ def update(t_s, y, ref, cp, cs, u, sig):
     """
     err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
     channel_errors_into(y, ref, err, rate)
-    roll, pitch = y[0], y[1]
-    w0, w1, w2 = y[3], y[4], y[5]
-    # w_des = Psi(euler) (kp_att e + eta_d_dot), Psi = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]
-    k = cp.attitude_kp_per_s
-    v0 = k[0] * err[0] + ref[4]
-    v1 = k[1] * err[1] + ref[5]
-    v2 = k[2] * err[2] + ref[6]
-    sf, cf = math.sin(roll), math.cos(roll)
-    st, ct = math.sin(pitch), math.cos(pitch)
-    wd0 = v0 + -st * v2
-    wd1 = cf * v1 + ct * sf * v2
-    wd2 = -sf * v1 + ct * cf * v2
-    a0 = pid_update(cp.rate_pid[0], cs.rate_pid[0], wd0 - w0, False, 0.0)
-    a1 = pid_update(cp.rate_pid[1], cs.rate_pid[1], wd1 - w1, False, 0.0)
-    a2 = pid_update(cp.rate_pid[2], cs.rate_pid[2], wd2 - w2, False, 0.0)
+    wd0, wd1, wd2 = body_rate_setpoint(cp.attitude_kp_per_s, err[0], err[1], err[2], ref[4], ref[5], ref[6], y[0], y[1])
+    rate_loop_into(cp, cs, wd0, wd1, wd2, y, effort)
     # altitude: D on the measured vertical speed, reference acceleration fed forward
     a_z = pid_update(cp.altitude_pid, cs.altitude_pid, err[I_ALT], True, -rate[I_ALT]) + ref[8 + I_ALT]
     m = cp.mix.mass_kg
-    J = cp.mix.J_kgm2
-    effort[0] = J[0, 0] * a0 + J[0, 1] * a1 + J[0, 2] * a2
-    effort[1] = J[1, 0] * a0 + J[1, 1] * a1 + J[1, 2] * a2
-    effort[2] = J[2, 0] * a0 + J[2, 1] * a1 + J[2, 2] * a2
     effort[I_ALT] = m * a_z
     b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
     saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
     # back-calculation with what the mixer could realise (a raised collective is no limit)
-    Ji = cp.J_inv_per_kgm2
-    for i in range(3):
-        acc_applied = Ji[i, 0] * applied[0] + Ji[i, 1] * applied[1] + Ji[i, 2] * applied[2]
-        pid_commit(cp.rate_pid[i], cs.rate_pid[i], saturated, acc_applied)
+    rate_loop_commit(cp, cs, saturated, applied)
     a_z_applied = min(applied[I_ALT], effort[I_ALT]) / m - ref[8 + I_ALT]
     pid_commit(cp.altitude_pid, cs.altitude_pid, saturated, a_z_applied)
-
-    h0 = J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
-    h1 = J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
-    h2 = J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
-    tilt_comp = max(math.cos(roll) * math.cos(pitch), MIN_TILT_COMPENSATION)
-    sig[0] = effort[0] + (w1 * h2 - w2 * h1)
-    sig[1] = effort[1] + (w2 * h0 - w0 * h2)
-    sig[2] = effort[2] + (w0 * h1 - w1 * h0)
-    sig[3] = (m * cp.mix.gravity_mps2 + effort[I_ALT]) / tilt_comp
-    sig[4] = wd0
-    sig[5] = wd1
-    sig[6] = wd2
-    sig[7] = 1.0 if saturated else 0.0
+    demand_signals_into(cp, y, effort, wd0, wd1, wd2, saturated, sig)
 
 
 @nb.njit(cache=True)
