@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ gym = pytest.importorskip("gymnasium", reason="the rl extra (gymnasium) is not i
 
 import tricopter  # noqa: E402,F401  (registers the environments)
 from tricopter.control.position import POSITION_STATE, PositionGains, position_control_into, position_params  # noqa: E402
+from tricopter.errors import ScenarioError  # noqa: E402
 from tricopter.params import new_record  # noqa: E402
 from tricopter.references.setpoint import REF_SIZE  # noqa: E402
 from tricopter.references.trajectory import Trajectory  # noqa: E402
@@ -19,11 +21,12 @@ from tricopter.rotation import euler_from_quat  # noqa: E402
 from tricopter.sim.run import build_controller  # noqa: E402
 
 
+@pytest.mark.parametrize("mode", ["motors", "rates", "attitude"])
 @pytest.mark.parametrize("env_id", ["tricopter/Hover-v0", "tricopter/Track-v0"])
-def test_the_checker_passes_and_make_works(env_id):
+def test_the_checker_passes_and_make_works(env_id, mode):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make(env_id, render_mode="rgb_array")
+    env = gym.make(env_id, render_mode="rgb_array", action_mode=mode)
     check_env(env.unwrapped, skip_render_check=False)
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs) and obs.dtype == np.float32
@@ -48,7 +51,7 @@ def test_the_same_seed_gives_the_same_episode():
     b, ib = episode(7)
     c, _ = episode(8)
     np.testing.assert_array_equal(a, b)
-    assert ia == ib and not np.array_equal(a[:17], c[:17])
+    assert ia == ib and not np.array_equal(a[:21], c[:21])
 
 
 def test_bad_arguments_are_refused():
@@ -56,6 +59,78 @@ def test_bad_arguments_are_refused():
         HoverEnv(agent_rate_hz=70.0)
     with pytest.raises(ValueError, match="render_mode"):
         HoverEnv(render_mode="human")
+    with pytest.raises(ValueError, match=r"action_mode = 'thrust' must be one of"):
+        HoverEnv(action_mode="thrust")
+    with pytest.raises(ValueError, match=r"max_angle_rad = 2.0 must be < pi/2"):
+        HoverEnv(action_mode="attitude", max_angle_rad=2.0)
+    with pytest.raises(TypeError, match="unknown setting"):
+        HoverEnv(max_speed=3.0)
+    with pytest.raises(ScenarioError, match=r"uncertain.mas .*choose from"):
+        HoverEnv(randomize={"mas": (0.9, 1.1)})
+    with pytest.raises(ScenarioError, match=r"uncertain.mass.low must be in \[0.001, 1000\], got 0.0"):
+        HoverEnv(randomize={"mass": (0.0, 1.1)})
+    with pytest.raises(ScenarioError, match=r"uncertain\.torque_disturbance scales nothing"):
+        HoverEnv(randomize={"torque_disturbance": (0.5, 2.0)})  # the hover scenario has only wind
+    with pytest.raises(ValueError, match="narrow the ranges"):
+        HoverEnv(randomize={"mass": (900.0, 1000.0)}).reset(seed=0)  # never a physical vehicle
+
+
+def test_randomization_draws_inside_its_ranges_and_reaches_the_plant(tmp_path):
+    ranges = {"mass": (0.8, 1.2), "thrust_coeff": (0.9, 1.1), "motor_tau": (0.5, 2.0), "wind": (0.0 + 0.5, 2.0)}
+    env = HoverEnv(randomize=ranges)
+    nominal = env.scenario.vehicle
+    seen = {name: [] for name in ranges}
+    for seed in range(40):
+        _, info = env.reset(seed=seed)
+        for name, (lo, hi) in ranges.items():
+            f = info["factors"][name]
+            assert lo <= f <= hi
+            seen[name].append(f)
+        true = env.batch.runs[0]["vehicle"]
+        assert true["mass_kg"] == pytest.approx(nominal.mass_kg * info["factors"]["mass"], rel=1e-12)
+        assert true["motor_tau_s"] == pytest.approx(
+            nominal.rotor.time_constant_s * info["factors"]["motor_tau"], rel=1e-12
+        )
+        # the actuators start at the TRUE vehicle's trim: the rotors hold its weight
+        omega = env.batch.runs[0]["x"][13:16]
+        assert float(true["thrust_coeff_Ns2prad2"] * np.sum(omega**2)) > 0.9 * true["mass_kg"] * 9.80665
+    for name, (lo, hi) in ranges.items():  # spread over the range, not stuck at a value
+        assert np.ptp(seen[name]) > 0.5 * (hi - lo)
+    # a sweep file's [uncertain] works the same way, and says when a factor has nothing to scale
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text('[uncertain]\nmass = {dist = "normal", mean = 1.0, std = 0.05}\nwind = {low = 0.5, high = 1.5}\n')
+    _, info = HoverEnv(randomize=sweep).reset(seed=0)
+    assert set(info["factors"]) == {"mass", "wind"}
+    shipped = Path(__file__).resolve().parents[1] / "sweeps" / "jin2017_robustness.toml"
+    with pytest.raises(ScenarioError, match="torque_disturbance scales nothing"):
+        HoverEnv(randomize=shipped)  # its pushes are not in the hover scenario
+
+
+def _hold(mode, action, steps=100, **kw):
+    """The TRUE state after holding ``action`` for ``steps`` agent steps from a hover start."""
+    env = HoverEnv(action_mode=mode, observe="truth", start_spread_m=0.0, **kw)
+    env.reset(seed=1)
+    for _ in range(steps):
+        _, _, term, _, info = env.step(np.asarray(action, dtype=np.float32))
+        assert not term, info
+    return env.batch.runs[0]["x"].copy()
+
+
+def test_attitude_mode_flies_to_its_angle_and_yaw_rate_set_points():
+    x = _hold("attitude", [0.0, 0.4, 0.0, 0.0])  # roll 0.4 * 0.5 rad
+    roll, pitch, _ = euler_from_quat(x[6:10])
+    assert roll == pytest.approx(0.2, abs=0.01) and abs(pitch) < 0.01
+    assert x[4] < -1.0  # rolled right (body y is left): the thrust pushes the vehicle to -y
+    x = _hold("attitude", [0.0, 0.0, -0.3, 0.5])
+    _, pitch, _ = euler_from_quat(x[6:10])
+    assert pitch == pytest.approx(-0.15, abs=0.01) and x[12] == pytest.approx(0.5, abs=0.05)  # yaw rate 0.5 rad/s
+
+
+def test_rates_mode_flies_its_body_rates_and_collective():
+    x = _hold("rates", [0.0, 0.0, 0.0, 0.5])
+    assert x[12] == pytest.approx(0.5 * 2.0, abs=0.06) and np.abs(x[10:12]).max() < 0.02
+    x = _hold("rates", [0.2, 0.0, 0.0, 0.0])  # 1.2 m g: 0.2 g up for 1 s, less the lags and drag
+    assert 0.8 * 0.2 * 9.80665 < x[5] < 0.2 * 9.80665
 
 
 def test_actions_map_to_the_trim_and_the_limits_and_back():

@@ -11,8 +11,8 @@ Conventions (pinned by ``tests/test_rotation.py``):
   (Jin & Xian eq. 3).
 
 All functions accept a single vector or a stack with leading batch axes. The ones compiled code
-also needs (``wrap_angle``, ``euler_from_quat``, ``quat_to_rotmat``, ``Psi^{-1}`` applied to a body
-rate) are written once as scalar kernels (``*_core``, compiled and inlined into the loops) and
+also needs (``wrap_angle``, ``euler_from_quat``, ``quat_from_euler``, ``quat_to_rotmat``, ``Psi^{-1}``
+applied to a body rate) are written once as scalar kernels (``*_core``, compiled and inlined into the loops) and
 the array functions here loop over them.
 """
 
@@ -42,6 +42,7 @@ __all__ = [
     "quat_frd_ned_to_flu_enu",
     "quat_from_axis_angle",
     "quat_from_euler",
+    "quat_from_euler_core",
     "quat_from_scalar_last",
     "quat_mul_core",
     "quat_multiply",
@@ -238,22 +239,34 @@ def rotmat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
     return quat_to_rotmat(quat_from_euler(euler_rad))
 
 
-def quat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``q_WB`` from Z-Y-X Euler angles ``[roll, pitch, yaw]`` in rad."""
-    e = np.asarray(euler_rad, dtype=float)
-    hr, hp, hy = np.moveaxis(e * 0.5, -1, 0)
-    cr, sr = np.cos(hr), np.sin(hr)
-    cp, sp = np.cos(hp), np.sin(hp)
-    cy, sy = np.cos(hy), np.sin(hy)
-    return np.stack(
-        [
-            cy * cp * cr + sy * sp * sr,
-            cy * cp * sr - sy * sp * cr,
-            cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr,
-        ],
-        axis=-1,
+@nb.njit(cache=True, inline="always")
+def quat_from_euler_core(roll, pitch, yaw):
+    """The unit quaternion ``[w, x, y, z]`` of Z-Y-X Euler angles, as 4 floats."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
     )
+
+
+@nb.njit(cache=True)
+def _quat_from_euler_rows(e, out):
+    for i in range(e.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = quat_from_euler_core(e[i, 0], e[i, 1], e[i, 2])
+
+
+def quat_from_euler(euler_rad: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``q_WB`` from Z-Y-X Euler angles ``[roll, pitch, yaw]`` in rad
+    (:func:`quat_from_euler_core`)."""
+    e = np.asarray(euler_rad, dtype=float)
+    flat = np.ascontiguousarray(e.reshape(-1, 3))
+    out = np.empty((flat.shape[0], 4))
+    _quat_from_euler_rows(flat, out)
+    return out.reshape(*e.shape[:-1], 4)
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:

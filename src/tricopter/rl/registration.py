@@ -11,9 +11,16 @@ import importlib.abc
 import importlib.util
 import sys
 
-__all__ = ["ENV_IDS", "install", "register_envs"]
+__all__ = ["ENV_IDS", "VECTOR_ENTRY_POINTS", "install", "register_envs"]
 
 ENV_IDS = {"tricopter/Hover-v0": "tricopter.rl.hover:HoverEnv", "tricopter/Track-v0": "tricopter.rl.hover:TrackEnv"}
+VECTOR_ENTRY_POINTS = {
+    "tricopter/Hover-v0": "tricopter.rl.vector:VectorHoverEnv",
+    "tricopter/Track-v0": "tricopter.rl.vector:VectorTrackEnv",
+}
+"""What ``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`` builds:
+every sub-environment in one compiled call (the default ``"sync"`` / ``"async"`` modes wrap N
+single environments instead)."""
 
 
 def register_envs() -> None:
@@ -22,7 +29,7 @@ def register_envs() -> None:
 
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point)
+            gymnasium.register(id=env_id, entry_point=entry_point, vector_entry_point=VECTOR_ENTRY_POINTS[env_id])
 
 
 class _AfterGymnasium(importlib.abc.MetaPathFinder):

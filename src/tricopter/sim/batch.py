@@ -55,6 +55,7 @@ __all__ = [
     "apply_factors",
     "sample_runs",
     "simulate_batch",
+    "template_run",
 ]
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
@@ -215,8 +216,10 @@ class BatchResult:
     trajectories: dict[int, SimResult] | None = None
 
 
-def _template(scenario: Scenario, controller, spec: MetricSpec) -> np.record:
-    """The scenario packed once (nominal truth, streams to be seeded per run)."""
+def template_run(scenario: Scenario, *, metric_spec: MetricSpec | None = None, signal_names=()) -> np.record:
+    """The scenario packed once as a RUN record: the nominal truth, its streams zero (each run seeds
+    its own, :func:`~tricopter.sim.batch_loop.setup_run`); what a batch and the RL environments
+    copy for every run or episode."""
     from .run import initial_state
     from .scenario import build_disturbances
 
@@ -230,8 +233,8 @@ def _template(scenario: Scenario, controller, spec: MetricSpec) -> np.record:
         np.zeros_like(new_record(RUN).streams),
         mount=scenario.mount,
         limits=scenario.limits,
-        metric_spec=spec,
-        signal_names=tuple(controller.signal_names),
+        metric_spec=metric_spec,
+        signal_names=tuple(signal_names),
         strict_signals=False,
         estimator=scenario.estimator,
         trajectory=scenario.trajectory,
@@ -306,7 +309,7 @@ def simulate_batch(
     seeds = np.ascontiguousarray(runs["seed"].to_numpy(dtype=np.int64))
     n = len(runs)
     with one_blas_thread():
-        template = _template(scenario, controller, spec)
+        template = template_run(scenario, metric_spec=spec, signal_names=controller.signal_names)
         n_rows = rows_for(int(template.n_ctrl), stride) if stride > 0 else 0
         n_sig = len(controller.signal_names)
         logs = new_records(LOG_ROW, n * n_rows).reshape(n, n_rows)

@@ -28,7 +28,7 @@ from ..sim.online_metrics import MetricSpec, metric_columns
 from ..sim.run import build_controller
 from ..sim.scenario import CONTROLLER_KINDS, scenario_from_table, with_controller
 
-__all__ = ["MAX_RUNS", "RESERVED_COLUMNS", "SweepSpec", "load_sweep", "sweep_from_table"]
+__all__ = ["MAX_RUNS", "RESERVED_COLUMNS", "SweepSpec", "load_sweep", "sweep_from_table", "uncertain_from_table"]
 
 MAX_RUNS = 10_000_000
 """Most runs a sweep file (or ``--n-runs``) may ask for."""
@@ -218,6 +218,22 @@ def _read_uncertain(r: TableReader) -> tuple[Uncertain, ...] | None:
             ok = False
     r.finish()
     return tuple(out) if ok else None
+
+
+def uncertain_from_table(table: dict, source: str = "<uncertain>") -> tuple[Uncertain, ...]:
+    """The uncertain factors of a table written like a sweep file's ``[uncertain]``
+    (``{name: {dist, low, high}}`` or ``{name: {dist = "normal", mean, std}}``).
+
+    Raises
+    ------
+    ScenarioError
+        Listing every unknown name, distribution or out-of-range number.
+    """
+    issues: list[ValidationIssue] = []
+    out = _read_uncertain(TableReader(table, "uncertain", issues))
+    if issues or out is None:
+        raise ScenarioError(issues, source=source)
+    return out
 
 
 def _scales_something(name: str, scenario) -> bool:
