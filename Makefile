@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/tricopter sweep sweeps/jin2017_robustness.toml --out $(OUT)/jin2017_robustness --n-runs 100 --restart
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q

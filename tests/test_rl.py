@@ -133,6 +133,17 @@ def test_rates_mode_flies_its_body_rates_and_collective():
     assert 0.8 * 0.2 * 9.80665 < x[5] < 0.2 * 9.80665
 
 
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "scenarios" / "rl").glob("*.toml")))
+def test_every_shipped_rl_scenario_flies_an_episode_start(path):
+    env = HoverEnv(path, action_mode="attitude")
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        obs, r, term, trunc, _ = env.step(np.zeros(4, dtype=np.float32))
+        assert not (term or trunc) and env.observation_space.contains(obs) and 0.0 < r <= 1.0  # alive, within 1 m
+    with pytest.raises(ValueError, match=r"action of shape \(3,\) must be \(4,\)"):
+        env.step(np.zeros(3, dtype=np.float32))
+
+
 def test_actions_map_to_the_trim_and_the_limits_and_back():
     env = HoverEnv()
     np.testing.assert_allclose(env.command(np.zeros(4)), env._trim)

@@ -13,6 +13,7 @@ period: a constant command, which shows what the plant side costs, and the compi
 in plain Python), ``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of
 :func:`~tricopter.sim.batch.simulate_batch` with sampled vehicles, including each vehicle's
 setup), ``monte_carlo_1000x200s_wall_s``,
+``rl_env_steps_per_s_100hz`` (the Gymnasium environments, :func:`_rl_env_steps_per_s`),
 ``peak_memory_mb_n10000``, ``compile_s``, ``cached_start_s``, and ``flop_per_step_estimate`` /
 ``fraction_of_peak``. ``--quick`` shortens every measurement (and extrapolates the Monte Carlo
 from 40 runs, saying so).
@@ -286,6 +287,50 @@ def _sitl_frames_per_s(n_frames: int) -> dict[str, float]:
     return {"in_process": in_process, "loopback": loopback}
 
 
+def _rl_env_steps_per_s(seconds: float) -> dict[str, Any]:
+    """Env-steps/s of the RL environments at 100 Hz (5 control periods of 2 ms, 10 plant steps
+    each), attitude mode, zero actions (the wind blows the vehicles away and they are reset,
+    resets included): the single ``HoverEnv`` and the vector env at N = 1, 64, 1024, 8192, on
+    ``scenarios/rl/hover.toml`` (flight sensors through the ESKF) and ``hover_direct.toml`` (their
+    direct readings). Empty without Gymnasium."""
+    try:
+        import gymnasium  # noqa: F401
+    except ImportError:
+        return {}
+    from .rl.core import DEFAULT_SCENARIO
+    from .rl.hover import HoverEnv
+    from .rl.vector import VectorHoverEnv
+
+    def rate(step, n: int) -> float:
+        step()  # compiled and warm
+        done, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            step()
+            done += n
+        return done / (time.perf_counter() - t0)
+
+    out: dict[str, Any] = {}
+    for name, path in (("eskf", DEFAULT_SCENARIO), ("direct", DEFAULT_SCENARIO.with_name("hover_direct.toml"))):
+        env = HoverEnv(path, action_mode="attitude")
+        env.reset(seed=0)
+        zero = np.zeros(4, dtype=np.float32)
+
+        def single(env=env, zero=zero):
+            _, _, term, trunc, _ = env.step(zero)
+            if term or trunc:
+                env.reset()
+
+        per = {"single_env": rate(single, 1)}
+        for n in (1, 64, 1024, 8192):
+            venv = VectorHoverEnv(n, path, action_mode="attitude")
+            venv.reset(seed=0)
+            zeros = np.zeros((n, 4), dtype=np.float32)
+            per[str(n)] = rate(lambda venv=venv, zeros=zeros: venv.step(zeros), n)
+            venv.close()
+        out[name] = per
+    return out
+
+
 def run_bench(quick: bool = False) -> dict[str, Any]:
     """Measure and return the benchmark figures (see the module docstring)."""
     import numba
@@ -302,6 +347,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
     batched = {str(n): _batched(n, d) for n, d in sizes.items()}
     sitl = _sitl_frames_per_s(20_000 if quick else 100_000)
+    rl = _rl_env_steps_per_s(0.5 if quick else 3.0)
     mc_runs = 40 if quick else 1000
     mc = _monte_carlo(mc_runs) * (1000 / mc_runs)
     peak_mb = _peak_memory_mb(10000, 0.1 if quick else 1.0)
@@ -320,6 +366,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "batched_vehicle_steps_per_s": {n: b["vehicle_steps_per_s"] for n, b in batched.items()},
         "batched_detail": batched,
         "sitl_bridge_frames_per_s": sitl,
+        "rl_env_steps_per_s_100hz": rl,
         "monte_carlo_1000x200s_wall_s": mc,
         "monte_carlo_measured_runs": mc_runs,
         "peak_memory_mb_n10000": peak_mb,
@@ -337,6 +384,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
             "cached_start_s": 2.0,
             "flight_sensors_eskf_plant_steps_per_s": 300_000,
             "sitl_bridge_frames_per_s": 20_000,
+            "rl_env_steps_per_s_100hz": 200_000,
         },
     }
 
@@ -359,6 +407,9 @@ def format_bench(result: dict[str, Any]) -> str:
         lines.append(f"  N = {n:>5}     {v:12,.0f} vehicle-steps/s")
     for k, v in result.get("sitl_bridge_frames_per_s", {}).items():
         lines.append(f"ArduPilot bridge alone ({k}): {v:12,.0f} frames/s")
+    for name, per in result.get("rl_env_steps_per_s_100hz", {}).items():
+        sizes = ", ".join(f"N={n} {v:,.0f}" for n, v in per.items() if n != "single_env")
+        lines.append(f"RL env-steps/s at 100 Hz ({name}): single env {per['single_env']:,.0f}; vector {sizes}")
     extra = "" if result["monte_carlo_measured_runs"] == 1000 else f" (from {result['monte_carlo_measured_runs']} runs)"
     lines.append(f"Monte Carlo 1000 x 200 s: {result['monte_carlo_1000x200s_wall_s']:.1f} s{extra}")
     lines.append(f"peak memory at N = 10000: {result['peak_memory_mb_n10000']:.0f} MB")

@@ -67,7 +67,7 @@ class EnvSettings:
     max_distance_m : float
         Leaving this TRUE distance of the reference terminates.
     w_distance_per_m, w_attitude_per_rad, w_action_rate, crash_penalty : float
-        The default reward: ``1 - w_d |e_p| - w_a tilt - w_r |a - a_prev|^2``, plus
+        The default reward: ``1 - w_d tanh(|e_p| / 1 m) - w_a tilt - w_r |a - a_prev|^2``, plus
         ``crash_penalty`` on termination.
     """
 
@@ -227,7 +227,7 @@ class VehicleBatch:
         n_ctrl = math.ceil(duration * rate)
         padded = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, duration_s=n_ctrl / rate))
         self.template = template_run(padded)
-        self.agent = new_records(AGENT, 1)
+        self.agent = new_records(AGENT, 1).view(np.ndarray)  # plain arrays: cheaper to pass
         self.agent[0] = _agent_record(sc, settings, self.periods)
         controller = build_controller(sc) if sc.controller_kind == "cascaded_pid" else None
         inner = (
@@ -236,10 +236,10 @@ class VehicleBatch:
             else CascadedPID(sc.controller_model, CascadedPIDGains(), rate)
         )
         self.inner_gains = inner.gains
-        self.cp = new_records(inner.params.dtype, 1)
+        self.cp = new_records(inner.params.dtype, 1).view(np.ndarray)
         self.cp[0] = inner.params
-        self.runs = new_records(self.template.dtype, n)
-        self.css = new_records(CASCADED_PID_STATE, n)
+        self.runs = new_records(self.template.dtype, n).view(np.ndarray)
+        self.css = new_records(CASCADED_PID_STATE, n).view(np.ndarray)
         self.k = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.prev = np.zeros((n, 4))
@@ -316,7 +316,10 @@ class VehicleBatch:
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """One agent step of every environment (``actions`` shape ``(n, 4)``), or of those where
         ``active``; the results are in ``obs``, ``reward``, ``parts``, ``reason`` and ``truncated``."""
-        acts = np.ascontiguousarray(actions, dtype=float).reshape(self.n, 4)
+        acts = np.ascontiguousarray(actions, dtype=float)
+        if acts.size != 4 * self.n:
+            raise ValueError(f"actions of shape {acts.shape} must be ({self.n}, 4) for {self.n} environment(s)")
+        acts = acts.reshape(self.n, 4)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=bool)
 
         def block(i0: int, i1: int) -> None:

@@ -39,7 +39,7 @@ idx   value                                                                   un
 Position, velocity, attitude and rates are what the scenario's controller would see (the
 estimate, with an ``[estimator]``; else the sensors), never the truth, unless ``observe="truth"``.
 
-Reward per step (the TRUE state): ``1 - |e_p| / 1 m - 0.3 tilt / 1 rad - 0.05 |a - a_prev|^2``
+Reward per step (the TRUE state): ``1 - tanh(|e_p| / 1 m) - 0.3 tilt / 1 rad - 0.05 |a - a_prev|^2``
 (alive, distance, attitude and action-rate terms) and -100 on a crash, each in
 ``info["reward_parts"]`` (weights in :class:`~tricopter.rl.core.EnvSettings`); a
 ``reward_fn(obs, action, info) -> float`` replaces it. ``terminated`` on ground impact, the
@@ -160,7 +160,10 @@ class HoverEnv(gym.Env):
     def step(self, action):
         if not self._reset_done:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(1, 4)
+        a = np.asarray(action, dtype=float)
+        if a.shape != (4,):
+            raise ValueError(f"action of shape {a.shape} must be (4,)")
+        a = a.reshape(1, 4)
         b = self.batch
         b.step(a)
         code = int(b.reason[0])

@@ -19,7 +19,9 @@ the sensors); the collective is the thrust magnitude (no tilt compensation: that
 
 The observation (:data:`OBS_SIZE` float32) and the default reward are computed here too; the
 reward and the volume check use the TRUE state (privileged, as in training; the agent never sees
-it unless ``observe_truth``).
+it unless ``observe_truth``). The distance term is ``-w tanh(|e_p| / 1 m)``: as steep as
+``-|e_p|`` near the goal, and bounded, so that flying on far from the goal still pays more per
+step than ending the episode with the crash penalty.
 """
 
 from __future__ import annotations
@@ -247,7 +249,7 @@ def step_block(
             rate_pen += (a[j] - prev[i, j]) ** 2 if math.isfinite(a[j]) else 0.0
         p = parts[i]
         p[0] = 1.0
-        p[1] = -ag.w_distance_per_m * distance if math.isfinite(distance) else 0.0
+        p[1] = -ag.w_distance_per_m * math.tanh(distance) if math.isfinite(distance) else 0.0
         p[2] = -ag.w_attitude_per_rad * tilt if math.isfinite(tilt) else 0.0
         p[3] = -ag.w_action_rate * rate_pen
         p[4] = ag.crash_penalty if r != GOING_ON else 0.0

@@ -152,7 +152,9 @@ class VectorHoverEnv(VectorEnv):
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
         b = self.batch
-        acts = np.asarray(actions, dtype=float).reshape(self.num_envs, 4)
+        acts = np.asarray(actions, dtype=float)
+        if acts.shape != (self.num_envs, 4):
+            raise ValueError(f"actions of shape {acts.shape} must be ({self.num_envs}, 4)")
         restart = np.flatnonzero(self._needs_reset)  # NEXT_STEP: the ones that ended last step
         active = ~self._needs_reset
         b.step(acts, active)
