@@ -19,6 +19,7 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/tricopter run scenarios/hover_pid.toml --out $(OUT)/hover_pid
 	$(BIN)/tricopter reproduce jin2017 --out $(OUT)/jin2017
+	$(BIN)/tricopter replay $(OUT)/jin2017/adaptive_st --format gif --from-s 119.8 --to-s 121.3 --speed 0.25 --fps 10
 	$(BIN)/tricopter reproduce yang2013 --out $(OUT)/yang2013
 	$(BIN)/tricopter sweep sweeps/jin2017_robustness.toml --out $(OUT)/jin2017_robustness --n-runs 100 --restart
 

@@ -11,7 +11,8 @@ motor and servo lags and the wind drawn anew for every episode. Every ``--eval-e
 deterministic policy flies ``--eval-episodes`` held-out episodes (their own seeds, randomised the
 same way); at the end the run writes
 
-* ``model.zip`` (the policy), ``progress.json`` (wall time, steps, evaluation returns and hover
+* ``model.zip`` (the policy) and ``vecnormalize.pkl`` (its observation normalisation, SB3's
+  ``VecNormalize``), ``progress.json`` (wall time, steps, evaluation returns and hover
   errors over training) and ``eval.parquet`` (the final evaluation's trajectories, 100 Hz);
 * ``training.png`` (evaluation return and hover error against steps) and ``hover.png`` (the final
   policy's distance to the goal over time in every evaluation episode).
@@ -39,8 +40,9 @@ RANDOMIZE = {
 }
 
 
-def evaluate(model, episodes: int, seed: int, mode: str) -> tuple[dict, list[dict]]:
-    """The deterministic policy on ``episodes`` single environments seeded ``seed + i``."""
+def evaluate(model, normalize, episodes: int, seed: int, mode: str) -> tuple[dict, list[dict]]:
+    """The deterministic policy on ``episodes`` single environments seeded ``seed + i``
+    (``normalize``: the training's observation normalisation, frozen)."""
     from tricopter.rl.hover import HoverEnv
 
     returns, errors, lengths, rows = [], [], [], []
@@ -49,7 +51,7 @@ def evaluate(model, episodes: int, seed: int, mode: str) -> tuple[dict, list[dic
         obs, _ = env.reset(seed=seed + i)
         total, step, dist = 0.0, 0, []
         while True:
-            action, _ = model.predict(obs, deterministic=True)
+            action, _ = model.predict(normalize(obs), deterministic=True)
             obs, r, term, trunc, step_info = env.step(action)
             total += r
             step += 1
@@ -89,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         import torch
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
-        from stable_baselines3.common.vec_env import VecMonitor
+        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
     except ImportError:
         print("this example needs Stable-Baselines3: pip install -e '.[sb3]'", file=sys.stderr)
         return 2
@@ -99,11 +101,12 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)  # the simulation takes the other core; a small MLP gains nothing from two
     args.out.mkdir(parents=True, exist_ok=True)
-    env = VecMonitor(SB3VecEnv(args.num_envs, action_mode=args.mode, randomize=RANDOMIZE))
-    env.seed(args.seed)
+    raw = SB3VecEnv(args.num_envs, action_mode=args.mode, randomize=RANDOMIZE)
+    raw.seed(args.seed)
+    env = VecNormalize(VecMonitor(raw), norm_obs=True, norm_reward=True, gamma=0.99)
     model = PPO(
         "MlpPolicy", env, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.99, gae_lambda=0.95,
-        learning_rate=3e-4, ent_coef=0.0, clip_range=0.2, policy_kwargs={"net_arch": [64, 64]},
+        learning_rate=3e-4, ent_coef=0.0, clip_range=0.2, policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0},
         seed=args.seed, device="cpu", verbose=0,
     )  # fmt: skip
     history: list[dict] = []
@@ -117,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_at:
                 self.next_at += args.eval_every
-                summary, _ = evaluate(self.model, args.eval_episodes, 10_000, args.mode)
+                summary, _ = evaluate(self.model, env.normalize_obs, args.eval_episodes, 10_000, args.mode)
                 summary.update(steps=self.num_timesteps, wall_s=time.perf_counter() - t0)
                 history.append(summary)
                 print(json.dumps(summary), flush=True)
@@ -125,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
 
     model.learn(total_timesteps=args.timesteps, callback=Evaluate())
     wall = time.perf_counter() - t0
-    final, rows = evaluate(model, args.eval_episodes, 10_000, args.mode)
+    final, rows = evaluate(model, env.normalize_obs, args.eval_episodes, 10_000, args.mode)
     model.save(args.out / "model.zip")
+    env.save(str(args.out / "vecnormalize.pkl"))
     pd.DataFrame(rows).to_parquet(args.out / "eval.parquet")
     result = {"timesteps": int(model.num_timesteps), "wall_s": wall, "steps_per_s": model.num_timesteps / wall,
               "num_envs": args.num_envs, "mode": args.mode, "randomize": RANDOMIZE, "final": final,

@@ -69,3 +69,15 @@ def with_changes(table: dict, **changes) -> dict:
             node = node.setdefault(part, {})
         node[parts[-1]] = value
     return t
+
+
+OPTIONAL_MODULES = {"tricopter.rl.sb3": "stable_baselines3"}
+"""Modules of an optional extra that `make test` does not install, with the package they need."""
+
+
+def optional_missing(module: str) -> bool:
+    """Whether ``module`` needs an optional package that is not installed here."""
+    import importlib.util
+
+    need = OPTIONAL_MODULES.get(module)
+    return need is not None and importlib.util.find_spec(need) is None

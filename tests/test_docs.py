@@ -9,10 +9,19 @@ import pkgutil
 import pytest
 
 import tricopter
+from helpers import OPTIONAL_MODULES, optional_missing
 
 MODULES = sorted(
     m.name for m in pkgutil.walk_packages(tricopter.__path__, prefix="tricopter.") if not m.name.endswith("__main__")
 )
+
+OPTIONAL = OPTIONAL_MODULES  # checked only where their extra is installed
+
+
+def _import(name: str):
+    if name in OPTIONAL:
+        pytest.importorskip(OPTIONAL[name], reason=f"{name} needs the optional {OPTIONAL[name]}")
+    return importlib.import_module(name)
 
 
 def _public(module):
@@ -25,7 +34,7 @@ def _public(module):
 
 @pytest.mark.parametrize("module_name", MODULES)
 def test_public_api_is_documented(module_name):
-    module = importlib.import_module(module_name)
+    module = _import(module_name)
     assert module.__doc__, f"{module_name} has no module docstring"
     for name, obj in _public(module):
         doc = inspect.getdoc(obj)
@@ -39,6 +48,8 @@ def test_public_api_is_documented(module_name):
 
 def test_every_module_declares_all():
     for name in MODULES:
+        if optional_missing(name):
+            continue  # checked where the extra is installed
         module = importlib.import_module(name)
         if name.endswith("_schema") or name == "tricopter.presets":
             continue

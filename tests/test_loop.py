@@ -147,8 +147,10 @@ def test_no_record_field_hides_behind_a_numpy_attribute():
                 clashes.append(f"{where}.{name}")
             walk(dt.fields[name][0], f"{where}.{name}")
 
+    from helpers import optional_missing
+
     for info in pkgutil.walk_packages(tricopter.__path__, prefix="tricopter."):
-        if info.name.endswith("__main__"):  # importing it runs the command line
+        if info.name.endswith("__main__") or optional_missing(info.name):  # the command line; an extra not here
             continue
         for key, value in vars(importlib.import_module(info.name)).items():
             if isinstance(value, np.dtype) and value.names:

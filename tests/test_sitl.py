@@ -357,6 +357,9 @@ def test_tricopter_sitl_serves_until_the_peer_is_silent_and_saves_the_flight(tmp
     assert "peer_timeout after 500 frames" in stdout and "serving" in stderr
     assert r["timestamp"] == pytest.approx(0.5)
     assert {"timeseries.parquet", "summary.json", "sitl.json", "sitl.png"} <= {p.name for p in out.iterdir()}
+    from tricopter.replay import replay
+
+    assert replay(out, "gif", fps=10.0).stat().st_size > 0  # a SITL flight replays like any run
 
 
 def test_a_sitl_scenario_is_refused_by_run_and_a_taken_port_by_sitl(tmp_path):

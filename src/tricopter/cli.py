@@ -427,6 +427,68 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import replay
+    from .sim.progress import progress_bar
+
+    bar = [None]
+
+    def progress(done: int, total: int) -> None:
+        if args.quiet:
+            return
+        if bar[0] is None:
+            bar[0] = progress_bar(total, Path(args.dir).name, "frames")
+        bar[0](done)
+
+    try:
+        path = replay(
+            args.dir, args.format, fps=args.fps, speed=args.speed, from_s=args.from_s, to_s=args.to_s,
+            scenario=args.scenario, progress=progress,
+        )  # fmt: skip
+    except ValueError as exc:  # an option out of the run's range (--from-s / --to-s)
+        if isinstance(exc, TricopterError):
+            raise
+        raise TricopterError(str(exc)) from None
+    print(f"wrote {path}" + (f" (view it with: rerun {path})" if path.suffix == ".rrd" else ""))
+    return EXIT_OK
+
+
+def _cmd_sweep_run(args: argparse.Namespace) -> int:
+    from .analysis.plots import save_figures
+    from .outputs import check_output_dir, save_with_fallback
+    from .sweep.again import differing, fly_again
+
+    out = check_output_dir(args.out)
+    try:
+        result, saved, flown = fly_again(args.dir, args.controller, args.run)
+    except ValueError as exc:
+        if isinstance(exc, TricopterError):
+            raise
+        raise TricopterError(str(exc)) from None
+    where, _, problem = save_with_fallback(result.save, out, "run")
+    figures = [] if args.no_figures else save_figures(result, where)
+    factors = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics["sweep_run"]["factors"].items())
+    print(f"{args.dir}: {args.controller} run {args.run} (seed {result.seed}; {factors or 'no factors'})")
+    print(f"{result.termination} at t = {result.t_end_s:.3f} s")
+    off = differing(saved, flown)
+    print(
+        f"metrics: {len(saved)} columns of runs.parquet flown again, "
+        + ("all equal" if not off else f"{len(off)} differ: {off[:6]}")
+    )
+    print(
+        f"wrote {where / 'timeseries.parquet'}, {where / 'summary.json'}"
+        + (f" and {len(figures)} figures" if figures else "")
+    )
+    print(f"replay it: tricopter replay {where}")
+    if problem:
+        _note(f"error: {problem}; the results are in {where}")
+        return EXIT_ELSEWHERE
+    if off:
+        _note(f"error: the run flown again differs from its row in {args.dir}/runs.parquet: {off}")
+        return EXIT_ELSEWHERE
+    return EXIT_OK
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import format_bench, run_bench
 
@@ -537,6 +599,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--restart", action="store_true", help="discard finished chunks in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("replay", help="a 3-D replay of a run: Rerun recording, GIF or MP4 (RUN_DIR/replay.*)")
+    p.add_argument("dir", help="a run directory (tricopter run, reproduce, sitl, sweep-run)")
+    p.add_argument("--format", choices=("rrd", "gif", "mp4"), help="default: rrd with rerun-sdk installed, else gif")
+    p.add_argument("--fps", type=_bounded(float, 0.0, strict=True, upper=120.0), default=25.0,
+                   help="frames per second (default 25)")  # fmt: skip
+    p.add_argument("--speed", type=_bounded(float, 0.0, strict=True, upper=100.0), default=1.0,
+                   help="flight seconds per replay second: 1 real time (default), 0.25 four times slower")  # fmt: skip
+    p.add_argument("--from-s", type=_nonnegative_float, help="start of the window (flight time, s)")
+    p.add_argument("--to-s", type=_nonnegative_float, help="end of the window (flight time, s)")
+    p.add_argument("--scenario", help="the scenario file the run flew, if its summary's cannot be resolved")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("sweep-run", help="fly one run of a finished sweep again and save its whole trajectory")
+    p.add_argument("dir", help="a sweep's output directory (tricopter sweep --out)")
+    p.add_argument("--controller", required=True, help="the controller kind of the run (one of the sweep's)")
+    p.add_argument("--run", required=True, type=_bounded(int, 0, strict=False), help="the run's index (>= 0)")
+    p.add_argument("--out", required=True, help="where to write the run (timeseries.parquet, summary.json, figures)")
+    p.add_argument("--no-figures", action="store_true", help="write data only")
+    p.set_defaults(func=_cmd_sweep_run)
 
     p = sub.add_parser("plot", help="redraw the figures of a results directory")
     p.add_argument("dir", help="directory written by 'tricopter run'")

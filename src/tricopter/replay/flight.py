@@ -1,0 +1,216 @@
+"""A run's flight as a replay sees it: :func:`load_flight`.
+
+Any results directory that :meth:`tricopter.sim.results.SimResult.save` wrote (``tricopter run``,
+each controller's directory of ``tricopter reproduce``, each segment of ``tricopter sitl``, and
+``tricopter sweep-run``) is read back, its vehicle resolved from the scenario it flew, and its time
+decimated to the viewing rate: frame ``k`` shows the last logged sample at or before
+``from_s + k * speed / fps`` (``speed`` 1 is real time, 0.25 four times slower).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ResultsError, ScenarioError
+from ..params import VehicleParams
+from ..rotation import wrap_angle
+from ..sim.results import SimResult
+from ..state import OMEGA, P_W, Q_WB, TILT, V_W
+
+__all__ = ["Flight", "load_flight", "resolve_vehicle"]
+
+_SCENARIOS = Path(__file__).resolve().parents[3] / "scenarios"
+
+
+@dataclass(frozen=True)
+class Flight:
+    """The frames of a replay.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray, shape (k,)
+        Each frame's time (the sample shown).
+    p_W_m, v_W_mps : numpy.ndarray, shape (k, 3)
+    q_WB : numpy.ndarray, shape (k, 4)
+        ``[w, x, y, z]``, body FLU to world ENU.
+    euler_rad : numpy.ndarray, shape (k, 3)
+    tilt_rad : numpy.ndarray, shape (k,)
+        The tail rotor's tilt (true servo state).
+    omega_radps, thrust_N : numpy.ndarray, shape (k, 3)
+        True rotor speeds and their thrusts ``b w^2`` (the true vehicle's ``b``).
+    wind_W_mps : numpy.ndarray, shape (k, 3)
+    torque_B_Nm : numpy.ndarray, shape (k, 3)
+        The disturbance torque (pushes, fans) in B.
+    path_t_s : numpy.ndarray, shape (n,)
+    path_W_m : numpy.ndarray, shape (n, 3)
+        Every logged sample's time and position in the window (the trail).
+    reference_W_m : numpy.ndarray or None, shape (n, 3)
+        The trajectory's position over the window, when the run had one.
+    series : dict of str to numpy.ndarray
+        Time series at the frames for the plots (attitude, altitude, rotor speeds, tilt, errors).
+    vehicle : VehicleParams
+    fps, speed : float
+    source : str
+    termination : str
+    """
+
+    t_s: np.ndarray
+    p_W_m: np.ndarray
+    v_W_mps: np.ndarray
+    q_WB: np.ndarray
+    euler_rad: np.ndarray
+    tilt_rad: np.ndarray
+    omega_radps: np.ndarray
+    thrust_N: np.ndarray
+    wind_W_mps: np.ndarray
+    torque_B_Nm: np.ndarray
+    path_t_s: np.ndarray
+    path_W_m: np.ndarray
+    reference_W_m: np.ndarray | None
+    series: dict[str, np.ndarray]
+    vehicle: VehicleParams
+    fps: float
+    speed: float
+    source: str
+    termination: str
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.t_s.size)
+
+
+def resolve_vehicle(result: SimResult, run_dir: Path, scenario: str | Path | None = None) -> VehicleParams:
+    """The TRUE vehicle of a run: from ``scenario`` (a scenario file) if given, else from the scenario
+    table in its ``summary.json`` (a vehicle file it names is looked for beside the run, in the
+    current directory and in ``scenarios/``); a sweep run's sampled factors applied.
+
+    Raises
+    ------
+    ResultsError
+        When neither works; the message says to pass ``--scenario``.
+    """
+    from ..sim.batch import apply_factors
+    from ..sim.scenario import load_scenario, scenario_from_table
+
+    factors = result.metrics.get("sweep_run", {}).get("factors", {})  # a sweep run: its own vehicle
+    if scenario is not None:
+        return apply_factors(load_scenario(scenario), factors).vehicle
+    if not result.scenario:
+        raise ResultsError(f"{run_dir}/summary.json names no scenario; pass --scenario FILE (the scenario it flew)")
+    first = None
+    for base in (run_dir, Path.cwd(), _SCENARIOS):
+        try:
+            found = scenario_from_table(result.scenario, base_dir=base, source=f"{run_dir}/summary.json")
+            return apply_factors(found, factors).vehicle
+        except (ScenarioError, ValueError) as exc:
+            first = first or exc
+    raise ResultsError(
+        f"{run_dir}/summary.json: cannot resolve the vehicle of its scenario ({first}); "
+        "pass --scenario FILE (the scenario it flew)"
+    )
+
+
+def _check(name: str, value: float, low: float, high: float) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and low < value <= high):
+        raise ValueError(f"{name} = {value!r} must be a number in ({low:g}, {high:g}]")
+    return float(value)
+
+
+def load_flight(
+    run_dir: str | Path,
+    *,
+    fps: float = 25.0,
+    speed: float = 1.0,
+    from_s: float | None = None,
+    to_s: float | None = None,
+    scenario: str | Path | None = None,
+) -> Flight:
+    """The frames of the run in ``run_dir`` (see the module docstring).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+    fps : float
+        Frames per second of the replay (0, 120].
+    speed : float
+        Flight seconds per replay second (0, 100]: 1 real time, 0.25 four times slower.
+    from_s, to_s : float, optional
+        The window of flight time (default: all of it).
+    scenario : str or Path, optional
+        The scenario file the run flew, when its summary's scenario cannot be resolved.
+
+    Raises
+    ------
+    ResultsError
+        A directory that is no run, damaged files, or a vehicle that cannot be resolved.
+    ValueError
+        Options out of range (the message names the option, its value and the range).
+    """
+    run_dir = Path(run_dir)
+    fps = _check("--fps", fps, 0.0, 120.0)
+    speed = _check("--speed", speed, 0.0, 100.0)
+    result = SimResult.load(run_dir)
+    t = result.t_s
+    if t.size == 0:
+        raise ResultsError(f"{run_dir}/timeseries.parquet has no samples to replay")
+    lo = float(t[0]) if from_s is None else float(from_s)
+    hi = float(t[-1]) if to_s is None else float(to_s)
+    if not (math.isfinite(lo) and math.isfinite(hi) and t[0] - 1e-9 <= lo < hi <= t[-1] + 1e-9):
+        raise ValueError(
+            f"--from-s = {lo:g} and --to-s = {hi:g} must satisfy {t[0]:g} <= from < to <= {t[-1]:g} (the run's time)"
+        )
+    vehicle = resolve_vehicle(result, run_dir, scenario)
+    n_frames = math.floor((hi - lo) * fps / speed + 1e-9) + 1
+    frame_t = lo + np.arange(n_frames) * speed / fps
+    idx = np.clip(np.searchsorted(t, frame_t + 1e-9, side="right") - 1, 0, t.size - 1)
+    x = result.state[idx]
+    window = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+    names = {n: i for i, n in enumerate(result.extra_names)}
+    ref = None
+    if all(f"traj_p_W_{a}_m" in names for a in "xyz"):
+        ref = result.extra[window][:, [names[f"traj_p_W_{a}_m"] for a in "xyz"]]
+    euler = result.euler_rad[idx]
+    omega = x[:, OMEGA]
+    tilt = x[:, TILT][:, 0]
+    ext = result.external[idx]
+    series = {
+        "roll_rad": euler[:, 0],
+        "pitch_rad": euler[:, 1],
+        "yaw_rad": euler[:, 2],
+        "altitude_m": x[:, P_W][:, 2],
+        "tilt_rad": tilt,
+        **{f"omega{i + 1}_radps": omega[:, i] for i in range(3)},
+    }
+    ref_now = result.reference[idx]  # REF layout: roll, pitch, yaw, altitude set points first
+    series["error_roll_rad"] = ref_now[:, 0] - euler[:, 0]
+    series["error_pitch_rad"] = ref_now[:, 1] - euler[:, 1]
+    series["error_yaw_rad"] = wrap_angle(ref_now[:, 2] - euler[:, 2])
+    series["error_altitude_m"] = ref_now[:, 3] - x[:, P_W][:, 2]
+    if ref is not None:
+        traj_now = result.extra[idx][:, [names[f"traj_p_W_{a}_m"] for a in "xyz"]]
+        series["error_position_m"] = np.linalg.norm(traj_now - x[:, P_W], axis=1)
+    return Flight(
+        t_s=t[idx],
+        p_W_m=x[:, P_W],
+        v_W_mps=x[:, V_W],
+        q_WB=x[:, Q_WB],
+        euler_rad=euler,
+        tilt_rad=tilt,
+        omega_radps=omega,
+        thrust_N=vehicle.rotor.thrust_coeff_Ns2prad2 * omega**2,
+        wind_W_mps=ext[:, 6:9],
+        torque_B_Nm=ext[:, 3:6],
+        path_t_s=t[window],
+        path_W_m=result.state[window][:, P_W],
+        reference_W_m=ref,
+        series=series,
+        vehicle=vehicle,
+        fps=fps,
+        speed=speed,
+        source=str(run_dir),
+        termination=result.termination,
+    )
