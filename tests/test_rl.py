@@ -227,3 +227,50 @@ def test_track_follows_the_trajectory_and_rewards_the_expert():
     assert n_exp == env.max_steps and r_exp > 0.5 * env.max_steps and r_rand < 0.0
     with pytest.raises(ValueError, match="trajectory"):
         TrackEnv(scenario=HoverEnv().scenario.source)
+
+
+def test_a_users_reward_replaces_the_default_and_sees_its_parts():
+    seen = []
+
+    def reward_fn(obs, action, info):
+        seen.append((obs.copy(), action.copy(), info["reward_parts"]))
+        return 10.0 * info["reward_parts"]["distance"]
+
+    env = HoverEnv(reward_fn=reward_fn)
+    default = HoverEnv()
+    env.reset(seed=2)
+    default.reset(seed=2)
+    a = np.array([0.1, -0.1, 0.0, 0.05], dtype=np.float32)
+    obs, r, *_ = env.step(a)
+    obs_d, r_d, _, _, info_d = default.step(a)
+    np.testing.assert_array_equal(obs, obs_d)  # the same flight
+    assert r == pytest.approx(10.0 * info_d["reward_parts"]["distance"]) and r != r_d
+    assert r_d == pytest.approx(sum(info_d["reward_parts"].values()))
+    np.testing.assert_array_equal(seen[0][0], obs)
+    np.testing.assert_allclose(seen[0][1], a)
+
+
+def test_truth_observations_are_the_true_state_and_estimates_differ_from_it():
+    truth = HoverEnv(observe="truth")
+    estimate = HoverEnv()
+    o_t, _ = truth.reset(seed=6)
+    o_e, _ = estimate.reset(seed=6)
+    for _ in range(50):
+        o_t, *_ = truth.step(np.zeros(4, dtype=np.float32))
+        o_e, *_ = estimate.step(np.zeros(4, dtype=np.float32))
+    x = truth.batch.runs[0]["x"]
+    np.testing.assert_allclose(o_t[0:3], truth.goal - x[0:3], atol=1e-6)  # float32
+    np.testing.assert_allclose(o_t[3:6], x[3:6], atol=1e-6)
+    np.testing.assert_allclose(o_t[6:10], x[6:10] * np.sign(x[6]), atol=1e-6)
+    np.testing.assert_allclose(o_t[10:13], x[10:13], atol=1e-6)
+    gap = np.abs(o_e[0:6] - o_t[0:6]).max()
+    assert 1e-5 < gap < 0.2  # the ESKF's estimate: close to the truth, not equal to it
+
+
+def test_a_non_finite_action_terminates_with_its_reason():
+    env = HoverEnv(action_mode="attitude")
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+    assert term and not trunc and info["termination"] == "nonfinite_command"
+    assert np.all(np.isfinite(obs)) and obs[17:].tolist() == [0.0, 0.0, 0.0, 0.0]  # NaN kept out of the obs
+    assert info["reward_parts"]["crash"] == -100.0 and np.isfinite(r) and r < -98.0

@@ -233,17 +233,28 @@ names of their TOML keys, the inverse inertia and the reciprocals the plant mult
 vehicles is an array of these records."""
 
 
+_RECORD_DTYPES: dict[np.dtype, np.dtype] = {}
+
+
+def record_dtype(dtype: np.dtype) -> np.dtype:
+    """The one ``numpy.record`` dtype object of a structure. Numba's dispatcher types an argument
+    of a dtype object it has seen in a moment, but pays about 25 us on every call for a new, equal
+    one; ``view(np.recarray)`` makes a new one each time, so every record is made with this one."""
+    d = np.dtype((np.record, np.dtype(dtype)))
+    return _RECORD_DTYPES.setdefault(d, d)
+
+
 def new_record(dtype: np.dtype) -> np.record:
     """A zeroed record of ``dtype`` whose fields read and write by name in Python (``rec.mass_kg``)
     and in compiled code alike; it is a view into a one-element array, so compiled code that is
     handed it updates it in place."""
-    return np.zeros(1, dtype=dtype).view(np.recarray)[0]
+    return np.zeros(1, dtype=record_dtype(dtype)).view(np.recarray)[0]
 
 
 def new_records(dtype: np.dtype, n: int) -> np.recarray:
     """``n`` zeroed records of ``dtype`` whose elements read and write fields by name in Python and
     in compiled code alike (a ``numpy.recarray``)."""
-    return np.zeros(n, dtype=dtype).view(np.recarray)
+    return np.zeros(n, dtype=record_dtype(dtype)).view(np.recarray)
 
 
 def vehicle_record(params: VehicleParams) -> np.record:

@@ -164,6 +164,13 @@ def read_randomize(randomize, scenario: Scenario) -> tuple[Uncertain, ...]:
     return out
 
 
+def _records(dtype: np.dtype, n: int) -> np.ndarray:
+    """``n`` zeroed records as a plain structured array (cheaper to pass from Python than a
+    recarray), of the one record dtype object of the structure (:func:`tricopter.params.record_dtype`:
+    numba types an argument of a dtype object it has seen at once)."""
+    return new_records(dtype, n).view(np.ndarray)
+
+
 def _agent_record(scenario: Scenario, s: EnvSettings, periods: int) -> np.record:
     model = scenario.controller_model
     op = trim(model, Mount.FREE)
@@ -226,8 +233,12 @@ class VehicleBatch:
         duration = settings.episode_s + 2.0 / settings.agent_rate_hz
         n_ctrl = math.ceil(duration * rate)
         padded = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, duration_s=n_ctrl / rate))
-        self.template = template_run(padded)
-        self.agent = new_records(AGENT, 1).view(np.ndarray)  # plain arrays: cheaper to pass
+        packed = template_run(padded)
+        template = _records(packed.dtype, 1)
+        template[0] = packed
+        self._template = template
+        self.template = template[0]
+        self.agent = _records(AGENT, 1)
         self.agent[0] = _agent_record(sc, settings, self.periods)
         controller = build_controller(sc) if sc.controller_kind == "cascaded_pid" else None
         inner = (
@@ -236,10 +247,10 @@ class VehicleBatch:
             else CascadedPID(sc.controller_model, CascadedPIDGains(), rate)
         )
         self.inner_gains = inner.gains
-        self.cp = new_records(inner.params.dtype, 1).view(np.ndarray)
+        self.cp = _records(inner.params.dtype, 1)
         self.cp[0] = inner.params
-        self.runs = new_records(self.template.dtype, n).view(np.ndarray)
-        self.css = new_records(CASCADED_PID_STATE, n).view(np.ndarray)
+        self.runs = _records(template.dtype, n)
+        self.css = _records(CASCADED_PID_STATE, n)
         self.k = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.prev = np.zeros((n, 4))
@@ -255,7 +266,7 @@ class VehicleBatch:
         self.seeds = np.zeros(n, dtype=np.int64)
         self._trim_actuators = sc.initial.actuators == "trim"
         self._sig = np.zeros(0)
-        self._log = new_records(LOG_ROW, 1).view(np.ndarray)  # nothing is logged (stride 0)
+        self._log = _records(LOG_ROW, 1)  # nothing is logged (stride 0)
         self._sig_log = np.zeros((1, 0))
         self.workers = 1 if n < 64 else min(workers or usable_cores(), n)
         self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
