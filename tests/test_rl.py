@@ -274,3 +274,7 @@ def test_a_non_finite_action_terminates_with_its_reason():
     assert term and not trunc and info["termination"] == "nonfinite_command"
     assert np.all(np.isfinite(obs)) and obs[17:].tolist() == [0.0, 0.0, 0.0, 0.0]  # NaN kept out of the obs
     assert info["reward_parts"]["crash"] == -100.0 and np.isfinite(r) and r < -98.0
+    assert info["t_s"] == pytest.approx(0.002)  # ended in its first control period, not at the step's end
+    env.reset(seed=0)  # an infinite collective: the mixer would saturate it, the step must not
+    *_, term, _, info = env.step(np.array([np.inf, 0.0, 0.0, 0.0], dtype=np.float32))
+    assert term and info["termination"] == "nonfinite_command"

@@ -55,12 +55,17 @@ def test_the_sub_environments_are_single_environments_with_next_step_autoreset(m
     ended = np.zeros(N, dtype=bool)
     episodes = terminations = 0
     for t in range(steps):
-        obs, reward, term, trunc, _ = v.step(acts[t])
+        obs, reward, term, trunc, info = v.step(acts[t])
         for i, env in enumerate(singles):
             if ended[i]:
-                o, _ = env.reset()
+                o, si = env.reset()
                 r, te, tr = 0.0, False, False
+                # the autoreset step carries the new episode's draws and state, not the ended one's
+                assert info["_factors"][i] and info["run_seed"][i] == si["run_seed"]
+                assert {k: info["factors"][k][i] for k in RANDOMIZE} == si["factors"]
+                assert info["t_s"][i] == 0.0 and all(p[i] == 0.0 for p in info["reward_parts"].values())
             else:
+                assert "_factors" not in info or not info["_factors"][i]
                 o, r, te, tr, _ = env.step(acts[t, i])
             np.testing.assert_array_equal(obs[i], o, err_msg=f"step {t} env {i}")
             assert (reward[i], term[i], trunc[i]) == (r, te, tr)
@@ -88,7 +93,9 @@ def test_same_step_autoreset_keeps_the_final_observation():
                 assert info["_final_obs"][i] and term[i] == te
                 np.testing.assert_array_equal(info["final_obs"][i], o)
                 assert info["final_info"]["termination"][i] == env_termination(te, tr, info, i)
-                o, _ = env.reset()
+                assert info["final_info"]["reward_parts"]["crash"][i] == (-100.0 if te else 0.0)
+                o, si = env.reset()
+                assert info["_run_seed"][i] and info["run_seed"][i] == si["run_seed"] and info["t_s"][i] == 0.0
                 seen += 1
             else:
                 assert "_final_obs" not in info or not info["_final_obs"][i]

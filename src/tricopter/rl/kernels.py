@@ -229,16 +229,21 @@ def step_block(
         for j in range(4):
             v = actions[i, j]
             a[j] = min(max(v, -1.0), 1.0) if math.isfinite(v) else v  # NaN stays: a non-finite command
+        finite = math.isfinite(a[0]) and math.isfinite(a[1]) and math.isfinite(a[2]) and math.isfinite(a[3])
         r = GOING_ON
         k0 = k[i]
+        flown = 0
         for j in range(ag.periods):
             if j > 0:  # period k0 was measured at the end of the last step (or by the reset)
                 measure_period(run, k0 + j)
             command_into(ag, cp, cs, a, run)
+            if not finite:  # a non-finite action is a non-finite command in every mode (the mixer
+                run.u[0] = math.nan  # would saturate an infinite collective to a finite one)
             r, _, _ = fly_period(run, sig, k0 + j, 0, log, sig_log, 0)
+            flown = j + 1
             if r != GOING_ON:
                 break
-        k[i] = k0 + ag.periods
+        k[i] = k0 + flown  # a step that ended early ends at the period it ended in
         steps[i] += 1
         measure_period(run, k[i])
         distance, tilt = _true_error(ag, run)

@@ -58,11 +58,16 @@ class SB3VecEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         infos = []
+        final = info.get("final_info", info)
         for i in range(self.num_envs):
-            one = {"termination": info["termination"][i] or None, "t_s": float(info["t_s"][i])}
+            one = {"termination": final["termination"][i] or None, "t_s": float(final["t_s"][i])}
             if dones[i]:
                 one["terminal_observation"] = info["final_obs"][i]
                 one["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                self.reset_infos[i] = {
+                    "factors": {k: float(v[i]) for k, v in info["factors"].items()},
+                    "run_seed": int(info["run_seed"][i]),
+                }
             infos.append(one)
         return obs, reward.astype(np.float32), dones, infos
 

@@ -17,7 +17,11 @@ Autoreset (``metadata["autoreset_mode"]``, Gymnasium's terms):
 ``info`` holds arrays over the sub-environments: ``reward_parts`` (a dict of arrays), ``t_s``,
 ``true_position_m`` (N, 3) and ``termination`` (the name, or ``""`` while going on); a reset's
 info holds ``start_m``, ``run_seed``, ``redraws`` and ``factors`` (a dict of arrays) with a mask
-``_<key>`` of the sub-environments reset.
+``_<key>`` of the sub-environments reset. A step that autoresets some sub-environments carries
+those keys for them too, and its ``reward_parts``, ``t_s``, ``true_position_m`` and
+``termination`` of them describe their new episode (zero parts, time 0, the start); the ended
+step's values are in ``final_info`` (``SameStep``) or were in the previous step's info
+(``NextStep``).
 """
 
 from __future__ import annotations
@@ -148,6 +152,18 @@ class VectorHoverEnv(VectorEnv):
             "termination": np.array([TERMINATIONS[c] if c >= 0 else "" for c in b.reason], dtype=object),
         }
 
+    def _restarted(self, info: dict, which: np.ndarray, reset_infos: list[dict]) -> None:
+        """``info`` of the sub-environments ``which`` just reset: their new episode's state (time 0,
+        the start, no reward parts, no termination) and their reset's info (``start_m``, ``run_seed``,
+        ``redraws``, ``factors``, with masks ``_<key>`` of the ones reset)."""
+        b = self.batch
+        for parts in info["reward_parts"].values():
+            parts[which] = 0.0
+        info["t_s"][which] = 0.0
+        info["true_position_m"][which] = b.runs["x"][which, 0:3]
+        info["termination"][which] = ""
+        info.update(self._reset_info(which, reset_infos))
+
     def step(self, actions):
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
@@ -169,11 +185,10 @@ class VectorHoverEnv(VectorEnv):
         terminated = b.reason >= 0
         truncated = b.truncated.copy()
         if restart.size:
-            b.reset(restart, self._rngs)
+            self._restarted(info, restart, b.reset(restart, self._rngs))
             reward[restart] = 0.0
             terminated[restart] = False
             truncated[restart] = False
-            info["termination"][restart] = ""
         done = np.flatnonzero(terminated | truncated)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.size:
             final = np.full(self.num_envs, None, dtype=object)  # as Gymnasium's own vector envs
@@ -181,8 +196,10 @@ class VectorHoverEnv(VectorEnv):
                 final[i] = b.obs[i].copy()
             mask = np.zeros(self.num_envs, dtype=bool)
             mask[done] = True
-            final_info = {**info, **{f"_{k}": mask for k in info}}
-            b.reset(done, self._rngs)
+            final_info = {k: ({kk: vv.copy() for kk, vv in v.items()} if isinstance(v, dict) else v.copy())
+                          for k, v in info.items()}  # fmt: skip
+            final_info.update({f"_{k}": mask for k in list(final_info)})
+            self._restarted(info, done, b.reset(done, self._rngs))
             info["final_obs"], info["_final_obs"] = final, mask
             info["final_info"], info["_final_info"] = final_info, mask
             self._needs_reset[:] = False
