@@ -10,6 +10,7 @@ after saying what was kept; 141 the output pipe was closed (``tricopter ... | he
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -427,6 +428,18 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _options_checked():
+    """A ValueError naming an option (checked against the data, not by argparse) is the user's:
+    exit 2 with its message, as every other bad input."""
+    try:
+        yield
+    except ValueError as exc:
+        if isinstance(exc, TricopterError):
+            raise
+        raise TricopterError(str(exc)) from None
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from .replay import replay
     from .sim.progress import progress_bar
@@ -440,15 +453,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             bar[0] = progress_bar(total, Path(args.dir).name, "frames")
         bar[0](done)
 
-    try:
+    with _options_checked():  # an option out of the run's range (--from-s / --to-s)
         path = replay(
             args.dir, args.format, fps=args.fps, speed=args.speed, from_s=args.from_s, to_s=args.to_s,
             scenario=args.scenario, progress=progress,
         )  # fmt: skip
-    except ValueError as exc:  # an option out of the run's range (--from-s / --to-s)
-        if isinstance(exc, TricopterError):
-            raise
-        raise TricopterError(str(exc)) from None
     print(f"wrote {path}" + (f" (view it with: rerun {path})" if path.suffix == ".rrd" else ""))
     return EXIT_OK
 
@@ -459,12 +468,8 @@ def _cmd_sweep_run(args: argparse.Namespace) -> int:
     from .sweep.again import differing, fly_again
 
     out = check_output_dir(args.out)
-    try:
+    with _options_checked():  # a controller or run the sweep does not hold
         result, saved, flown = fly_again(args.dir, args.controller, args.run)
-    except ValueError as exc:
-        if isinstance(exc, TricopterError):
-            raise
-        raise TricopterError(str(exc)) from None
     where, _, problem = save_with_fallback(result.save, out, "run")
     figures = [] if args.no_figures else save_figures(result, where)
     factors = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics["sweep_run"]["factors"].items())

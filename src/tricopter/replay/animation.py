@@ -25,11 +25,9 @@ import numpy as np
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
 from .flight import Flight
-from .geometry import disc_B, disc_radius_m, rotor_normals_B, to_world, vehicle_span_m
+from .geometry import arrow_scales, disc_B, disc_radius_m, rotor_normals_B, to_world, vehicle_span_m
 
 __all__ = ["ReplayFigure", "ffmpeg_available"]
-
-_WIND_PER_MPS = 0.25  # drawn length per m/s of wind, in vehicle lengths
 
 
 def ffmpeg_available() -> bool:
@@ -107,9 +105,7 @@ class ReplayFigure:
         self.cursors = [a.axvline(t[0], color="k", lw=0.8) for a in (self.ax_att, self.ax_alt)]
         self._hubs = g.rotor_positions_B_m
         self._radius = disc_radius_m(g)
-        self._size = size
-        self._weight_N = f.vehicle.mass_kg * 9.80665
-        self._arm_m = g.l1_tail_m
+        self._arrows = arrow_scales(f.vehicle)
         self._z_floor = centre[2] - half
 
     def geometry(self, k: int) -> dict[str, np.ndarray]:
@@ -124,10 +120,10 @@ class ReplayFigure:
             hub = self._hubs[i]
             arms.append(to_world(np.array([[0.0, 0.0, 0.0], hub]), p, q, s))
             discs.append(to_world(disc_B(hub, normals[i], self._radius), p, q, s))
-            length = self._size * f.thrust_N[k, i] / self._weight_N
+            length = f.thrust_N[k, i] * self._arrows.per_N
             thrusts.append(to_world(np.array([hub, hub + normals[i] * length]), p, q, s))
-        wind = np.array([p, p + f.wind_W_mps[k] * _WIND_PER_MPS * self._size * s])
-        torque_B = f.torque_B_Nm[k] * self._size / (self._weight_N * self._arm_m)
+        wind = np.array([p, p + f.wind_W_mps[k] * self._arrows.per_mps * s])
+        torque_B = f.torque_B_Nm[k] * self._arrows.per_Nm
         torque = to_world(np.array([np.zeros(3), torque_B]), p, q, s)
         return {
             "arms": np.array(arms), "discs": np.array(discs), "thrusts": np.array(thrusts), "wind": wind,

@@ -19,7 +19,7 @@ from ..errors import ResultsError, ScenarioError
 from ..params import VehicleParams
 from ..rotation import wrap_angle
 from ..sim.results import SimResult
-from ..state import OMEGA, P_W, Q_WB, TILT, V_W
+from ..state import EXT_TORQUE_B, EXT_WIND_W, OMEGA, P_W, Q_WB, TILT, V_W
 
 __all__ = ["Flight", "load_flight", "resolve_vehicle"]
 
@@ -202,8 +202,8 @@ def load_flight(
         tilt_rad=tilt,
         omega_radps=omega,
         thrust_N=vehicle.rotor.thrust_coeff_Ns2prad2 * omega**2,
-        wind_W_mps=ext[:, 6:9],
-        torque_B_Nm=ext[:, 3:6],
+        wind_W_mps=ext[:, EXT_WIND_W],
+        torque_B_Nm=ext[:, EXT_TORQUE_B],
         path_t_s=t[window],
         path_W_m=result.state[window][:, P_W],
         reference_W_m=ref,

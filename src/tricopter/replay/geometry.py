@@ -10,12 +10,13 @@ arm (B x) by the tilt.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..rotation import quat_to_rotmat
 
-__all__ = ["disc_B", "disc_radius_m", "rotor_normals_B", "to_world", "vehicle_span_m"]
+__all__ = ["ArrowScales", "arrow_scales", "disc_B", "disc_radius_m", "rotor_normals_B", "to_world", "vehicle_span_m"]
 
 
 def rotor_normals_B(tilt_rad: float) -> np.ndarray:
@@ -31,6 +32,24 @@ def disc_radius_m(geometry) -> float:
 def vehicle_span_m(geometry) -> float:
     """Front-to-tail length of the vehicle (m)."""
     return geometry.l3_front_m + geometry.l1_tail_m
+
+
+@dataclass(frozen=True)
+class ArrowScales:
+    """Drawn arrow lengths (m) per unit: a rotor's thrust (the vehicle's length at its weight), the
+    wind (0.25 vehicle lengths per m/s) and a disturbance torque (a vehicle length at the weight
+    times the tail arm)."""
+
+    per_N: float
+    per_mps: float
+    per_Nm: float
+
+
+def arrow_scales(vehicle) -> ArrowScales:
+    """The :class:`ArrowScales` of a vehicle (every replay draws with these)."""
+    size = vehicle_span_m(vehicle.geometry)
+    weight_N = vehicle.mass_kg * vehicle.gravity_mps2
+    return ArrowScales(size / weight_N, 0.25 * size, size / (weight_N * vehicle.geometry.l1_tail_m))
 
 
 def disc_B(center_B: np.ndarray, normal_B: np.ndarray, radius_m: float, n: int = 25) -> np.ndarray:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .flight import Flight
-from .geometry import disc_B, disc_radius_m, rotor_normals_B, vehicle_span_m
+from .geometry import arrow_scales, disc_B, disc_radius_m, rotor_normals_B
 
 __all__ = ["ENTITIES", "write_rrd"]
 
@@ -49,8 +49,7 @@ def write_rrd(flight: Flight, path: Path, progress=None) -> Path:
     g = f.vehicle.geometry
     hubs = g.rotor_positions_B_m
     radius = disc_radius_m(g)
-    size = vehicle_span_m(g)
-    weight = f.vehicle.mass_kg * 9.80665
+    scale = arrow_scales(f.vehicle)
     rec = rr.RecordingStream("tricopter_replay")
     rec.save(str(path))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -74,14 +73,14 @@ def write_rrd(flight: Flight, path: Path, progress=None) -> Path:
         turn = rr.RotationAxisAngle(axis=[1.0, 0.0, 0.0], angle=rr.Angle(rad=-tilt))  # z -> [0, sin, cos]
         rec.log("world/vehicle/tail", rr.Transform3D(translation=hubs[2], rotation=turn))
         normals = rotor_normals_B(tilt)
-        vectors = normals * (size * f.thrust_N[k] / weight)[:, None]
+        vectors = normals * (f.thrust_N[k] * scale.per_N)[:, None]
         rec.log("world/vehicle/thrust", rr.Arrows3D(origins=hubs, vectors=vectors, colors=[(148, 103, 189)]))
         upto = int(np.searchsorted(f.path_t_s, f.t_s[k] + 1e-9, side="right"))
         trail = f.path_W_m[: max(1, upto) : stride]
         rec.log("world/trail", rr.LineStrips3D([trail], colors=[(255, 127, 14)], radii=0.004))
-        wind = f.wind_W_mps[k] * 0.25 * size
+        wind = f.wind_W_mps[k] * scale.per_mps
         rec.log("world/wind", rr.Arrows3D(origins=[f.p_W_m[k]], vectors=[wind], colors=[(44, 160, 44)]))
-        torque = f.torque_B_Nm[k] * size / (weight * g.l1_tail_m)
+        torque = f.torque_B_Nm[k] * scale.per_Nm
         rec.log(
             "world/vehicle/torque", rr.Arrows3D(origins=[[0.0, 0.0, 0.0]], vectors=[torque], colors=[(140, 86, 75)])
         )

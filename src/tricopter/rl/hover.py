@@ -63,7 +63,7 @@ import gymnasium as gym
 import numpy as np
 
 from .core import DEFAULT_SCENARIO, TERMINATIONS, TRACK_SCENARIO, EnvSettings, VehicleBatch
-from .kernels import OBS_SIZE, PART_NAMES
+from .kernels import OBS_SIZE, PART_NAMES, motors_map_into
 
 __all__ = ["DEFAULT_SCENARIO", "OBS_SIZE", "TRACK_SCENARIO", "HoverEnv", "TrackEnv", "observation_space"]
 
@@ -129,17 +129,17 @@ class HoverEnv(gym.Env):
     # -- the motors mode's map ------------------------------------------------------------------
     def command(self, action: np.ndarray) -> np.ndarray:
         """The plant's command ``[w1, w2, w3, tilt]`` of a ``motors`` action (see the module
-        docstring; the compiled map is :func:`tricopter.rl.kernels.command_into`)."""
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        return np.where(a >= 0.0, self._trim + a * (self._high - self._trim), self._trim + a * (self._trim - self._low))
+        docstring; :func:`tricopter.rl.kernels.motors_map_into`, the map the steps use)."""
+        out = np.empty(4)
+        motors_map_into(self.batch.agent, np.asarray(action, dtype=float).reshape(4), False, out)
+        return out
 
     def action_for(self, command: np.ndarray) -> np.ndarray:
         """The ``motors`` action (float32) whose :meth:`command` is ``command`` (clipped to the
         limits): how a conventional controller's output becomes an action."""
-        c = np.clip(np.asarray(command, dtype=float), self._low, self._high)
-        up = (c - self._trim) / np.maximum(self._high - self._trim, 1e-12)
-        down = (c - self._trim) / np.maximum(self._trim - self._low, 1e-12)
-        return np.clip(np.where(c >= self._trim, up, down), -1.0, 1.0).astype(np.float32)
+        out = np.empty(4)
+        motors_map_into(self.batch.agent, np.asarray(command, dtype=float).reshape(4), True, out)
+        return out.astype(np.float32)
 
     def reference(self) -> tuple[np.ndarray, np.ndarray]:
         """The reference position and velocity now (m, m/s, W): the trajectory's as the loop

@@ -50,6 +50,7 @@ __all__ = [
     "PART_NAMES",
     "RATES",
     "command_into",
+    "motors_map_into",
     "reset_block",
     "step_block",
 ]
@@ -104,16 +105,34 @@ def _normalized(ag, i, c):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
+def _motor(ag, i, a):
+    """The motors-map command of actuator ``i`` for action ``a`` (in [-1, 1])."""
+    t = ag.trim[i]
+    if a >= 0.0:
+        return t + a * (ag.high[i] - t)
+    return t + a * (t - ag.low[i])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def motors_map_into(ag_arr, values, inverse, out):
+    """The motors map of the four ``values`` into ``out``: actions (clipped) to commands, or with
+    ``inverse`` commands to actions (clipped to [-1, 1]); what :func:`command_into` and the
+    observation use."""
+    ag = ag_arr[0]
+    for i in range(4):
+        if inverse:
+            out[i] = _normalized(ag, i, values[i])
+        else:
+            out[i] = _motor(ag, i, min(max(values[i], -1.0), 1.0))
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def command_into(ag, cp, cs, a, run):
     """The plant's command ``run.u`` of action ``a`` (clipped) in the agent's mode (see the module
     docstring), from the measurement ``run.y``; advances the inner loops' state ``cs``."""
     if ag.mode == MOTORS:
         for i in range(4):
-            t = ag.trim[i]
-            if a[i] >= 0.0:
-                run.u[i] = t + a[i] * (ag.high[i] - t)
-            else:
-                run.u[i] = t + a[i] * (t - ag.low[i])
+            run.u[i] = _motor(ag, i, a[i])
         return
     y = run.y
     if ag.mode == RATES:

@@ -42,6 +42,8 @@ from .kernels import PART_NAMES
 
 __all__ = ["VectorHoverEnv", "VectorTrackEnv"]
 
+_NAMES = np.array([*TERMINATIONS, ""], dtype=object)
+
 
 class VectorHoverEnv(VectorEnv):
     """See the module docstring.
@@ -149,7 +151,7 @@ class VectorHoverEnv(VectorEnv):
             "reward_parts": {name: b.parts[:, j].copy() for j, name in enumerate(PART_NAMES)},
             "t_s": b.t_s(),
             "true_position_m": b.runs["x"][:, 0:3].copy(),
-            "termination": np.array([TERMINATIONS[c] if c >= 0 else "" for c in b.reason], dtype=object),
+            "termination": _NAMES[b.reason],  # reason -1 (going on) picks the last: ""
         }
 
     def _restarted(self, info: dict, which: np.ndarray, reset_infos: list[dict]) -> None:

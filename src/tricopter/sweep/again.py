@@ -59,7 +59,7 @@ def load_finished_sweep(sweep_dir: str | Path) -> tuple[SweepSpec, pd.DataFrame]
 
 
 def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, float) or isinstance(b, float):
+    if isinstance(a, (float, np.floating)) or isinstance(b, (float, np.floating)):
         fa, fb = float(a), float(b)
         return (math.isnan(fa) and math.isnan(fb)) or fa == fb
     return a == b
@@ -128,12 +128,4 @@ def fly_again(sweep_dir: str | Path, controller: str, run: int) -> tuple[SimResu
 
 def differing(saved: dict, flown: dict) -> list[str]:
     """The columns where the run flown again differs from its saved row (NaN equals NaN)."""
-    out = []
-    for c, a in saved.items():
-        b = flown[c]
-        if isinstance(a, (float, np.floating)) or isinstance(b, (float, np.floating)):
-            if not _same(a, b):
-                out.append(c)
-        elif a != b:
-            out.append(c)
-    return out
+    return [c for c, a in saved.items() if not _same(a, flown[c])]
