@@ -18,8 +18,8 @@ import pytest
 from sitl_peer import Peer, euler_ned, frame, mix, parse_reply
 from tricopter.dynamics.plant import Mount
 from tricopter.dynamics.trim import trim
+from tricopter.sim.sitl_table import SitlConfig
 from tricopter.sitl.bridge import free_instance
-from tricopter.sitl.config import SitlConfig
 from tricopter.sitl.params import ardupilot_params
 from tricopter.sitl.serve import bridge_for, save_flight, sitl_scenario_from_table
 

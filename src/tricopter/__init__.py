@@ -1,14 +1,7 @@
 """tricopter: modelling, simulation and control of tilt-rotor tricopter UAVs."""
 
-from importlib.metadata import PackageNotFoundError, version
-
 from . import _cache  # noqa: F401  (first: compiled functions find their cache directory)
-
-try:
-    __version__ = version("tricopter")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
-
+from ._version import __version__
 from .rl.registration import install as _install_envs
 
 _install_envs()  # tricopter/Hover-v0 for Gymnasium, once it is imported (it is not imported here)

@@ -8,9 +8,10 @@ replaced by ``/dev/null`` so that the work is done and saved although nothing ca
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
+
+from ._stdio import reopen_closed_streams
 
 __all__ = ["EXIT_INTERRUPTED", "main"]
 
@@ -21,15 +22,9 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _reopen_closed_streams() -> None:
-    for name in ("stdin", "stdout", "stderr"):
-        if getattr(sys, name) is None:
-            setattr(sys, name, open(os.devnull, "r" if name == "stdin" else "w", encoding="utf-8"))
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the command line (:func:`tricopter.cli.main`) and return its exit status."""
-    _reopen_closed_streams()
+    reopen_closed_streams()
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .estimation import ESTIMATE_BLOCKS, estimation_errors
-from .plots import _decorate, plt
+from .figure import decorate, plt
 
 __all__ = ["plot_estimation"]
 
@@ -42,4 +42,4 @@ def plot_estimation(result, path: Path | None = None, xlim: tuple[float, float] 
     axes[0, 0].legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    return _decorate(fig, list(axes.ravel()), result, "Estimation error", xlim, path)
+    return decorate(fig, list(axes.ravel()), result, "Estimation error", xlim, path)

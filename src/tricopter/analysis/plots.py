@@ -1,48 +1,19 @@
-"""Figures of simulation results (the only module that imports matplotlib)."""
+"""The standard figures of a run: attitude, altitude, actuators, disturbances, and the estimation
+and SITL figures where the run has them."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from ..references.setpoint import REF_POS
 from ..sensors.suite import MEAS_EULER, MEAS_P_W, MEAS_V_W
 from ..state import EXT_FORCE_B, EXT_TORQUE_B, EXT_WIND_W, I_P_Z, I_TILT, I_V_Z, OMEGA, U_OMEGA, U_TILT
 from ..state import N_ROTORS as _N
+from .figure import REF, TRUE, decorate, plt, seen
 
 __all__ = ["plot_actuators", "plot_altitude", "plot_attitude", "plot_disturbances", "save_figures"]
-
-_TRUE = {"color": "C0", "lw": 1.2, "label": "true"}
-_MEAS = {"color": "0.6", "lw": 0.6, "alpha": 0.8, "label": "measured"}
-
-
-def _seen(result) -> dict:
-    """The style of what the controller saw: the measurement, or an estimator's estimate."""
-    from .estimation import has_estimate
-
-    return {**_MEAS, "label": "estimated"} if has_estimate(result) else _MEAS
-
-
-_REF = {"color": "k", "lw": 1.0, "ls": "--", "label": "reference"}
-
-
-def _title(fig, result, what: str) -> None:
-    desc = result.scenario.get("description", "") if result.scenario else ""
-    desc = desc if isinstance(desc, str) else ""
-    end = "" if result.completed else f"  [stopped: {result.termination} at {result.t_end_s:.3f} s]"
-    fig.suptitle(f"{what}{' — ' + desc if desc else ''}{end}", fontsize=10)
-
-
-def _mark_end(axes, result) -> None:
-    if not result.completed:
-        for ax in axes:
-            ax.axvline(result.t_end_s, color="r", lw=1.0, ls=":")
-
 
 def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
     """Roll, pitch and yaw (deg): true, measured (or estimated) and reference."""
@@ -52,27 +23,27 @@ def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | 
     meas = np.degrees(result.measurement[:, MEAS_EULER])
     ref = np.degrees(result.reference[:, REF_POS][:, :3])
     for i, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"), strict=True)):
-        ax.plot(t, meas[:, i], **_seen(result))
-        ax.plot(t, true[:, i], **_TRUE)
-        ax.plot(t, ref[:, i], **_REF)
+        ax.plot(t, meas[:, i], **seen(result))
+        ax.plot(t, true[:, i], **TRUE)
+        ax.plot(t, ref[:, i], **REF)
         ax.set_ylabel(f"{name} [deg]")
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    return _decorate(fig, axes, result, "Attitude", xlim, path)
+    return decorate(fig, axes, result, "Attitude", xlim, path)
 
 
 def plot_altitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
     """Altitude (m) and vertical speed (m/s): true, measured and reference."""
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 5), constrained_layout=True)
     t = result.t_s
-    axes[0].plot(t, result.measurement[:, MEAS_P_W][:, 2], **_seen(result))
-    axes[0].plot(t, result.state[:, I_P_Z], **_TRUE)
-    axes[0].plot(t, result.reference[:, REF_POS][:, 3], **_REF)
+    axes[0].plot(t, result.measurement[:, MEAS_P_W][:, 2], **seen(result))
+    axes[0].plot(t, result.state[:, I_P_Z], **TRUE)
+    axes[0].plot(t, result.reference[:, REF_POS][:, 3], **REF)
     axes[0].set_ylabel("altitude [m]")
-    axes[1].plot(t, result.measurement[:, MEAS_V_W][:, 2], **_seen(result))
-    axes[1].plot(t, result.state[:, I_V_Z], **_TRUE)
+    axes[1].plot(t, result.measurement[:, MEAS_V_W][:, 2], **seen(result))
+    axes[1].plot(t, result.state[:, I_V_Z], **TRUE)
     axes[1].set_ylabel("vertical speed [m/s]")
     axes[0].legend(loc="lower right", fontsize=8, ncol=3)
-    return _decorate(fig, axes, result, "Altitude", xlim, path)
+    return decorate(fig, axes, result, "Altitude", xlim, path)
 
 
 def plot_actuators(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
@@ -89,7 +60,7 @@ def plot_actuators(result, path: Path | None = None, xlim: tuple[float, float] |
     axes[1].plot(t, np.degrees(result.state[:, I_TILT]), color="C3", lw=1.2, label="servo")
     axes[1].set_ylabel("tail tilt [deg]")
     axes[1].legend(loc="upper right", fontsize=8)
-    return _decorate(fig, axes, result, "Actuators", xlim, path)
+    return decorate(fig, axes, result, "Actuators", xlim, path)
 
 
 def plot_disturbances(result, path: Path | None = None):
@@ -105,47 +76,7 @@ def plot_disturbances(result, path: Path | None = None):
             ax.plot(t, result.external[:, sl][:, i] * scale, lw=0.8, label=axis)
         ax.set_ylabel(label)
         ax.legend(loc="upper right", fontsize=8, ncol=3)
-    return _decorate(fig, axes, result, "Disturbances", None, path)
-
-
-SHOWN_MAX = 1e12
-"""Largest magnitude drawn: a diverging run ends with values no figure can scale to (1e300 and
-more); beyond this they are left out of the line and said so on the axes."""
-
-
-def _leave_out_the_unshowable(ax) -> None:
-    hidden = False
-    for line in ax.get_lines():
-        y = np.asarray(line.get_ydata(), dtype=float)
-        beyond = np.abs(y) > SHOWN_MAX  # inf too; NaN is not drawn anyway
-        if beyond.any():
-            line.set_ydata(np.where(beyond, np.nan, y))
-            hidden = True
-    if hidden:
-        ax.relim()
-        ax.autoscale_view()
-        ax.text(0.01, 0.03, f"values beyond ±{SHOWN_MAX:g} not drawn", transform=ax.transAxes, fontsize=7, color="r")
-
-
-def _decorate(fig, axes, result, what: str, xlim, path: Path | None):
-    """Grid, time axis, end-of-run marker and title shared by every figure; save or return."""
-    for ax in axes:
-        _leave_out_the_unshowable(ax)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    if xlim:
-        axes[-1].set_xlim(*xlim)
-    _mark_end(axes, result)
-    _title(fig, result, what)
-    return _finish(fig, path)
-
-
-def _finish(fig, path: Path | None):
-    if path is None:
-        return fig
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return decorate(fig, axes, result, "Disturbances", None, path)
 
 
 def save_figures(result, out_dir: str | Path) -> list[Path]:

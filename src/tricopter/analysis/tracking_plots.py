@@ -106,9 +106,7 @@ def _case_figure(case: str, by_kind: dict, traces: dict, path: Path) -> Path:
     return path
 
 
-def _overview(metrics: dict, path: Path) -> Path:
-    from ..experiments.tracking import GOALS
-
+def _overview(metrics: dict, goals: dict, path: Path) -> Path:
     cases = list(metrics)
     kinds = sorted({k for c in metrics.values() for k in c})
     fig, ax = plt.subplots(figsize=(12, 5), constrained_layout=True)
@@ -126,7 +124,7 @@ def _overview(metrics: dict, path: Path) -> Path:
             if m is not None and m["termination_reason"] != "completed":
                 ax.text(xi, 1.2e-3, "×", ha="center", va="bottom", color=_COLORS.get(kind, "0.5"), fontsize=12)
     for i, case in enumerate(cases):
-        goal = GOALS.get(case, {}).get("rms_pos_m")
+        goal = goals.get(case, {}).get("rms_pos_m")
         if goal:
             ax.hlines(goal, i - 0.45, i + 0.45, color="k", lw=1.5, ls="--")
     ax.set_yscale("log")
@@ -141,10 +139,11 @@ def _overview(metrics: dict, path: Path) -> Path:
     return path
 
 
-def tracking_figures(metrics: dict, traces: dict, out_dir: Path) -> list[Path]:
-    """``overview.png`` and ``CASE.png`` for every case under ``out_dir``."""
+def tracking_figures(metrics: dict, traces: dict, out_dir: Path, goals: dict | None = None) -> list[Path]:
+    """``overview.png`` and ``CASE.png`` for every case under ``out_dir``; ``goals`` (``{case:
+    {metric: upper bound}}``, the suite's) are drawn as dashed lines on the overview."""
     out = Path(out_dir)
-    paths = [_overview(metrics, out / "overview.png")]
+    paths = [_overview(metrics, goals or {}, out / "overview.png")]
     for case, by_kind in metrics.items():
         paths.append(_case_figure(case, by_kind, traces, out / f"{case}.png"))
     return paths

@@ -241,4 +241,4 @@ def write_outputs(metrics: dict[str, Any], traces: dict, out_dir: Path) -> list[
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False) + "\n")
     (out / "metrics.md").write_text(metrics_markdown(metrics), encoding="utf-8")
-    return [out / "metrics.json", out / "metrics.md", *tracking_figures(metrics, traces, out)]
+    return [out / "metrics.json", out / "metrics.md", *tracking_figures(metrics, traces, out, GOALS)]

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import __version__
 from .._threads import one_blas_thread
+from .._version import __version__
 from ..analysis.estimation import estimation_metrics, has_estimate
 from ..analysis.metrics import step_metrics, tracking_metrics
 from ..control.registry import CONTROLLER_KINDS

@@ -27,10 +27,10 @@ from ..references.setpoint import MAX_STEPS, ReferenceStep, SetpointSchedule
 from ..references.trajectory import Trajectory
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
-from ..sitl.config import SitlConfig, read_sitl
 from ..units import rad
 from .sensor_tables import read_estimator, read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for
+from .sitl_table import SitlConfig, read_sitl
 from .trajectory_table import read_position_gains, read_trajectory
 
 __all__ = [

@@ -1,7 +1,7 @@
 """The bridge: ArduPilot's servo frames step the TRUE vehicle, its state goes back, in lockstep.
 
 One frame (:mod:`tricopter.sitl.protocol`) is one physics step of ``1 / frame_rate``: the PWM
-becomes the plant's command (:func:`~tricopter.sitl.config.command_from_pwm_into`), the loop's own
+becomes the plant's command (:func:`~tricopter.sitl.pwm.command_from_pwm_into`), the loop's own
 period (:func:`~tricopter.sim.loop.fly_period`: disturbances, wind, RK4 sub-steps, ground
 contact, termination, the log) flies it, and :func:`sitl_frame_into` writes what ArduPilot reads,
 in its frames (world north-east-down from the home point, body forward-right-down):
@@ -36,9 +36,10 @@ from ..params import new_records
 from ..rotation import quat_mul_core, rotmat_core
 from ..sim.loop import GOING_ON, LOG_ROW, REASONS, final_row, fly_period
 from ..sim.results import SimResult
+from ..sim.sitl_table import SitlConfig
 from ..state import P_W, Q_WB, V_W, W_B
-from .config import SitlConfig, command_from_pwm_into
 from .protocol import FRAME_16, FRAME_32, MAGIC_16, MAGIC_32, format_reply
+from .pwm import command_from_pwm_into
 
 __all__ = ["BASE_PORT", "OUT_SIZE", "Bridge", "BridgeStats", "free_instance", "sitl_frame_into"]
 
@@ -72,7 +73,7 @@ def free_instance(address: str = "127.0.0.1", first: int = 50, last: int = 200) 
 def sitl_frame_into(runs, sps, pwm, sig, k, stride, log, sig_log, row, home, out):
     """Fly frame ``k`` of ``runs[0]`` with ArduPilot's ``pwm`` (µs) and write its reply values
     into ``out`` (:data:`OUT_SIZE`, the module docstring's frames; position from ``home``, W).
-    The run and the :data:`~tricopter.sitl.config.SITL` record come as one-element arrays
+    The run and the :data:`~tricopter.sitl.pwm.SITL` record come as one-element arrays
     (``runs``, ``sps``): a record argument costs numba tens of microseconds to type per call, an
     array well under one.
 
@@ -207,7 +208,7 @@ class Bridge:
         vehicle, disturbances and wind; its own random streams), for every new segment.
     sitl : SitlConfig
     sitl_record : numpy.record
-        :data:`~tricopter.sitl.config.SITL` of ``sitl`` for the vehicle.
+        :data:`~tricopter.sitl.pwm.SITL` of ``sitl`` for the vehicle.
     home_m : array_like, shape (3,)
         The position (W) reported as ArduPilot's home (the initial position).
     address : str

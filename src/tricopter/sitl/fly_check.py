@@ -95,7 +95,7 @@ def fly_check(
     ``FileNotFoundError`` without an ArduPilot binary."""
     from pymavlink import mavutil
 
-    from .config import SitlConfig
+    from ..sim.sitl_table import SitlConfig
     from .params import ardupilot_params, format_params
     from .serve import load_sitl_scenario
 

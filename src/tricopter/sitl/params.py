@@ -4,7 +4,7 @@ ArduCopter flies a tricopter with ``FRAME_CLASS = 7``: motors on the channels of
 table (functions 33, 34 and 36: front-right, front-left, rear), the tail servo with function 39
 and its PWM range and reversal, ``MOT_YAW_SV_ANGLE`` the vehicle's tilt limit (ArduPilot's range
 5–80°), the motor PWM range, ``MOT_THST_EXPO``, ``MOT_SPIN_MIN`` and ``MOT_SPIN_MAX`` the ESC
-model's own (so that ArduPilot's thrust linearisation is exact, :mod:`tricopter.sitl.config`),
+model's own (so that ArduPilot's thrust linearisation is exact, :mod:`tricopter.sim.sitl_table`),
 and ``MOT_THST_HOVER`` the thrust fraction a rotor needs in hover (the mean of the three at the
 TRUE vehicle's hover trim; ArduPilot goes on learning it in flight). Everything else stays at
 ArduPilot's defaults (its ``copter.parm`` for SITL).
@@ -17,7 +17,7 @@ import math
 from ..dynamics.plant import Mount
 from ..dynamics.trim import trim
 from ..params import VehicleParams
-from .config import SitlConfig
+from ..sim.sitl_table import SitlConfig
 
 __all__ = ["ardupilot_params", "format_params"]
 

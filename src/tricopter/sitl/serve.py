@@ -22,8 +22,9 @@ from ..sensors.suite import SensorConfig
 from ..sim.run import initial_state
 from ..sim.scenario import Scenario, build_disturbances, scenario_from_table
 from ..sim.simulator import SimConfig, pack_run, run_streams
+from ..sim.sitl_table import SitlConfig
 from .bridge import Bridge
-from .config import SitlConfig
+from .pwm import pwm_record
 
 __all__ = ["bridge_for", "load_sitl_scenario", "save_flight", "sitl_scenario_from_table"]
 
@@ -60,7 +61,7 @@ def bridge_for(scenario: Scenario, address: str = "127.0.0.1", instance: int = 0
             streams.copy(), mount=scenario.mount, limits=scenario.limits,
         )  # fmt: skip
 
-    record = sitl.record(vehicle.rotor.speed_max_radps, vehicle.servo.tilt_max_rad)
+    record = pwm_record(sitl, vehicle.rotor.speed_max_radps, vehicle.servo.tilt_max_rad)
     bridge = Bridge(make_run, sitl, record, x0[:3], address=address, instance=instance)
     bridge.warm_up()
     return bridge

@@ -84,7 +84,7 @@ def fly_again(sweep_dir: str | Path, controller: str, run: int) -> tuple[SimResu
     ValueError
         An unknown controller or a run the sweep does not hold (the message names the range).
     """
-    from .. import __version__
+    from .._version import __version__
     from ..analysis.metrics import tracking_metrics
 
     spec, rows = load_finished_sweep(sweep_dir)

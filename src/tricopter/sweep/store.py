@@ -225,7 +225,7 @@ def check_layout(out: Path, files: list[str], controllers: tuple[str, ...]) -> N
 
 def check_manifest(out: Path, spec, fingerprint: str, restart: bool, notify: Notify) -> None:
     """Refuse a directory that holds another sweep (unless ``restart``); write ``sweep.json``."""
-    from .. import __version__
+    from .._version import __version__
 
     manifest = out / MANIFEST
     if manifest.is_file() and not restart:

@@ -1,4 +1,7 @@
-"""The actuator side ArduPilot assumes, and the bridge's own settings: a scenario's ``[sitl]`` table.
+"""A scenario's ``[sitl]`` table: the actuator side ArduPilot assumes, and the bridge's own settings.
+
+Read with the scenario (:func:`tricopter.sim.scenario.scenario_from_table`); the bridge
+(:mod:`tricopter.sitl`) turns it into its compiled record.
 
 ArduPilot's outputs are PWM pulse widths (µs). The bridge turns them into the truth plant's
 commands the way a vehicle's electronics would:
@@ -30,32 +33,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba as nb
-import numpy as np
-
 from .._schema import TableReader
-from ..params import new_record
 
-__all__ = ["SITL", "SitlConfig", "command_from_pwm_into", "read_sitl"]
-
-SITL = np.dtype(
-    [
-        ("motor_channel", "i8", (3,)),  # 0-based indices into pwm
-        ("servo_channel", "i8"),
-        ("pwm_min_us", "f8"),
-        ("pwm_max_us", "f8"),
-        ("thrust_expo", "f8"),
-        ("spin_min", "f8"),
-        ("spin_max", "f8"),
-        ("speed_max_radps", "f8"),
-        ("servo_min_us", "f8"),
-        ("servo_trim_us", "f8"),
-        ("servo_max_us", "f8"),
-        ("servo_sign", "f8"),  # -1 when reversed
-        ("tilt_max_rad", "f8"),
-    ],
-    align=True,
-)
+__all__ = ["SitlConfig", "read_sitl"]
 
 
 @dataclass(frozen=True)
@@ -79,45 +59,12 @@ class SitlConfig:
     wait_s: float = 120.0
     max_frame_jump: int = 1000
 
-    def record(self, speed_max_radps: float, tilt_max_rad: float) -> np.record:
-        """The :data:`SITL` record for a vehicle with these rotor and tilt limits."""
-        sp = new_record(SITL)
-        sp.motor_channel[:] = [c - 1 for c in self.motor_channels]
-        sp.servo_channel = self.servo_channel - 1
-        sp.pwm_min_us, sp.pwm_max_us = self.pwm_min_us, self.pwm_max_us
-        sp.thrust_expo = self.thrust_expo
-        sp.spin_min, sp.spin_max = self.spin_min, self.spin_max
-        sp.speed_max_radps = speed_max_radps
-        sp.servo_min_us, sp.servo_trim_us, sp.servo_max_us = self.servo_min_us, self.servo_trim_us, self.servo_max_us
-        sp.servo_sign = -1.0 if self.servo_reversed else 1.0
-        sp.tilt_max_rad = min(max(tilt_max_rad, math.radians(5.0)), math.radians(80.0))  # MOT_YAW_SV_ANGLE
-        return sp
-
     def throttle_for_speed(self, speed_radps: float, speed_max_radps: float) -> float:
         """The throttle ``t`` (fraction of the PWM range) that commands ``speed_radps``."""
         f = (speed_radps / speed_max_radps) ** 2
         e = self.thrust_expo
         a = f if e == 0.0 else (-(1.0 - e) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * f)) / (2.0 * e)
         return self.spin_min + (self.spin_max - self.spin_min) * a
-
-
-@nb.njit(cache=True)
-def command_from_pwm_into(sp, pwm, u):
-    """The plant's command ``u = [w1, w2, w3, tilt]`` from ArduPilot's ``pwm`` (µs)."""
-    e = sp.thrust_expo
-    for i in range(3):
-        p = pwm[sp.motor_channel[i]]
-        t = (p - sp.pwm_min_us) / (sp.pwm_max_us - sp.pwm_min_us) if p > 0.0 else 0.0
-        a = min(max((t - sp.spin_min) / (sp.spin_max - sp.spin_min), 0.0), 1.0)
-        u[i] = sp.speed_max_radps * math.sqrt((1.0 - e) * a + e * a * a)
-    s = pwm[sp.servo_channel]
-    if s <= 0.0:  # not driven: the servo holds its centre
-        a = 0.0
-    elif s >= sp.servo_trim_us:
-        a = (s - sp.servo_trim_us) / (sp.servo_max_us - sp.servo_trim_us)
-    else:
-        a = (s - sp.servo_trim_us) / (sp.servo_trim_us - sp.servo_min_us)
-    u[3] = sp.servo_sign * min(max(a, -1.0), 1.0) * sp.tilt_max_rad
 
 
 def _channel(r: TableReader, key: str, default: int, n: int):

@@ -1,0 +1,109 @@
+"""``tricopter trim``, ``linearize``, ``design`` and ``check-gains``: a vehicle's models and the
+controllers' designs, printed."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..units import deg, kradps, rpm
+from .common import bounded, load_vehicle_arg, nonnegative_float
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    """Add ``trim``, ``linearize``, ``design`` and ``check-gains`` to the command's sub-parsers."""
+    p = sub.add_parser("trim", help="hover equilibrium of a vehicle: rotor speeds, tilt, roll")
+    p.add_argument("--vehicle", default="jin2017", help="preset (jin2017, yang2013, generic_y3) or vehicle TOML file")
+    p.add_argument("--mount", choices=("free", "testbed"), default="free")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_trim)
+
+    p = sub.add_parser("linearize", help="hover linear models (12- and 10-state) and per-channel transfer functions")
+    p.add_argument("--vehicle", default="yang2013", help="preset name or vehicle TOML file")
+    p.add_argument("--drag", type=nonnegative_float, help="linear drag K (N s/m) on every body axis")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_linearize)
+
+    p = sub.add_parser("design", help="rebuild a controller design from code and report it")
+    p.add_argument("what", choices=("hinf",), help="which design")
+    p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
+    p.add_argument(
+        "--rate-hz", type=bounded(float, 1.0, strict=False, upper=1e5), default=500.0, help="control rate (Hz)"
+    )
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_design)
+
+    p = sub.add_parser("check-gains", help="gain conditions of the adaptive super-twisting controller")
+    p.add_argument("--controller", choices=("adaptive_st",), default="adaptive_st")
+    p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_check_gains)
+
+
+def _cmd_trim(args: argparse.Namespace) -> int:
+    from ..dynamics.plant import Mount
+    from ..dynamics.trim import trim
+
+    params = load_vehicle_arg(args.vehicle)
+    mount = Mount.TESTBED if args.mount == "testbed" else Mount.FREE
+    op = trim(params, mount)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "omega_radps": op.omega_radps.tolist(),
+                    "tilt_rad": op.tilt_rad,
+                    "roll_rad": op.roll_rad,
+                    "residual_norm": op.residual_norm,
+                    "vehicle": params.name,
+                    "mount": args.mount,
+                    "spec_trim": {"omega_radps": op.spec.omega_radps.tolist(), "tilt_rad": op.spec.tilt_rad},
+                }
+            )
+        )
+        return 0
+    print(f"hover trim of {params.name} ({args.mount} mount)")
+    print(f"{'':10}{'full truth plant':>30}    {'spec §2.8 (no side force)':>30}")
+    for i in range(op.omega_radps.size):
+        full, spec = op.omega_radps[i], op.spec.omega_radps[i]
+        print(
+            f"omega{i + 1:<5}{kradps(full):12.5f} krad/s {rpm(full):8.0f} rpm"
+            f"    {kradps(spec):12.5f} krad/s {rpm(spec):8.0f} rpm"
+        )
+    print(f"{'tilt':10}{deg(op.tilt_rad):15.4f} deg{'':12}    {deg(op.spec.tilt_rad):15.4f} deg")
+    roll_note = "(taken by the rig)" if mount == Mount.TESTBED else "(cancels the tail side force)"
+    print(f"{'roll':10}{deg(op.roll_rad):15.4f} deg {roll_note:<11}    {0.0:15.4f} deg (ignored)")
+    print(f"residual  |xdot| = {op.residual_norm:.2e}")
+    return 0
+
+
+def _cmd_linearize(args: argparse.Namespace) -> int:
+    from ..experiments import yang2013
+
+    report = yang2013.linearize_report(load_vehicle_arg(args.vehicle), args.drag)
+    print(json.dumps(report, indent=2) if args.json else yang2013.format_linearize_report(report))
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from ..control.hinf import HinfConfig, design_hinf, design_to_dict, format_design
+
+    params = load_vehicle_arg(args.vehicle)
+    design = design_hinf(params, HinfConfig(), args.rate_hz)
+    if args.json:
+        print(json.dumps(design_to_dict(design), indent=2))
+    else:
+        print(format_design(design))
+    return 0
+
+
+def _cmd_check_gains(args: argparse.Namespace) -> int:
+    from ..control.gain_check import check_gains, format_gain_check
+
+    result = check_gains(load_vehicle_arg(args.vehicle))
+    print(json.dumps(result, indent=2) if args.json else format_gain_check(result))
+    return 0
+
+
