@@ -8,14 +8,15 @@ directory holds exactly the files the case made.
 
 from __future__ import annotations
 
-import copy
 import os
 from pathlib import Path
 
 import pytest
-import tomli_w
 
-from tricopter.cli import main
+from corpus import cli as _cli
+from corpus import files as _files
+from corpus import set_key as _set
+from corpus import write as _write
 from tricopter.params import MAX_FILE_BYTES, preset_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,47 +40,6 @@ SWEEP = {
     "chunk_size": 2,
     "uncertain": {"mass": {"low": 0.9, "high": 1.1}},
 }
-
-
-def _set(table: dict, dotted: str, value) -> dict:
-    """A copy of ``table`` with ``dotted`` (``a.b[0].c``) set (or deleted when value is ``...``)."""
-    out = copy.deepcopy(table)
-    node = out
-    parts = dotted.replace("]", "").replace("[", ".").split(".")
-    for part in parts[:-1]:
-        node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
-    last = parts[-1]
-    if value is ...:
-        del node[int(last) if isinstance(node, list) else last]
-    elif isinstance(node, list):
-        node[int(last)] = value
-    else:
-        node[last] = value
-    return out
-
-
-def _write(path: Path, content) -> Path:
-    if isinstance(content, dict):
-        path.write_bytes(tomli_w.dumps(content).encode())
-    elif isinstance(content, bytes):
-        path.write_bytes(content)
-    else:
-        path.write_text(content)
-    return path
-
-
-def _files(root: Path) -> set[str]:
-    return {str(p.relative_to(root)) for p in root.rglob("*")}
-
-
-def _cli(argv, tmp: Path, monkeypatch, capsys) -> tuple[int, str, str]:
-    monkeypatch.chdir(tmp)
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse's own usage errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 # -- scenario files: (name, change, needles) -------------------------------------------------------
