@@ -8,6 +8,8 @@
   (:class:`~tricopter.rl.hover.HoverEnv`, :class:`~tricopter.rl.hover.TrackEnv`);
 * :mod:`tricopter.rl.vector`: the ``gymnasium.vector.VectorEnv`` of N of them;
 * :mod:`tricopter.rl.sb3`: Stable-Baselines3's ``VecEnv`` (needs ``tricopter[sb3]``);
+* :mod:`tricopter.rl.checks`: what they all refuse (the Gymnasium API's arguments), checked in one
+  place;
 * :mod:`tricopter.rl.registration`: registered with Gymnasium as soon as both ``tricopter`` and
   ``gymnasium`` are imported, in either order, without importing Gymnasium for those who do not
   use it; :mod:`tricopter.rl.render`: the ``rgb_array`` picture.

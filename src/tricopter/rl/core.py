@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import os
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -32,7 +34,15 @@ from ..sim.run import build_controller
 from ..sim.scenario import Scenario, scenario_from_table
 from .kernels import AGENT, LEFT_VOLUME, MODES, N_PARTS, OBS_SIZE, reset_block, step_block
 
-__all__ = ["DEFAULT_SCENARIO", "TERMINATIONS", "TRACK_SCENARIO", "EnvSettings", "VehicleBatch", "read_randomize"]
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "TERMINATIONS",
+    "TRACK_SCENARIO",
+    "EnvSettings",
+    "VehicleBatch",
+    "read_randomize",
+    "read_scenario",
+]
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "rl" / "hover.toml"
 TRACK_SCENARIO = DEFAULT_SCENARIO.parent / "track.toml"
@@ -94,30 +104,46 @@ class EnvSettings:
         return cls(**settings)
 
     def __post_init__(self) -> None:
-        def bad(key, value, allowed):
-            raise ValueError(f"{key} = {value!r} must be {allowed}")
+        def bad(key, value, allowed, error=ValueError):
+            raise error(f"{key} = {value!r} must be {allowed}")
+
+        def number(key, value, allowed, ok):
+            """A real number (a bool or anything else is a TypeError) for which ``ok`` holds."""
+            if not _real(value):
+                bad(key, value, f"{allowed} (got a {type(value).__name__})", TypeError)
+            if not (math.isfinite(value) and ok(value)):
+                bad(key, value, allowed)
 
         if self.action_mode not in MODES:
             bad("action_mode", self.action_mode, f"one of {MODES}")
         if self.observe not in ("estimate", "truth"):
             bad("observe", self.observe, "'estimate' or 'truth'")
         for key in ("agent_rate_hz", "episode_s", "max_angle_rad", "max_yaw_rate_radps", "max_distance_m"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                bad(key, v, "a finite number > 0")
-        if not (math.isfinite(self.start_spread_m) and self.start_spread_m >= 0):
-            bad("start_spread_m", self.start_spread_m, "a finite number >= 0")
+            number(key, getattr(self, key), "a finite number > 0", lambda v: v > 0)
+        number("start_spread_m", self.start_spread_m, "a finite number >= 0", lambda v: v >= 0)
         if not self.max_angle_rad < math.pi / 2:
             bad("max_angle_rad", self.max_angle_rad, "< pi/2")
-        rates = tuple(self.max_rate_radps)
+        if round(self.episode_s * self.agent_rate_hz) < 1:
+            bad(
+                "episode_s",
+                self.episode_s,
+                f"at least one agent step (1 / agent_rate_hz = {1 / self.agent_rate_hz:g} s)",
+            )
+        rates = self.max_rate_radps
+        if isinstance(rates, (str, bytes)) or not isinstance(rates, (tuple, list, np.ndarray)):
+            bad("max_rate_radps", rates, "3 finite numbers > 0 (a tuple)", TypeError)
+        if not all(map(_real, rates)):
+            bad("max_rate_radps", rates, "3 finite numbers > 0 (not strings or bools)", TypeError)
         if len(rates) != 3 or not all(math.isfinite(v) and v > 0 for v in rates):
-            bad("max_rate_radps", self.max_rate_radps, "3 finite numbers > 0")
+            bad("max_rate_radps", rates, "3 finite numbers > 0")
         for key in ("w_distance_per_m", "w_attitude_per_rad", "w_action_rate"):
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0):
-                bad(key, v, "a finite number >= 0")
-        if not (math.isfinite(self.crash_penalty) and self.crash_penalty <= 0):
-            bad("crash_penalty", self.crash_penalty, "a finite number <= 0")
+            number(key, getattr(self, key), "a finite number >= 0", lambda v: v >= 0)
+        number("crash_penalty", self.crash_penalty, "a finite number <= 0", lambda v: v <= 0)
+
+
+def _real(value) -> bool:
+    """A real number that is not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def read_randomize(randomize, scenario: Scenario) -> tuple[Uncertain, ...]:
@@ -129,24 +155,34 @@ def read_randomize(randomize, scenario: Scenario) -> tuple[Uncertain, ...]:
     Raises
     ------
     ScenarioError
-        An unknown name or distribution, a number out of range, or a factor that scales nothing
-        in the scenario (wind without a wind disturbance).
+        A file that cannot be read or has no ``[uncertain]``, an unknown name or distribution, a
+        number out of range, or a factor that scales nothing in the scenario (wind without a wind
+        disturbance); the message starts with ``randomize``.
+    TypeError
+        ``randomize`` of another type, or a name that is not a string.
+    ValueError
+        A factor that is neither ``(low, high)`` nor a table.
     """
     from ..sweep.spec import _scales_something, uncertain_from_table
 
     if randomize is None:
         return ()
     source = "randomize"
-    if isinstance(randomize, (str, Path)):
-        source = str(randomize)
-        table = read_toml(Path(randomize))
+    if isinstance(randomize, (str, os.PathLike)):
+        source = f"randomize {randomize}"
+        table = _read(Path(randomize), "randomize")
         if "uncertain" not in table:
             raise ScenarioError("has no [uncertain] table of factors to randomise", source=source)
         randomize = table["uncertain"]
     if not isinstance(randomize, Mapping):
-        raise ValueError(f"randomize must be None, a mapping or a sweep file's path, got {type(randomize).__name__}")
+        raise TypeError(
+            f"randomize must be None, a mapping {{name: (low, high)}} or a sweep file's path, got {randomize!r} "
+            f"({type(randomize).__name__})"
+        )
     table = {}
     for name, spec in randomize.items():
+        if not isinstance(name, str):
+            raise TypeError(f"randomize: a factor's name is a string (tricopter.sim.batch.UNCERTAIN), got {name!r}")
         if isinstance(spec, Mapping):
             table[name] = dict(spec)
         elif isinstance(spec, (tuple, list)) and len(spec) == 2:
@@ -162,6 +198,51 @@ def read_randomize(randomize, scenario: Scenario) -> tuple[Uncertain, ...]:
     if nothing:
         raise ScenarioError(nothing, source=source)
     return out
+
+
+def _read(path: Path, argument: str) -> dict:
+    """The TOML table of ``path``; a file that cannot be read is a ScenarioError naming the
+    ``argument`` it came as."""
+    try:
+        return read_toml(path)
+    except ScenarioError as exc:
+        raise ScenarioError(list(exc.issues), source=f"{argument} {exc.source}") from None
+
+
+def _count(key: str, value, none_means: str = "") -> int | None:
+    """An integer >= 1 (a numpy integer too; a bool, a float or a string is a TypeError), or
+    ``None`` where ``none_means`` says what that is."""
+    if value is None and none_means:
+        return None
+    allowed = f"an integer >= 1{f' (or None for {none_means})' if none_means else ''}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{key} = {value!r} must be {allowed}, got a {type(value).__name__}")
+    if value < 1:
+        raise ValueError(f"{key} = {value!r} must be {allowed}")
+    return int(value)
+
+
+def read_scenario(scenario: str | os.PathLike) -> Scenario:
+    """The scenario of an environment's ``scenario`` argument (a file's path).
+
+    Raises
+    ------
+    TypeError
+        Not a path (``str`` or ``os.PathLike``).
+    ScenarioError
+        A file that cannot be read or is not a scenario, every problem listed; the message starts
+        with ``scenario`` and the path.
+    """
+    if not isinstance(scenario, (str, os.PathLike)):
+        raise TypeError(
+            f"scenario must be a scenario file's path (str or Path), got {scenario!r} ({type(scenario).__name__})"
+        )
+    path = Path(scenario)
+    table = _read(path, "scenario")
+    try:
+        return scenario_from_table(table, base_dir=path.parent, source=str(path))
+    except ScenarioError as exc:
+        raise ScenarioError(list(exc.issues), source=f"scenario {exc.source}") from None
 
 
 def _records(dtype: np.dtype, n: int) -> np.ndarray:
@@ -212,17 +293,14 @@ class VehicleBatch:
     """
 
     def __init__(self, scenario: str | Path, n: int, settings: EnvSettings, randomize=None, workers: int | None = None):
-        if not (isinstance(n, int) and n >= 1):
-            raise ValueError(f"num_envs = {n!r} must be an integer >= 1")
-        if workers is not None and not (isinstance(workers, int) and workers >= 1):
-            raise ValueError(f"workers = {workers!r} must be an integer >= 1 (or None for every core)")
-        path = Path(scenario)
-        sc = scenario_from_table(read_toml(path), base_dir=path.parent, source=str(path))
+        n = _count("num_envs", n)
+        workers = _count("workers", workers, none_means="every core")
+        sc = read_scenario(scenario)
         rate = sc.sim.control_rate_hz
         ratio = rate / settings.agent_rate_hz
         if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
-                f"agent_rate_hz = {settings.agent_rate_hz:g} must divide control_rate_hz = {rate:g} of {path}"
+                f"agent_rate_hz = {settings.agent_rate_hz:g} must divide control_rate_hz = {rate:g} of {sc.source}"
             )
         self.scenario = sc
         self.settings = settings

@@ -46,6 +46,12 @@ Reward per step (the TRUE state): ``1 - tanh(|e_p| / 1 m) - 0.3 tilt / 1 rad - 0
 attitude limit, a non-finite state or command, or the vehicle leaving 5 m of the reference
 (``info["termination"]`` names it); ``truncated`` at ``episode_s`` only.
 
+Refused input (:mod:`tricopter.rl.checks`): a ``TypeError`` for a value of the wrong kind, a
+``ValueError`` for the wrong shape or value, each naming the argument, what it must be and what
+came, and the environment left as it was; a step or render before ``reset()``, or a step after the
+episode ended, is a :class:`~tricopter.rl.checks.ResetNeeded`. An action outside [-1, 1] is
+clipped; a non-finite one ends the episode (``nonfinite_command``).
+
 Randomness: ``reset(seed=...)`` seeds the environment's ``np_random``; each episode draws from it
 its start (uniform within ``start_spread_m`` of the first reference point), its domain
 randomisation (``randomize``: the sweeps' uncertain factors on the TRUE vehicle, sensors,
@@ -62,6 +68,15 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 
+from .checks import (
+    ResetNeeded,
+    needs_trajectory,
+    real_array,
+    reset_options,
+    reward_function,
+    reward_value,
+    seed_value,
+)
 from .core import DEFAULT_SCENARIO, TERMINATIONS, TRACK_SCENARIO, EnvSettings, VehicleBatch
 from .kernels import OBS_SIZE, PART_NAMES, motors_map_into
 
@@ -98,6 +113,8 @@ class HoverEnv(gym.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    _default_scenario: ClassVar[Path] = DEFAULT_SCENARIO
+    _track: ClassVar[bool] = False  # the scenario must have a [trajectory]
 
     def __init__(
         self,
@@ -110,8 +127,11 @@ class HoverEnv(gym.Env):
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode = {render_mode!r} must be None or 'rgb_array'")
+        reward_fn = reward_function(reward_fn)
         s = EnvSettings.of(**settings)
-        self.batch = VehicleBatch(DEFAULT_SCENARIO if scenario is None else scenario, 1, s, randomize)
+        self.batch = VehicleBatch(self._default_scenario if scenario is None else scenario, 1, s, randomize)
+        if self._track:
+            needs_trajectory(self.batch.scenario)
         self.scenario = self.batch.scenario
         self.settings = s
         self.periods = self.batch.periods
@@ -125,20 +145,22 @@ class HoverEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         self.observation_space = observation_space(self.batch)
         self._reset_done = False
+        self._reset_needed: str | None = "step() before reset(): call reset() first"  # None: steppable
 
     # -- the motors mode's map ------------------------------------------------------------------
     def command(self, action: np.ndarray) -> np.ndarray:
         """The plant's command ``[w1, w2, w3, tilt]`` of a ``motors`` action (see the module
         docstring; :func:`tricopter.rl.kernels.motors_map_into`, the map the steps use)."""
         out = np.empty(4)
-        motors_map_into(self.batch.agent, np.asarray(action, dtype=float).reshape(4), False, out)
+        motors_map_into(self.batch.agent, real_array(action, (4,), "action"), False, out)
         return out
 
     def action_for(self, command: np.ndarray) -> np.ndarray:
         """The ``motors`` action (float32) whose :meth:`command` is ``command`` (clipped to the
         limits): how a conventional controller's output becomes an action."""
         out = np.empty(4)
-        motors_map_into(self.batch.agent, np.asarray(command, dtype=float).reshape(4), True, out)
+        c = real_array(command, (4,), "command", "rotor speeds 1-3 (rad/s) and the tail tilt (rad)")
+        motors_map_into(self.batch.agent, c, True, out)
         return out.astype(np.float32)
 
     def reference(self) -> tuple[np.ndarray, np.ndarray]:
@@ -151,22 +173,30 @@ class HoverEnv(gym.Env):
 
     # -- the Gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode (see the module docstring): ``seed`` (``None`` or an integer >= 0)
+        seeds ``np_random``; there are no ``options`` (``None`` or ``{}``; a key is refused)."""
+        seed = seed_value(seed)
+        reset_options(options, (), type(self).__name__)
         super().reset(seed=seed)
+        self._reset_needed = "the last reset() failed; call reset() first"  # until it succeeds (it may not)
         (info,) = self.batch.reset(np.zeros(1, dtype=np.int64), [self.np_random])
         info["reference_m"] = self.batch.first_reference().tolist()
         self._reset_done = True
+        self._reset_needed = None
         return self.batch.obs[0].copy(), info
 
     def step(self, action):
-        if not self._reset_done:
-            raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float)
-        if a.shape != (4,):
-            raise ValueError(f"action of shape {a.shape} must be (4,)")
-        a = a.reshape(1, 4)
+        """One agent step of ``action`` (4 real numbers; see the module docstring). After the
+        episode ends (``terminated`` or ``truncated``) the next step is a
+        :class:`~tricopter.rl.checks.ResetNeeded` until ``reset()``; so is the step after one whose
+        ``reward_fn`` failed (that step was flown)."""
+        if self._reset_needed is not None:
+            raise ResetNeeded(self._reset_needed)
+        a = real_array(action, (4,), "action")
         b = self.batch
-        b.step(a)
+        b.step(a.reshape(1, 4))
         code = int(b.reason[0])
+        truncated = bool(b.truncated[0])
         obs = b.obs[0].copy()
         info = {
             "reward_parts": dict(zip(PART_NAMES, b.parts[0].tolist(), strict=True)),
@@ -174,14 +204,30 @@ class HoverEnv(gym.Env):
             "true_position_m": b.runs[0]["x"][0:3].tolist(),
             "termination": TERMINATIONS[code] if code >= 0 else None,
         }
-        reward = (
-            float(b.reward[0]) if self.reward_fn is None else float(self.reward_fn(obs, np.clip(a[0], -1, 1), info))
-        )
-        return obs, reward, code >= 0, bool(b.truncated[0]), info
+        if code >= 0 or truncated:
+            how = (
+                f"terminated: {info['termination']}"
+                if code >= 0
+                else f"truncated: the time limit episode_s = {self.settings.episode_s:g} s"
+            )
+            self._reset_needed = f"step() after the episode ended ({how}, at t = {info['t_s']:g} s); call reset() first"
+        if self.reward_fn is None:
+            reward = float(b.reward[0])
+        else:
+            try:
+                reward = reward_value(self.reward_fn(obs, np.clip(a, -1, 1), info))
+            except Exception:
+                self._reset_needed = "the last step()'s reward_fn failed (that step was flown); call reset() first"
+                raise
+        return obs, reward, code >= 0, truncated, info
 
     def render(self):
-        if self.render_mode != "rgb_array" or not self._reset_done:
+        """The ``rgb_array`` picture (``None`` without a ``render_mode``); before ``reset()`` a
+        :class:`~tricopter.rl.checks.ResetNeeded`."""
+        if self.render_mode != "rgb_array":
             return None
+        if not self._reset_done:
+            raise ResetNeeded("render() before reset(): there is no vehicle to draw yet; call reset() first")
         from .render import vehicle_image
 
         return vehicle_image(self.batch.runs[0]["x"], self.scenario.vehicle, self.reference()[0])
@@ -192,9 +238,7 @@ class HoverEnv(gym.Env):
 
 class TrackEnv(HoverEnv):
     """``tricopter/Track-v0``: :class:`HoverEnv` on a scenario with a ``[trajectory]`` (default
-    ``scenarios/rl/track.toml``, a circle of 1.5 m radius at 1 m/s)."""
+    ``scenarios/rl/track.toml``, a circle of 1.5 m radius at 1 m/s; one without is refused)."""
 
-    def __init__(self, scenario: str | Path | None = None, **kwargs):
-        super().__init__(TRACK_SCENARIO if scenario is None else scenario, **kwargs)
-        if self.scenario.trajectory is None:
-            raise ValueError(f"{scenario}: Track-v0 needs a scenario with a [trajectory]")
+    _default_scenario: ClassVar[Path] = TRACK_SCENARIO
+    _track: ClassVar[bool] = True

@@ -22,6 +22,11 @@ those keys for them too, and its ``reward_parts``, ``t_s``, ``true_position_m`` 
 ``termination`` of them describe their new episode (zero parts, time 0, the start); the ended
 step's values are in ``final_info`` (``SameStep``) or were in the previous step's info
 (``NextStep``).
+
+Refused input is refused as by the single environment (:mod:`tricopter.rl.checks`: the same
+checks, of the whole batch at once), and the environment is left as it was. The first ``reset()``
+must reset every sub-environment; after a ``reward_fn`` that failed in the middle of a step the
+next step is a :class:`~tricopter.rl.checks.ResetNeeded` until ``reset()``.
 """
 
 from __future__ import annotations
@@ -36,6 +41,16 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .checks import (
+    ResetNeeded,
+    needs_trajectory,
+    real_array,
+    reset_mask,
+    reset_options,
+    reward_function,
+    reward_value,
+    seed_list,
+)
 from .core import DEFAULT_SCENARIO, TERMINATIONS, TRACK_SCENARIO, EnvSettings, VehicleBatch
 from .hover import observation_space
 from .kernels import PART_NAMES
@@ -60,6 +75,8 @@ class VectorHoverEnv(VectorEnv):
     """
 
     metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    _default_scenario: ClassVar[Path] = DEFAULT_SCENARIO
+    _track: ClassVar[bool] = False  # the scenario must have a [trajectory]
 
     def __init__(
         self,
@@ -81,8 +98,14 @@ class VectorHoverEnv(VectorEnv):
             raise ValueError(f"autoreset_mode = {autoreset_mode!r} must be 'NextStep' or 'SameStep'") from None
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode = {autoreset_mode!r} must be 'NextStep' or 'SameStep'")
+        reward_fn = reward_function(reward_fn)
         s = EnvSettings.of(**settings)
-        self.batch = VehicleBatch(self._default() if scenario is None else scenario, num_envs, s, randomize, workers)
+        self.batch = VehicleBatch(
+            self._default_scenario if scenario is None else scenario, num_envs, s, randomize, workers
+        )
+        if self._track:
+            needs_trajectory(self.batch.scenario)
+        num_envs = self.batch.n
         self.num_envs = num_envs
         self.settings = s
         self.reward_fn = reward_fn
@@ -94,12 +117,9 @@ class VectorHoverEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
-        self._needs_reset = np.zeros(num_envs, dtype=bool)
-        self._was_reset = False
-
-    @staticmethod
-    def _default() -> Path:
-        return DEFAULT_SCENARIO
+        self._needs_reset = np.zeros(num_envs, dtype=bool)  # NEXT_STEP: ended last step
+        self._in_episode = np.zeros(num_envs, dtype=bool)  # reset since built or since a failed step
+        self._reset_needed: str | None = "step() before reset(): call reset() first"  # None: steppable
 
     # -- resets -------------------------------------------------------------------------------------
     def _reset_info(self, which: np.ndarray, infos: list[dict]) -> dict:
@@ -119,29 +139,29 @@ class VectorHoverEnv(VectorEnv):
         return out
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every sub-environment, or those of ``options["reset_mask"]`` (the first reset
+        resets them all); ``seed``: ``None``, an integer ``s`` (sub-environment ``i`` gets
+        ``s + i``) or one per sub-environment. Everything is checked before anything is reset."""
         n = self.num_envs
-        if seed is None:
-            seeds = [None] * n
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: {len(seeds)} seeds given for num_envs = {n}")
-        mask = np.ones(n, dtype=bool)
-        if options is not None and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"])
-            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
-                raise ValueError(
-                    f"options['reset_mask'] must be a bool array of shape ({n},) with a True, got {mask!r}"
-                )
+        seeds = seed_list(seed, n)
+        options = reset_options(options, ("reset_mask",), type(self).__name__)
+        mask = np.ones(n, dtype=bool) if "reset_mask" not in options else reset_mask(options["reset_mask"], n)
+        left = np.flatnonzero(~mask & ~self._in_episode)
+        if left.size:
+            raise ValueError(
+                f"options['reset_mask'] leaves sub-environments {left.tolist()} without an episode (never reset, "
+                f"or their last step failed); reset them too"
+            )
         which = np.flatnonzero(mask)
         for i in which:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
+        self._in_episode[which] = False  # until their reset succeeds (it may not: see VehicleBatch.reset)
+        self._reset_needed = "the last reset() failed; call reset() first"
         infos = self.batch.reset(which, self._rngs)
         self._needs_reset[which] = False
-        self._was_reset = True
+        self._in_episode[which] = True
+        self._reset_needed = None
         return self.batch.obs.copy(), self._reset_info(which, infos)
 
     # -- steps --------------------------------------------------------------------------------------
@@ -167,23 +187,31 @@ class VectorHoverEnv(VectorEnv):
         info.update(self._reset_info(which, reset_infos))
 
     def step(self, actions):
-        if not self._was_reset:
-            raise RuntimeError("call reset() before step()")
+        """One agent step of every sub-environment (``actions``: ``(num_envs, 4)`` real numbers,
+        checked as the single environment's action; see the module docstring)."""
+        if self._reset_needed is not None:
+            raise ResetNeeded(self._reset_needed)
         b = self.batch
-        acts = np.asarray(actions, dtype=float)
-        if acts.shape != (self.num_envs, 4):
-            raise ValueError(f"actions of shape {acts.shape} must be ({self.num_envs}, 4)")
+        acts = real_array(actions, (self.num_envs, 4), "actions")
         restart = np.flatnonzero(self._needs_reset)  # NEXT_STEP: the ones that ended last step
         active = ~self._needs_reset
         b.step(acts, active)
+        try:
+            return self._finish_step(acts, restart, active)
+        except Exception:  # in reward_fn or an autoreset: the step is half done, only a reset tidies it
+            self._in_episode[:] = False
+            self._reset_needed = (
+                "the last step() failed after flying (its reward_fn or an autoreset); call reset() first"
+            )
+            raise
+
+    def _finish_step(self, acts: np.ndarray, restart: np.ndarray, active: np.ndarray):
+        """The rewards, flags, autoresets and infos of the step just flown."""
+        b = self.batch
         info = self._step_info()
         reward = b.reward.copy()
         if self.reward_fn is not None:
-            for i in np.flatnonzero(active):
-                one = {"reward_parts": {k: float(v[i]) for k, v in info["reward_parts"].items()},
-                       "t_s": float(info["t_s"][i]), "true_position_m": info["true_position_m"][i].tolist(),
-                       "termination": info["termination"][i] or None}  # fmt: skip
-                reward[i] = float(self.reward_fn(b.obs[i].copy(), np.clip(acts[i], -1, 1), one))
+            self._user_rewards(reward, acts, active, info)
         terminated = b.reason >= 0
         truncated = b.truncated.copy()
         if restart.size:
@@ -209,13 +237,22 @@ class VectorHoverEnv(VectorEnv):
             self._needs_reset = terminated | truncated
         return b.obs.copy(), reward, terminated, truncated, info
 
+    def _user_rewards(self, reward: np.ndarray, acts: np.ndarray, active: np.ndarray, info: dict) -> None:
+        """``reward[i] = reward_fn(obs, action, info)`` of the sub-environments stepped, each checked."""
+        b = self.batch
+        for i in np.flatnonzero(active):
+            one = {"reward_parts": {k: float(v[i]) for k, v in info["reward_parts"].items()},
+                   "t_s": float(info["t_s"][i]), "true_position_m": info["true_position_m"][i].tolist(),
+                   "termination": info["termination"][i] or None}  # fmt: skip
+            reward[i] = reward_value(self.reward_fn(b.obs[i].copy(), np.clip(acts[i], -1, 1), one), int(i))
+
     def close_extras(self, **kwargs):
         self.batch.close()
 
 
 class VectorTrackEnv(VectorHoverEnv):
-    """N :class:`~tricopter.rl.hover.TrackEnv` (default ``scenarios/rl/track.toml``)."""
+    """N :class:`~tricopter.rl.hover.TrackEnv` (default ``scenarios/rl/track.toml``; a scenario
+    without a ``[trajectory]`` is refused)."""
 
-    @staticmethod
-    def _default() -> Path:
-        return TRACK_SCENARIO
+    _default_scenario: ClassVar[Path] = TRACK_SCENARIO
+    _track: ClassVar[bool] = True
