@@ -217,7 +217,9 @@ def test_a_far_start_approaches_at_the_bounded_speed():
     table = with_changes(MISSION, duration_s=14.0, **{"initial.position_m": [0.0, 0.0, 1.5]})
     table["trajectory"] = {"kind": "hold", "point_m": [4.0, 0.0, 1.5]}
     table["position_control"] = {"bandwidth_hz": 0.45}
-    r = run_scenario(scenario_from_table(table))
+    with pytest.warns(UserWarning, match="trajectory starts 4 m from initial.position_m"):
+        scenario = scenario_from_table(table)
+    r = run_scenario(scenario)
     speed = np.linalg.norm(r.state[:, 3:5], axis=1)
     assert r.termination == "completed"
     assert 1.5 < speed.max() < 2.4

@@ -126,7 +126,8 @@ def test_a_circle_with_the_heading_along_the_path():
 
 
 def test_a_batch_with_a_trajectory_equals_single_runs():
-    table = with_changes(HOLD, duration_s=1.0, trajectory={"kind": "circle", "center_m": [-2.0, 0.0, 1.5]})
+    circle = {"kind": "circle", "center_m": [-2.0, 0.0, 1.5], "ramp_s": 0.5}  # at speed within the 1 s
+    table = with_changes(HOLD, duration_s=1.0, trajectory=circle)
     scenario = scenario_from_table(table, base_dir=BASE)
     runs = pd.DataFrame({"run": [0, 1], "seed": [4, 5]})
     batch = simulate_batch(scenario, runs, metric_spec=MetricSpec(), workers=1, stride=1)

@@ -4,7 +4,9 @@ One mechanism serves vehicle files and scenario files. A :class:`TableReader` ta
 one table, checks type and range, and records a :class:`~tricopter.errors.ValidationIssue` naming
 the key path, the value and the allowed range for anything wrong; :meth:`TableReader.finish`
 reports keys nobody asked for. Readers keep going after an error so that one run reports every
-problem in the file.
+problem in the file. What can be meant but will not do what it seems to (a trajectory that
+starts metres from the vehicle) is recorded with :meth:`TableReader.warn` in a list the readers of
+one file share, for the caller to warn of once the file is valid.
 """
 
 from __future__ import annotations
@@ -120,6 +122,9 @@ class TableReader:
         override is then checked with the same type and range, and its problems (and those of
         checks made with it, such as a duration that is no whole number of control periods) name
         the option, e.g. ``--duration (duration_s) must be ...``.
+    warnings : list of ValidationIssue, optional
+        Shared list the warnings (:meth:`warn`) are appended to; the sub-tables' readers share it
+        (default: a new list).
     """
 
     def __init__(
@@ -128,10 +133,12 @@ class TableReader:
         path: str,
         issues: list[ValidationIssue],
         overrides: dict[str, tuple[str, Any]] | None = None,
+        warnings: list[ValidationIssue] | None = None,
     ):
         self._table = table
         self.path = path
         self.issues = issues
+        self.warnings = [] if warnings is None else warnings
         self._used: set[str] = set()
         self._overrides = dict(overrides or {})
 
@@ -158,6 +165,10 @@ class TableReader:
     def add_issue(self, key: str | int | None, message: str) -> None:
         """Record a problem at ``key`` (or at the table itself when ``key`` is None)."""
         self.issues.append(ValidationIssue(self.where(key), message))
+
+    def warn(self, key: str | int | None, message: str) -> None:
+        """Record a warning at ``key``: input that can be meant, but will not do what it seems to."""
+        self.warnings.append(ValidationIssue(self.where(key), message))
 
     def _issue_at(self, where: str, message: str) -> None:
         self.issues.append(ValidationIssue(where, message))
@@ -311,11 +322,11 @@ class TableReader:
         if value is None:
             if required:
                 self.add_issue(key, "is required (a table)")
-            return TableReader({}, self.key_path(key), self.issues)
+            return TableReader({}, self.key_path(key), self.issues, warnings=self.warnings)
         if not isinstance(value, dict):
             self.add_issue(key, f"must be a table, got {_fmt(value)} ({_type_name(value)})")
-            return TableReader({}, self.key_path(key), self.issues)
-        return TableReader(value, self.key_path(key), self.issues)
+            return TableReader({}, self.key_path(key), self.issues, warnings=self.warnings)
+        return TableReader(value, self.key_path(key), self.issues, warnings=self.warnings)
 
     def raw(self, key: str, default: Any = None) -> Any:
         """The value as parsed, marked as used, unchecked (the caller checks it)."""
@@ -331,7 +342,10 @@ class TableReader:
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             self.add_issue(key, f"must be an array of tables ([[{key}]]), got {_fmt(value)}")
             return []
-        return [TableReader(v, f"{self.key_path(key)}[{i}]", self.issues) for i, v in enumerate(value)]
+        return [
+            TableReader(v, f"{self.key_path(key)}[{i}]", self.issues, warnings=self.warnings)
+            for i, v in enumerate(value)
+        ]
 
     def finish(self) -> None:
         """Record every key of the table that no getter asked for."""

@@ -99,6 +99,10 @@ def _cmd_tracking(args: argparse.Namespace) -> int:
     from ..experiments import tracking
     from ..outputs import check_output_dir
 
+    for option, given in (("--cases", args.cases), ("--controllers", args.controllers)):
+        twice = sorted({name for name in given or () if given.count(name) > 1})
+        if twice:
+            raise TricopterError(f"{option} names {', '.join(map(repr, twice))} more than once")
     cases = tuple(args.cases) if args.cases else tracking.CASES
     kinds = tuple(args.controllers) if args.controllers else tracking.KINDS
     out = check_output_dir(args.out)
@@ -112,5 +116,3 @@ def _cmd_tracking(args: argparse.Namespace) -> int:
         lambda d: tracking.write_outputs(metrics, traces, d), out, "tracking", tracking.metrics_markdown(metrics),
         wall, args.workers,
     )  # fmt: skip
-
-

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..analysis.tracking import position_errors, tilt_deg, tracking_position_metrics
 from ..control.registry import CONTROLLER_KINDS
-from ..errors import Interrupted
+from ..errors import Interrupted, ScenarioError
 from ..params import read_toml
 from ..rotation import euler_from_quat
 from ..sim.parallel import run_jobs
@@ -76,7 +76,8 @@ def case_scenarios(
     Raises
     ------
     tricopter.errors.ScenarioError
-        A case file that is missing or invalid (its problems named).
+        A case file that is missing or invalid (its problems named), or that has no
+        ``[trajectory]`` to measure the position against.
     """
     directory = suite_dir() if directory is None else Path(directory)
     out: dict[tuple[str, str], Scenario] = {}
@@ -85,6 +86,10 @@ def case_scenarios(
         table = read_toml(path)
         for kind in kinds:
             out[case, kind] = scenario_from_table(with_controller(table, kind), base_dir=path.parent, source=str(path))
+            if out[case, kind].trajectory is None:
+                raise ScenarioError(
+                    "the tracking suite needs a [trajectory] (it measures the position against it)", source=str(path)
+                )
     return out
 
 

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-__all__ = ["DEGREE", "N_COEF", "evaluate", "min_snap_coefficients", "peak_speed_accel", "timed_min_snap"]
+__all__ = ["DEGREE", "N_COEF", "evaluate", "lowest", "min_snap_coefficients", "peak_speed_accel", "timed_min_snap"]
 
 DEGREE = 7
 N_COEF = DEGREE + 1
@@ -118,6 +118,27 @@ def peak_speed_accel(coef: np.ndarray, durations_s: np.ndarray) -> tuple[float, 
         v_max = max(v_max, float(np.max(np.linalg.norm(v, axis=1))))
         a_max = max(a_max, float(np.max(np.linalg.norm(a, axis=1))))
     return v_max, a_max
+
+
+def lowest(coef: np.ndarray, durations_s: np.ndarray, axis: int = 2) -> tuple[float, float]:
+    """The least value of coordinate ``axis`` over the whole path and the time (s, from its first
+    point) where it is reached: exactly, from the real roots in ``[0, 1]`` of each segment's
+    derivative (a minimum-snap path between two points can dip below both)."""
+    T = np.asarray(durations_s, dtype=float)
+    t0 = np.concatenate([[0.0], np.cumsum(T)])
+    best, when = math.inf, 0.0
+    for i in range(T.size):
+        c = coef[i, axis]
+        candidates = [0.0, 1.0]
+        d = np.polynomial.polynomial.polyder(c)
+        if np.any(np.abs(d) > 1e-12 * max(1.0, float(np.max(np.abs(c))))):
+            roots = np.polynomial.polynomial.polyroots(np.trim_zeros(d, "b"))
+            candidates += [float(r.real) for r in roots if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0]
+        for u in candidates:
+            value = float(np.polynomial.polynomial.polyval(u, c))
+            if value < best:
+                best, when = value, float(t0[i] + u * T[i])
+    return best, when
 
 
 def timed_min_snap(

@@ -50,7 +50,7 @@ import numba as nb
 import numpy as np
 
 from ..params import new_record
-from .min_snap import N_COEF, timed_min_snap
+from .min_snap import N_COEF, evaluate, lowest, timed_min_snap
 
 __all__ = [
     "CIRCLE",
@@ -60,6 +60,7 @@ __all__ = [
     "MAX_SEGMENTS",
     "MAX_WAYPOINTS",
     "MAX_YAW_TURNS",
+    "MIN_LOOK_AT_M",
     "MISSION",
     "STEPS",
     "TRAJECTORY",
@@ -90,7 +91,8 @@ DESCENT_BELOW_GROUND_M = 0.5
 TRAJ_SIZE = 14
 """``trajectory_into``'s output: ``[p (3), v (3), a (3), j (3), yaw, yaw_rate]``."""
 _MIN_ALONG_SPEED = 0.1
-_MIN_LOOK_AT_M = 0.1
+MIN_LOOK_AT_M = 0.1
+"""Within this horizontal distance of ``look_at_m`` the heading is held (its direction undefined)."""
 
 TRAJECTORY = np.dtype(
     [
@@ -197,6 +199,41 @@ class Trajectory:
         if self.kind == "mission":
             land_from = float(t0[-2])
         return t0, coef, end_v, land_from
+
+    def lowest_point(self) -> tuple[float, float]:
+        """The lowest height (m) the trajectory asks for and when (s): over a waypoint path or a
+        mission until its last point (a mission's descent goes on below the ground on purpose),
+        for the other kinds over their points (a circle's and figure-eight's centre; the steps'
+        critically damped moves stay between the positions they join)."""
+        if self.kind in ("waypoints", "mission"):
+            t0, coef, _, _ = self.segments
+            z, t = lowest(coef, np.diff(t0))
+            return z, float(t0[0] + t)
+        points = [(self.point_m[2], 0.0), *((p[2], t) for t, p in self.steps)]
+        return min(points)
+
+    def peak_horizontal_accel_mps2(self) -> float:
+        """The largest horizontal acceleration the trajectory asks for (m/s^2): a circle's
+        centripetal ``speed^2 / radius`` and a figure-eight's peak once the phase rate is ramped up,
+        a waypoint path's or mission's sampled densely over its segments; 0 for a held point and
+        for steps (their prefilter's acceleration is a transient, not a path to follow)."""
+        if self.kind == "circle":
+            return self.speed_mps**2 / self.radius_m
+        if self.kind == "figure_eight":
+            a, b = self.amplitude_m
+            w2 = self.speed_mps**2 / (a * a + 4.0 * b * b)
+            th = np.linspace(0.0, math.pi, 721)
+            return float(w2 * np.max(np.hypot(a * np.sin(th), 4.0 * b * np.sin(2.0 * th))))
+        if self.kind in ("waypoints", "mission"):
+            t0, coef, _, _ = self.segments
+            durations = np.diff(t0)
+            u = np.linspace(0.0, 1.0, 65)
+            peak = 0.0
+            for i, T in enumerate(durations):
+                acc = evaluate(coef[i : i + 1], durations[i : i + 1], u * T, 2)
+                peak = max(peak, float(np.max(np.hypot(acc[:, 0], acc[:, 1]))))
+            return peak
+        return 0.0
 
     @property
     def end_s(self) -> float:
@@ -394,7 +431,7 @@ def trajectory_into(t, tr, out):
     if tr.yaw_mode == YAW_LOOK_AT:
         dx, dy = tr.look_at_m[0] - out[0], tr.look_at_m[1] - out[1]
         d2 = dx * dx + dy * dy
-        if d2 > _MIN_LOOK_AT_M * _MIN_LOOK_AT_M:
+        if d2 > MIN_LOOK_AT_M * MIN_LOOK_AT_M:
             out[12] = math.atan2(dy, dx)
             out[13] = (dy * out[3] - dx * out[4]) / d2
     elif tr.yaw_mode == YAW_ALONG and (tr.kind == CIRCLE or tr.kind == FIGURE_EIGHT):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ from ..units import rad
 from .sensor_tables import read_estimator, read_sensors
 from .simulator import SimConfig, TerminationLimits, substeps_for
 from .sitl_table import SitlConfig, read_sitl
+from .trajectory_checks import check_trajectory_in_scenario
 from .trajectory_table import read_position_gains, read_trajectory
 
 __all__ = [
@@ -366,6 +368,52 @@ def is_sitl_only(scenario: Scenario) -> bool:
     return scenario.sitl is not None and "controller" not in scenario.table
 
 
+_ARDUPILOT_CONTROLS = "ArduPilot is the controller (fly it with its modes, missions or GUIDED commands over MAVLink)"
+
+
+def _sitl_cross_check(r: TableReader, table: dict[str, Any], mount_name: str | None) -> None:
+    """What a scenario with ``[sitl]`` (``table`` as written) asks for that ArduPilot SITL never does.
+
+    A test-bed mount is refused (ArduPilot flies the vehicle free). In an ArduPilot-only scenario
+    (no ``[controller]``) flight sensors, an ``[estimator]``, a ``[trajectory]``, ``[position_control]``
+    and ``[reference]`` steps are refused (nothing would use them); a plain ``[reference]``, test-bed
+    ``[sensors]`` and ``[metrics]`` are warned of. A scenario with a ``[controller]`` is flown by
+    ``tricopter run`` too, which uses them (``tricopter sitl`` warns of what it leaves out)."""
+    if mount_name == "testbed":
+        r.add_issue(
+            "mount",
+            "must be 'free' in a scenario with [sitl] (ArduPilot flies the vehicle free; the test bed's mount would "
+            "hold it), got 'testbed'",
+        )
+    if "controller" in table:
+        return
+    where = "in an ArduPilot SITL scenario"
+    sensors = table.get("sensors")
+    if isinstance(sensors, dict) and sensors.get("kind") == "flight":
+        r.add_issue(
+            "sensors.kind",
+            f"'flight' is not used {where}: ArduPilot simulates its own sensors from the state the bridge sends "
+            "(their noise is its SIM_* parameters); remove [sensors]",
+        )
+    elif "sensors" in table:
+        r.warn("sensors", f"is not used {where}: ArduPilot simulates its own sensors from the state the bridge sends")
+    if "estimator" in table:
+        r.add_issue("estimator", f"is not used {where}: ArduPilot runs its own estimator (EKF3); remove [estimator]")
+    if "trajectory" in table:
+        r.add_issue("trajectory", f"is not flown {where}: {_ARDUPILOT_CONTROLS}; remove [trajectory]")
+    if "position_control" in table:
+        r.add_issue(
+            "position_control", f"is not used {where}: {_ARDUPILOT_CONTROLS} with its own gains; remove it"
+        )
+    reference = table.get("reference")
+    if isinstance(reference, dict) and "steps" in reference:
+        r.add_issue("reference.steps", f"are not flown {where}: {_ARDUPILOT_CONTROLS}; remove them")
+    elif "reference" in table:
+        r.warn("reference", f"is not used {where}: {_ARDUPILOT_CONTROLS}")
+    if "metrics" in table:
+        r.warn("metrics", f"is not used {where}: the bridge's flight keeps the default metrics")
+
+
 def scenario_from_table(
     table: dict[str, Any],
     *,
@@ -461,7 +509,8 @@ def scenario_from_table(
     trajectory = position_gains = None
     if r.has("trajectory"):
         start = initial.position_m if initial is not None else None
-        trajectory = read_trajectory(r.table("trajectory"), duration, start)
+        trajectory_table = r.table("trajectory")
+        trajectory = read_trajectory(trajectory_table, duration, start)
         bandwidth = CONTROLLER_KINDS[kind].position_bandwidth_hz if kind is not None else PositionGains.bandwidth_hz
         position_gains = read_position_gains(r.table("position_control"), bandwidth)
         if r.has("reference"):
@@ -481,7 +530,7 @@ def scenario_from_table(
             r.skip("position_control")
         reference = _read_reference(r.table("reference", required=True), end)
     sensors = read_sensors(r.table("sensors"), rate, dt, duration)
-    estimator = read_estimator(r.table("estimator"), sensors)
+    estimator = read_estimator(r.table("estimator"), sensors, duration)
     disturbances = [_read_disturbance(d, end, dt) for d in r.tables("disturbances")]
 
     sitl = read_sitl(r.table("sitl")) if r.has("sitl") else None
@@ -526,10 +575,21 @@ def scenario_from_table(
             message = f"must be in [-{tmax:g}, {tmax:g}], got {math.degrees(initial.tilt_rad):g}"
             issues.append(ValidationIssue("initial.tilt_deg", message))
 
+    if trajectory is not None and initial is not None and None not in (ground, impact, max_tilt, from_s):
+        limits = (ground, impact, max_tilt)
+        check_trajectory_in_scenario(
+            trajectory_table, trajectory, initial.position_m, position_gains, vehicle, limits, from_s
+        )
+
+    if isinstance(as_written.get("sitl"), dict):
+        _sitl_cross_check(r, as_written, mount_name)
+
     if len(disturbances) > MAX_DISTURBANCES:
         issues.append(ValidationIssue("disturbances", f"at most {MAX_DISTURBANCES} entries, got {len(disturbances)}"))
     if issues:
         raise ScenarioError(issues, source=source)
+    for warning in r.warnings:  # a valid file's: what can be meant but will not do what it seems to
+        warnings.warn(f"{source}: {warning}" if source else str(warning), stacklevel=2)
     return Scenario(
         vehicle=vehicle,
         controller_model=model,

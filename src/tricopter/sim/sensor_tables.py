@@ -71,7 +71,8 @@ def read_sensors(
         return config.scaled(0.0) if noiseless else config
     for key in _FLIGHT_TABLES:
         if r.has(key):
-            r.add_issue(key, "is a table of the flight sensors: give kind = 'flight' to use them")
+            if kind is not None:  # an unknown kind is reported already
+                r.add_issue(key, "is a table of the flight sensors: give kind = 'flight' to use them")
             r.skip(key)
     config = _read_testbed(r, bool(noiseless)) if noiseless is not None else None
     r.finish()
@@ -117,6 +118,37 @@ def _latency(r: TableReader, default: float, rate: float | None) -> float | None
     return latency
 
 
+def _arrives(r: TableReader, rate: float | None, latency: float | None, duration_s: float | None) -> bool:
+    """Whether a sample taken in the run (the first at ``1 / rate_hz``) becomes available before its
+    end; an issue otherwise (the sensor would give nothing but the sample taken before the start).
+    Only a rate or latency the file gives is checked: the defaults of a sensor the file does not set
+    up may well not act in a very short run (of the IMU alone, say)."""
+    if None in (rate, latency, duration_s) or not (r.has("rate_hz") or r.has("latency_s")):
+        return True
+    if 1.0 / rate + latency >= duration_s and latency < duration_s and r.has("latency_s") and not r.has("rate_hz"):
+        r.add_issue(
+            "latency_s",
+            f"must be < duration_s - 1/rate_hz = {duration_s - 1.0 / rate:.4g} (the first sample of the run, taken at "
+            f"1/rate_hz = {1.0 / rate:g} s, would arrive after its end), got {latency:g}",
+        )
+        return False
+    if latency >= duration_s:
+        r.add_issue(
+            "latency_s",
+            f"must be < duration_s = {duration_s:g} (no sample taken in the run would arrive before its end), "
+            f"got {latency:g}",
+        )
+        return False
+    if 1.0 / rate + latency >= duration_s:
+        r.add_issue(
+            "rate_hz",
+            f"must be > 1/(duration_s - latency_s) = {1.0 / (duration_s - latency):.4g} Hz (slower, no sample taken "
+            f"in the run arrives before its end at duration_s = {duration_s:g}), got {rate:g}",
+        )
+        return False
+    return True
+
+
 def _level(r: TableReader, key: str, default: float, noiseless: bool) -> float | None:
     if noiseless and r.has(key):
         r.add_issue(key, "cannot be given together with noiseless = true (which zeroes every noise)")
@@ -129,7 +161,7 @@ def _levels(r: TableReader, key: str, default, noiseless: bool):
     return r.vector(key, 3, tuple(default), ge=0.0, le=MAX_NOISE)
 
 
-def _window(r: TableReader, key: str, duration_s: float | None):
+def _window(r: TableReader, key: str, duration_s: float | None, rate: float | None):
     w = r.vector(key, 2, None, ge=0.0)
     if w is not None and not w[1] > w[0]:
         r.add_issue(key, f"must be [start_s, end_s] with end_s > start_s, got {list(w)}")
@@ -137,7 +169,38 @@ def _window(r: TableReader, key: str, duration_s: float | None):
     if w is not None and duration_s is not None and w[0] >= duration_s:
         r.add_issue(key, f"must start before the end of the run (duration_s = {duration_s:g}), got {list(w)}")
         return None
+    if w is not None and rate is not None and w[1] - w[0] < 1.0 / rate * (1.0 - 1e-9):
+        r.add_issue(
+            key,
+            f"must last at least one sample period 1/rate_hz = {1.0 / rate:g} s (a shorter window may hold no "
+            f"sample), got {list(w)}",
+        )
+        return None
     return w
+
+
+def _faults_act(p: TableReader, position: dict, duration_s: float | None) -> bool:
+    """Whether the glitch can act (issues otherwise); a warning for an outage over the whole run."""
+    outage, glitch, offset, rate = position["outage_s"], position["glitch_s"], position["glitch_m"], position["rate_hz"]
+    ok = True
+    if glitch is not None and offset is not None and not any(offset):
+        p.add_issue("glitch_m", "is zero: the glitch would never act")
+        ok = False
+    if glitch is not None and outage is not None and outage[0] <= glitch[0] and glitch[1] <= outage[1]:
+        p.add_issue(
+            "glitch_s",
+            f"lies within outage_s = {list(outage)} (no samples are taken there): the glitch would never act, "
+            f"got {list(glitch)}",
+        )
+        ok = False
+    if outage is not None and rate is not None and duration_s is not None:
+        if outage[0] < 1.0 / rate and outage[1] >= duration_s:
+            p.warn(
+                "outage_s",
+                f"= [{outage[0]:g}, {outage[1]:g}] covers the whole run: the position source gives no sample after the "
+                "one taken before the start (an estimator dead-reckons from it)",
+            )
+    return ok
 
 
 def _read_flight(
@@ -187,6 +250,7 @@ def _read_flight(
         drift_walk_rts=_level(b, "drift_walk_m_rts", db.drift_walk_rts, noiseless),
         drift_initial=_level(b, "drift_initial_m", db.drift_initial, noiseless),
     )
+    ok &= _arrives(b, baro_rate, baro["latency_s"], duration_s)
     b.finish()
     m = r.table("mag")
     dm = FlightSensorConfig().mag
@@ -197,6 +261,7 @@ def _read_flight(
         noise=_level(m, "noise_rad", dm.noise, noiseless),
         hard_iron_rad=m.number("hard_iron_rad", 0.0, ge=-math.pi, le=math.pi),
     )
+    ok &= _arrives(m, mag_rate, mag["latency_s"], duration_s)
     m.finish()
     ok &= None not in baro.values() and None not in mag.values()
     # position source
@@ -220,13 +285,17 @@ def _read_flight(
             "velocity_noise_mps",
             f"is not measured by source = {source!r} (only 'gnss' and 'rtk' measure velocity)",
         )
+        p.skip("velocity_noise_mps")
         ok = False
-    position["outage_s"] = _window(p, "outage_s", duration_s)
-    position["glitch_s"] = _window(p, "glitch_s", duration_s)
+    ok &= _arrives(p, pos_rate, position["latency_s"], duration_s)
+    position["outage_s"] = _window(p, "outage_s", duration_s, pos_rate)
+    position["glitch_s"] = _window(p, "glitch_s", duration_s, pos_rate)
     position["glitch_m"] = p.vector("glitch_m", 3, (0.0, 0.0, 0.0), ge=-1e4, le=1e4)
     if p.has("glitch_m") != p.has("glitch_s"):
         p.add_issue("glitch_m" if p.has("glitch_m") else "glitch_s", "glitch_s and glitch_m go together")
         ok = False
+    else:
+        ok &= _faults_act(p, position, duration_s)
     p.finish()
     ok &= all(v is not None for k, v in position.items() if k not in ("outage_s", "glitch_s"))
     ok &= not (p.has("outage_s") and position["outage_s"] is None) and not (
@@ -249,6 +318,7 @@ def _read_flight(
         if values["min_m"] is not None and values["max_m"] is not None and not values["max_m"] > values["min_m"]:
             f.add_issue("max_m", f"must be > min_m = {values['min_m']:g}, got {values['max_m']:g}")
             ok = False
+        ok &= _arrives(f, range_rate, values["latency_s"], duration_s)
         f.finish()
         ok &= None not in values.values()
         if ok:
@@ -264,14 +334,63 @@ def _read_flight(
     )
 
 
-def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
+_COMMON_ESTIMATOR_KEYS = (
+    "initial_position_error_m",
+    "initial_velocity_error_mps",
+    "initial_attitude_error_deg",
+    "initial_position_std_m",
+    "initial_velocity_std_mps",
+    "initial_attitude_std_deg",
+    "draw_initial_error",
+    "fuse_baro",
+)
+_ESTIMATOR_KEYS = {
+    "none": (),
+    "eskf": (
+        *_COMMON_ESTIMATOR_KEYS,
+        "gate_sigma",
+        "align_s",
+        "position_std_m",
+        "velocity_std_mps",
+        "baro_std_m",
+        "heading_std_rad",
+    ),
+    "complementary": (
+        *_COMMON_ESTIMATOR_KEYS,
+        "k_p",
+        "k_i",
+        "k_heading",
+        "k_vel",
+        "accel_trust",
+        "position_bandwidth_hz",
+        "baro_bandwidth_hz",
+    ),
+}
+"""The keys of each estimator kind beside ``kind``."""
+
+
+def _keys_of_the_kind(r: TableReader, kind: str) -> None:
+    """An issue for every key of another kind than ``kind``, naming the kinds it belongs to."""
+    for key in r.keys():
+        owners = [k for k, keys in _ESTIMATOR_KEYS.items() if key in keys]
+        if owners and kind not in owners:
+            owner = " or ".join(map(repr, owners))
+            r.add_issue(key, f"is not a known key of kind = {kind!r}: it is a key of kind = {owner}")
+            r.skip(key)
+
+
+def read_estimator(r: TableReader, sensors, duration_s: float | None = None) -> EstimatorConfig | None:
     """The validated ``[estimator]`` table for the scenario's ``sensors`` (``None`` when invalid or
-    when the sensors were)."""
+    when the sensors were); ``duration_s`` is the run's (for what would outlast it)."""
     kind = r.string("kind", "none", choices=tuple(ESTIMATOR_KINDS))
     flight = isinstance(sensors, FlightSensorConfig)
+    if kind is not None:
+        _keys_of_the_kind(r, kind)
     if kind not in (None, "none") and sensors is not None and not flight:
         r.add_issue("kind", f"{kind!r} needs the flight sensors ([sensors] kind = 'flight'); the test bed's "
                     "sensors measure the state directly")  # fmt: skip
+        for key in _ESTIMATOR_KEYS[kind]:  # the kind's own keys: no second message for each
+            r.skip(key)
         kind = None
     values: dict = {}
     if kind not in (None, "none"):
@@ -292,6 +411,16 @@ def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
             values[key] = r.vector(key, 3, None, gt=0.0, le=1e4)
         values["baro_std_m"] = r.number("baro_std_m", None, gt=0.0, le=1e4)
         values["heading_std_rad"] = r.number("heading_std_rad", None, gt=0.0, le=math.pi)
+        if values["fuse_baro"] is False and r.has("baro_std_m"):
+            r.add_issue("baro_std_m", "is used only with fuse_baro = true")
+            kind = None
+        align = values["align_s"]
+        if align is not None and duration_s is not None and align >= duration_s:
+            r.warn(
+                "align_s",
+                f"= {align:g} is not shorter than the run (duration_s = {duration_s:g}): the ESKF never gates a "
+                "measurement nor estimates the biases",
+            )
         if flight and sensors.position.velocity is False and r.has("velocity_std_mps"):
             r.add_issue("velocity_std_mps", f"the position source {sensors.position.source!r} measures no velocity")
             values["velocity_std_mps"] = None
@@ -330,6 +459,16 @@ def read_estimator(r: TableReader, sensors) -> EstimatorConfig | None:
         gains["accel_trust"] = r.number("accel_trust", d.accel_trust, ge=0.0, le=1.0)
         gains["position_bandwidth_hz"] = r.number("position_bandwidth_hz", None, gt=0.0, le=1e3)
         gains["baro_bandwidth_hz"] = r.number("baro_bandwidth_hz", d.baro_bandwidth_hz, gt=0.0, le=1e3)
+        if values["fuse_baro"] is False and r.has("baro_bandwidth_hz"):
+            r.add_issue("baro_bandwidth_hz", "is used only with fuse_baro = true")
+            gains["baro_bandwidth_hz"] = math.nan
+        if flight and not sensors.position.velocity and r.has("k_vel"):
+            r.add_issue(
+                "k_vel",
+                "is used only with a position source that measures velocity ('gnss', 'rtk'), not source = "
+                f"{sensors.position.source!r}",
+            )
+            gains["k_vel"] = math.nan
         if flight:  # the discrete loops stay stable (and close to their continuous design) for w_n T <= 0.5
             for key, source, rate in (
                 ("position_bandwidth_hz", "sensors.position.rate_hz", sensors.position.rate_hz),

@@ -6,10 +6,20 @@ import math
 
 from .._schema import TableReader
 from ..control.position import PositionGains
-from ..references.trajectory import KINDS, MAX_POSITION_STEPS, MAX_WAYPOINTS, MAX_YAW_TURNS, YAW_POLICIES, Trajectory
+from ..references.trajectory import (
+    KINDS,
+    MAX_POSITION_STEPS,
+    MAX_WAYPOINTS,
+    MAX_YAW_TURNS,
+    MIN_LOOK_AT_M,
+    YAW_POLICIES,
+    Trajectory,
+)
 
 __all__ = ["read_position_gains", "read_trajectory"]
 
+_YAW_KEYS = ("yaw", "yaw_deg", "yaw_turns", "look_at_m")
+"""The keys of every kind."""
 _PATH_KEYS = ("waypoints_m", "max_speed_mps", "max_accel_mps2", "start_s")
 _KIND_KEYS = {
     "hold": ("point_m",),
@@ -54,7 +64,9 @@ def read_trajectory(
     """The validated ``[trajectory]`` table (``None`` with issues recorded when invalid);
     ``start_m`` is the vehicle's initial position (where a mission takes off)."""
     kind = r.string("kind", choices=tuple(KINDS))
-    if kind is None:
+    if kind is None:  # its keys are not called unknown as well: which are right depends on the kind
+        for key in set().union(*_KIND_KEYS.values(), _YAW_KEYS):
+            r.skip(key)
         r.finish()
         return None
     values: dict = {"kind": kind}
@@ -70,6 +82,8 @@ def read_trajectory(
         values["max_speed_mps"] = r.number("max_speed_mps", 2.0, gt=0.0, le=30.0)
         values["max_accel_mps2"] = r.number("max_accel_mps2", 2.0, gt=0.0, le=30.0)
         values["start_s"] = r.number("start_s", 0.0, ge=0.0, le=1e6)
+        if _starts_before_the_end(r, values["start_s"], duration_s):
+            values["bad"] = True
         if kind == "waypoints" and values["waypoints_m"] is not None:
             values["point_m"] = values["waypoints_m"][0]
         if kind == "mission":
@@ -92,11 +106,16 @@ def read_trajectory(
         values["phase_deg"] = r.number("phase_deg", 0.0, ge=-360.0, le=360.0)
         values["ramp_s"] = r.number("ramp_s", 2.0, gt=0.0, le=1e3)
         values["start_s"] = r.number("start_s", 0.0, ge=0.0, le=1e6)
-        if values["start_s"] is not None and duration_s is not None and values["start_s"] >= duration_s:
-            r.add_issue(
-                "start_s", f"must be < duration_s = {duration_s:g} (it would never move), got {values['start_s']:g}"
-            )
+        if _starts_before_the_end(r, values["start_s"], duration_s):
             values["bad"] = True
+        elif None not in (values["ramp_s"], values["start_s"], duration_s, values["speed_mps"]):
+            left = duration_s - values["start_s"]
+            if values["ramp_s"] > left:
+                r.warn(
+                    "ramp_s",
+                    f"= {values['ramp_s']:g} is longer than the run after start_s (duration_s - start_s = {left:g} s): "
+                    f"the path never reaches speed_mps = {values['speed_mps']:g}",
+                )
     if kind == "circle":
         values["radius_m"] = r.number("radius_m", 2.0, gt=0.0, le=1e4)
     if kind == "figure_eight":
@@ -106,13 +125,15 @@ def read_trajectory(
         steps = []
         tables = r.tables("steps")
         if not tables:
-            r.add_issue("steps", "kind = 'steps' needs at least one [[trajectory.steps]] {time_s, position_m}")
+            if r.data.get("steps") in (None, []):  # not a list of tables: reported already
+                r.add_issue("steps", "kind = 'steps' needs at least one [[trajectory.steps]] {time_s, position_m}")
             values["bad"] = True
         if len(tables) > MAX_POSITION_STEPS:
             r.add_issue("steps", f"at most {MAX_POSITION_STEPS} steps, got {len(tables)}")
             values["bad"] = True
         last = -math.inf
-        for st in tables:
+        before, before_key = values["point_m"], "point_m"
+        for i, st in enumerate(tables):
             t = st.number("time_s", ge=0.0)
             p = st.vector("position_m", 3, ge=-1e4, le=1e4)
             st.finish()
@@ -126,6 +147,14 @@ def read_trajectory(
                 st.add_issue("time_s", f"must be < duration_s = {duration_s:g} (it would never act), got {t:g}")
                 values["bad"] = True
             last = t
+            if before is not None and math.dist(p, before) < 1e-6:
+                st.add_issue(
+                    "position_m",
+                    f"must differ from the position before it ({before_key} = {_point(before)}): the step would do "
+                    f"nothing, got {_point(p)}",
+                )
+                values["bad"] = True
+            before, before_key = p, f"steps[{i}].position_m"
             steps.append((t, p))
         values["steps"] = tuple(steps)
     values["yaw"] = r.string("yaw", "fixed", choices=tuple(YAW_POLICIES))
@@ -159,10 +188,31 @@ def read_trajectory(
             end = parsed[-1][0] + parsed[-1][1]
             turn.add_issue("time_s", f"must be at or after the previous turn's end ({end:g} s), got {t0:g}")
             values["bad"] = True
+        elif duration_s is not None and t0 + length > duration_s:
+            turn.warn(
+                None,
+                f"ends at {t0 + length:g} s (time_s + duration_s), after duration_s = {duration_s:g}: the run ends "
+                f"before the heading has turned by change_deg = {change:g}",
+            )
         parsed.append((t0, length, change))
     values["yaw_turns"] = tuple(parsed)
+    if values["yaw"] == "along_path" and kind == "hold":
+        r.add_issue(
+            "yaw",
+            "must not be 'along_path' with kind = 'hold' (a held point never moves: there is no path to head "
+            "along); give yaw = 'fixed' with yaw_deg",
+        )
+        values["bad"] = True
     if values["yaw"] == "look_at":
         values["look_at_m"] = r.vector("look_at_m", 2, ge=-1e4, le=1e4)
+        point, target = values.get("point_m"), values["look_at_m"]
+        if kind == "hold" and None not in (point, target) and math.dist(point[:2], target) <= MIN_LOOK_AT_M:
+            r.add_issue(
+                "look_at_m",
+                f"must be more than {MIN_LOOK_AT_M:g} m from point_m horizontally (closer, the heading is undefined "
+                f"and held at yaw_deg), got {list(target)}",
+            )
+            values["bad"] = True
     elif r.has("look_at_m"):
         r.add_issue("look_at_m", "is used only with yaw = 'look_at'")
         r.skip("look_at_m")
@@ -179,12 +229,27 @@ def read_trajectory(
     end = trajectory.end_s
     if kind in ("waypoints", "mission") and duration_s is not None and end > duration_s:
         what = "the path" if kind == "waypoints" else "the descent"
+        start = trajectory.start_s
+        since = f" from start_s = {start:g}, until {end:.2f} s" if start > 0.0 else ""
         r.add_issue(
             "waypoints_m",
-            f"{what} needs {end:.2f} s at max_speed_mps and max_accel_mps2, longer than duration_s = {duration_s:g}",
+            f"{what} needs {end - start:.2f} s at max_speed_mps = {trajectory.max_speed_mps:g} and max_accel_mps2 = "
+            f"{trajectory.max_accel_mps2:g}{since}, longer than duration_s = {duration_s:g}",
         )
         return None
     return trajectory
+
+
+def _point(p) -> str:
+    return "[" + ", ".join(f"{c:g}" for c in p) + "]"
+
+
+def _starts_before_the_end(r: TableReader, start_s: float | None, duration_s: float | None) -> bool:
+    """An issue (and True) when the trajectory would start moving at or after the end of the run."""
+    if start_s is not None and duration_s is not None and start_s >= duration_s:
+        r.add_issue("start_s", f"must be < duration_s = {duration_s:g} (it would never move), got {start_s:g}")
+        return True
+    return False
 
 
 def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.bandwidth_hz) -> PositionGains | None:
@@ -203,8 +268,41 @@ def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.band
         "lean_tau_s": r.number("lean_tau_s", d.lean_tau_s, ge=0.0, le=10.0),
         "max_yaw_rate_degps": r.number("max_yaw_rate_degps", d.max_yaw_rate_degps, gt=0.0, le=1e3),
     }
+    if values["lean_for_side_force"] is False and r.has("lean_tau_s"):
+        r.add_issue("lean_tau_s", "is used only with lean_for_side_force = true")
+        values["lean_tau_s"] = None
     r.finish()
     required = [k for k in values if k not in ("k_p", "k_v", "k_i")]
     if any(values[k] is None for k in required) or any(r.has(k) and values[k] is None for k in ("k_p", "k_v", "k_i")):
         return None
-    return PositionGains(**values)
+    gains = PositionGains(**values)
+    return gains if _loop_checked(r, gains) else None
+
+
+def _loop_checked(r: TableReader, gains: PositionGains) -> bool:
+    """Whether the gains make a stable loop (issues recorded otherwise): with a perfect inner loop
+    each horizontal axis closes ``s^3 + k_v s^2 + k_p s + k_i``, stable (Routh-Hurwitz) for
+    ``k_v > 0`` and ``k_p k_v > k_i >= 0`` (``k_p = k_i = 0``: a velocity loop, warned of)."""
+    k_p, k_v, k_i = gains.resolved()
+    if k_v <= 0.0:
+        r.add_issue("k_v", f"must be > 0 (without velocity feedback the position loop is undamped), got {k_v:g}")
+        return False
+    if k_i > 0.0 and gains.integral_max_mps2 == 0.0 and r.has("k_i"):
+        r.add_issue(
+            "k_i",
+            f"cannot be given together with integral_max_mps2 = 0 (which clamps the integral to nothing), got {k_i:g}",
+        )
+        return False
+    if k_i > 0.0 and not k_p * k_v > k_i:
+        why = "the position loop is unstable even with a perfect inner loop"
+        given = {k: r.has(k) for k in ("k_i", "k_p", "k_v")}
+        if given["k_i"] or not (given["k_p"] or given["k_v"]):
+            r.add_issue("k_i", f"must be < k_p k_v = {k_p * k_v:.4g} (beyond it {why}), got {k_i:g}")
+        elif given["k_p"]:
+            r.add_issue("k_p", f"must be > k_i / k_v = {k_i / k_v:.4g} (k_i = {k_i:.4g}: below it {why}), got {k_p:g}")
+        else:
+            r.add_issue("k_v", f"must be > k_i / k_p = {k_i / k_p:.4g} (k_i = {k_i:.4g}: below it {why}), got {k_v:g}")
+        return False
+    if k_p == 0.0:
+        r.warn("k_p", "= 0: position errors are never corrected (the loop holds only the velocity)")
+    return True
