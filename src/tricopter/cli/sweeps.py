@@ -61,12 +61,28 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _check_run_out(out: Path) -> Path:
+    """``--out`` of ``sweep-run``: not a sweep's directory, whose ``summary.json`` the run's would replace."""
+    from ..errors import OutputError, ValidationIssue
+    from ..sweep.store import MANIFEST
+
+    if (out / MANIFEST).is_file():
+        raise OutputError(
+            ValidationIssue(
+                "--out",
+                f"{out} holds a sweep ({MANIFEST}): the run's summary.json would replace the sweep's; "
+                "choose another directory (e.g. a new one inside it)",
+            )
+        )
+    return out
+
+
 def _cmd_sweep_run(args: argparse.Namespace) -> int:
     from ..analysis.plots import save_figures
     from ..outputs import check_output_dir, save_with_fallback
     from ..sweep.again import differing, fly_again
 
-    out = check_output_dir(args.out)
+    out = _check_run_out(check_output_dir(args.out))
     with options_checked():  # a controller or run the sweep does not hold
         result, saved, flown = fly_again(args.dir, args.controller, args.run)
     where, _, problem = save_with_fallback(result.save, out, "run")

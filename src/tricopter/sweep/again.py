@@ -35,26 +35,51 @@ def load_finished_sweep(sweep_dir: str | Path) -> tuple[SweepSpec, pd.DataFrame]
     Raises
     ------
     ResultsError
-        No such directory, no ``sweep.json`` / ``runs.parquet``, or damaged ones.
+        No such directory, a file, no ``sweep.json`` / ``runs.parquet`` (an unfinished sweep), or
+        damaged ones (not JSON, no sweep table, a sweep that cannot be rebuilt here, unreadable
+        Parquet, columns missing or of the wrong type); the message names the file.
     """
     out = Path(sweep_dir)
+    text = str(out)
+    if "\x00" in text:
+        raise ResultsError(f"cannot read {text!r}: it holds a NUL character, which no path may")
+    try:
+        if not out.exists():
+            raise ResultsError(f"{out} does not exist (give the directory of a sweep: tricopter sweep --out DIR)")
+        if not out.is_dir():
+            raise ResultsError(f"{out} is a file, not a sweep's directory (tricopter sweep --out DIR)")
+    except OSError as exc:  # a name too long, a symlink loop
+        raise ResultsError(f"cannot read {text!r}: {exc.strerror or exc}") from None
     manifest, runs = out / MANIFEST, out / RUNS_FILE
     for f in (manifest, runs):
         if not f.is_file():
-            raise ResultsError(f"{out} is not a finished sweep: {f.name} is missing (run tricopter sweep first)")
+            hint = f"; it holds a run: tricopter replay {out}" if (out / "timeseries.parquet").is_file() else ""
+            raise ResultsError(f"{out} is not a finished sweep: {f.name} is missing (run tricopter sweep first){hint}")
     try:
-        content = json.loads(manifest.read_text())
-        table, source = content["sweep"], str(content["source"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ResultsError(f"{manifest} is damaged ({exc})") from None
+        content = json.loads(manifest.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise ResultsError(f"{manifest} is damaged ({type(exc).__name__}: {exc})") from None
+    if not isinstance(content, dict):
+        raise ResultsError(f"{manifest} is damaged: not a JSON object")
+    table, source = content.get("sweep"), content.get("source")
+    if not isinstance(table, dict):
+        raise ResultsError(f"{manifest} is damaged: its 'sweep' must be the sweep's table, got {type(table).__name__}")
+    if not isinstance(source, str):
+        raise ResultsError(f"{manifest} is damaged: its 'source' must be the sweep file's path, got {source!r}")
     try:
         spec = sweep_from_table(table, base_dir=Path(source).parent, source=source)
-    except ScenarioError as exc:
+    except (ScenarioError, ValueError) as exc:
         raise ResultsError(f"{manifest}: the sweep it names cannot be rebuilt here: {exc}") from None
     try:
         rows = pd.read_parquet(runs)
     except Exception as exc:  # pyarrow raises its own types for damaged files
         raise ResultsError(f"{runs} cannot be read ({type(exc).__name__}: {exc})") from None
+    needed = ["controller", "run", "seed", *(f"f_{u.name}" for u in spec.uncertain)]
+    missing = [c for c in needed if c not in rows.columns]
+    if missing:
+        raise ResultsError(f"{runs} is damaged: it lacks the columns {missing}")
+    if not pd.api.types.is_integer_dtype(rows["run"]):
+        raise ResultsError(f"{runs} is damaged: its run column holds {rows['run'].dtype}, not integers")
     return spec, rows
 
 
@@ -80,9 +105,11 @@ def fly_again(sweep_dir: str | Path, controller: str, run: int) -> tuple[SimResu
     Raises
     ------
     ResultsError
-        The directory is no finished sweep, or its row disagrees with the factors drawn again.
+        The directory is no finished sweep, lacks the run's row, or its row disagrees with the
+        factors drawn again.
     ValueError
-        An unknown controller or a run the sweep does not hold (the message names the range).
+        An unknown controller or a run outside the sweep (the message names the choices or the
+        range); said before anything is flown.
     """
     from .._version import __version__
     from ..analysis.metrics import tracking_metrics
@@ -90,13 +117,18 @@ def fly_again(sweep_dir: str | Path, controller: str, run: int) -> tuple[SimResu
     spec, rows = load_finished_sweep(sweep_dir)
     if controller not in spec.scenarios:
         raise ValueError(f"--controller = {controller!r} must be one of the sweep's {list(spec.controllers)}")
-    mine = rows[rows["controller"] == controller] if "controller" in rows else rows.iloc[0:0]
-    if mine.empty:
-        raise ResultsError(f"{sweep_dir}/{RUNS_FILE} holds no runs of {controller}")
-    top = int(mine["run"].max())
-    if not (isinstance(run, int) and 0 <= run <= top and (mine["run"] == run).any()):
+    if rows.empty:
+        raise ResultsError(f"{sweep_dir}/{RUNS_FILE} holds no runs at all")
+    top = int(rows["run"].max())  # every controller flies the same runs (--n-runs may have added some)
+    if isinstance(run, bool) or not (isinstance(run, int) and 0 <= run <= top):
         raise ValueError(f"--run = {run!r} must be a run of the sweep: an integer in [0, {top}]")
-    saved = mine[mine["run"] == run].iloc[0].to_dict()
+    mine = rows[(rows["controller"] == controller) & (rows["run"] == run)]
+    if mine.empty:
+        raise ResultsError(
+            f"{sweep_dir}/{RUNS_FILE} holds no row of {controller} run {run} (the sweep's runs are 0 to {top}): "
+            "it is damaged; run the same tricopter sweep again to write it anew"
+        )
+    saved = mine.iloc[0].to_dict()
     sample = sample_runs(spec.uncertain, spec.seed, [run])
     for col in sample.columns:
         if not _same(sample[col].iloc[0], saved.get(col)):

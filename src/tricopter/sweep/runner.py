@@ -223,7 +223,10 @@ def run_sweep(
 def _run_locked(spec, out, client, threads, restart, show_progress, max_chunks, notify) -> dict[str, Any]:
     fingerprint = spec.fingerprint()
     check_manifest(out, spec, fingerprint, restart, notify)
-    remove_stale_temporaries(out)
+    left = remove_stale_temporaries(out)
+    if left:
+        names = ", ".join(str(p.relative_to(out)) for p in left[:3]) + (" ..." if len(left) > 3 else "")
+        notify(f"removed {len(left)} temporary file(s) that a killed sweep left ({names})")
     finished = finished_chunks(out, spec, fingerprint, notify)
     total = spec.n_runs * len(spec.controllers)
     done = runs_saved(finished, spec.n_runs)

@@ -4,7 +4,8 @@ Every chunk of runs is written at once, atomically, to ``DIR/chunks/<controller>
 with the sweep's fingerprint, controller and run range in the Parquet metadata. On every start
 each finished chunk is checked against its plan (readable, the same sweep, exactly its runs with
 the factors and seeds that ``(seed, run)`` gives); a chunk that fails is moved aside as
-``*.damaged``, said so, and its runs are flown again. One process at a time works in a directory:
+``*.damaged``, said so, and its runs are flown again, and the temporary files of a killed sweep
+are removed (:func:`remove_stale_temporaries`). One process at a time works in a directory:
 :func:`sweep_lock` takes an exclusive lock that the kernel releases when its holder dies, so a
 lock left by a killed sweep never blocks the next one.
 """
@@ -24,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..errors import OutputError, ScenarioError, ValidationIssue
-from ..outputs import write_bytes_atomic, write_text_atomic
+from ..outputs import remove_dead_temporaries, write_bytes_atomic, write_text_atomic
 from ..sim.batch import sample_runs
 from ..sim.online_metrics import metric_columns
 
@@ -182,12 +183,19 @@ def runs_saved(finished: dict[str, list[Chunk]], n_runs: int) -> int:
     return sum(max(0, min(c.stop, n_runs) - c.start) for chunks in finished.values() for c in chunks)
 
 
-def remove_stale_temporaries(out: Path) -> None:
-    """Delete the half-written temporary files a killed sweep left (only the lock holder calls it);
-    anything else of such a name (a directory) is not the sweep's and is left alone."""
-    for tmp in [*out.glob(f"{CHUNKS}/*/.*.tmp"), *out.glob(".*.tmp")]:
-        if tmp.is_symlink() or tmp.is_file():
-            tmp.unlink(missing_ok=True)
+def remove_stale_temporaries(out: Path) -> list[Path]:
+    """Delete the half-written temporary files a killed sweep left: in ``DIR`` and every
+    ``DIR/chunks/<controller>`` (where every ``*.tmp`` file is the sweep's), each one that no live
+    writer holds (:func:`tricopter.outputs.remove_dead_temporaries`: its ``flock``, or its pid
+    where the file system has no locks). Directories and symbolic links of such names are not the
+    sweep's and are left alone. Returns the paths removed."""
+    removed = remove_dead_temporaries(out)
+    chunks = out / CHUNKS
+    if chunks.is_dir() and not chunks.is_symlink():
+        for kind in sorted(chunks.iterdir()):
+            if kind.is_dir() and not kind.is_symlink():
+                removed += remove_dead_temporaries(kind, owned=True)
+    return removed
 
 
 def check_layout(out: Path, files: list[str], controllers: tuple[str, ...]) -> None:
