@@ -240,6 +240,57 @@ def test_a_restart_starts_a_new_segment_from_the_initial_state(served):
     assert served.bridge.stats.restarts == 1 and len(served.bridge.segments) == 2
 
 
+def test_a_gap_beyond_max_frame_jump_steps_one_frame_and_is_no_restart(served):
+    for _ in range(20):
+        last = served.peer.step(served.hover())
+    r = served.peer.step(served.hover(), count=served.peer.count + 5000)  # max_frame_jump is 1000
+    assert r["timestamp"] == pytest.approx(last["timestamp"] + 1e-3)  # this frame only, the same flight
+    r = served.peer.step(served.hover())
+    assert r["timestamp"] == pytest.approx(last["timestamp"] + 2e-3)
+    stats = served.bridge.stats
+    assert (stats.resyncs, stats.restarts, stats.missed, len(served.bridge.segments)) == (1, 0, 0, 1)
+
+
+def test_a_frame_rate_change_keeps_the_flight_and_its_step(served):
+    for _ in range(20):
+        last = served.peer.step(served.hover())
+    for rate in (1200, 1199, 400, 1000):
+        r = served.peer.step(served.hover(), rate_hz=rate)
+    assert r["timestamp"] == pytest.approx(last["timestamp"] + 4e-3)  # 1 kHz, the segment's first rate
+    stats = served.bridge.stats
+    assert (stats.rate_changes, stats.restarts, len(served.bridge.segments)) == (4, 0, 1)
+
+
+def test_restarts_keep_at_most_max_segments_and_the_top_says_how_the_flight_ended(tmp_path):
+    from tricopter.sitl.bridge import MAX_SEGMENTS
+
+    s = Served(AIRBORNE)
+    ended = s.close()  # the serving thread stopped (no frame came): the handler alone from here
+    b = s.bridge
+    for c in range(1, 301):  # a long first flight
+        b.handle(frame(c, s.hover()))
+    for _ in range(40):  # then a peer restarting on every other frame
+        b.handle(frame(1, s.hover()))
+        b.handle(frame(2, s.hover()))
+    assert b.stats.restarts == 40 and b.stats.segments_started == 41
+    assert [seg.number for seg in b.segments] == [1, *range(41 - MAX_SEGMENTS + 2, 42)]  # the longest, the latest
+    assert (b.stats.segments_dropped, b.stats.frames_dropped) == (41 - MAX_SEGMENTS, 2 * (41 - MAX_SEGMENTS))
+    save_flight(b, s.scenario, tmp_path)
+    top = json.loads((tmp_path / "summary.json").read_text())
+    assert top["termination_reason"] == ended and top["t_end_s"] == pytest.approx(2e-3)
+    assert top["sitl"] == {"segment": 41, "segments": 41, "segments_saved": MAX_SEGMENTS,
+                           "flight_termination_reason": ended}  # fmt: skip
+    first = json.loads((tmp_path / "segment_1" / "summary.json").read_text())
+    assert first["termination_reason"] == "peer_restart" and first["t_end_s"] == pytest.approx(0.3)
+    info = json.loads((tmp_path / "sitl.json").read_text())
+    assert [x["segment"] for x in info["segments"]] == [seg.number for seg in b.segments]
+    drawn = {x["segment"] for x in info["segments"] if x["figures"]}
+    assert drawn == {1, 41}  # the first (also the longest) and the last
+    assert (tmp_path / "segment_1" / "sitl.png").is_file() and (tmp_path / "sitl.png").is_file()
+    assert not any((tmp_path / "segment_40").glob("*.png")) and (tmp_path / "segment_40" / "summary.json").is_file()
+    assert not (tmp_path / "segment_2").exists()  # dropped
+
+
 def test_a_silent_peer_ends_the_run_cleanly_with_its_flight_saved(served, tmp_path):
     for _ in range(300):
         served.peer.step(served.hover())

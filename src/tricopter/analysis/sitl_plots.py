@@ -12,7 +12,21 @@ import numpy as np
 
 __all__ = ["is_sitl_flight", "plot_sitl"]
 
-_CHANNELS = {1: "1 front-right", 2: "2 front-left", 4: "4 rear", 7: "7 tail servo"}
+_ROLES = ("front-right", "front-left", "rear")
+
+
+def _channel_names(result) -> dict[int, str]:
+    """Each driven channel's role, from the flight's ``[sitl]`` table (its defaults when the
+    scenario recorded none): ``{channel: "4 rear"}``."""
+    table = result.scenario.get("sitl") if isinstance(result.scenario, dict) else None
+    table = table if isinstance(table, dict) else {}
+    motors, servo = table.get("motor_channels", [1, 2, 4]), table.get("servo_channel", 7)
+    if not (isinstance(motors, list) and len(motors) == 3 and all(isinstance(c, int) for c in motors)):
+        motors = [1, 2, 4]
+    names = {c: f"{c} {role}" for c, role in zip(motors, _ROLES, strict=True)}
+    if isinstance(servo, int):
+        names[servo] = f"{servo} tail servo"
+    return names
 
 
 def is_sitl_flight(result) -> bool:
@@ -29,11 +43,12 @@ def plot_sitl(result, path: Path) -> Path:
     ax_pwm = fig.add_subplot(grid[0, 0])
     ax_pos = fig.add_subplot(grid[1, 0], sharex=ax_pwm)
     ax_top = fig.add_subplot(grid[:, 1])
+    names = _channel_names(result)
     for i in range(len(result.signal_names)):
         ch = i + 1
         pwm = result.signals[:, i]
         if np.count_nonzero(pwm > 0) > 0.5 * pwm.size:  # driven (ArduPilot starts every channel at 1000)
-            ax_pwm.plot(t, pwm, lw=0.8, label=_CHANNELS.get(ch, f"{ch}"))
+            ax_pwm.plot(t, pwm, lw=0.8, label=names.get(ch, f"{ch}"))
     ax_pwm.set_ylabel("PWM from ArduPilot [µs]")
     ax_pwm.legend(fontsize=8, ncol=4)
     ax_pwm.grid(True, alpha=0.3)

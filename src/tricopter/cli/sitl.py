@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import socket
 import sys
 from pathlib import Path
 
@@ -23,39 +25,90 @@ def register(sub) -> None:
         description="tricopter sitl SCENARIO.toml [--address A] [--instance N] [--out DIR]: serve the "
         "scenario's TRUE vehicle to ArduPilot's JSON interface (UDP 9002 + 10 N) until the peer stops; "
         "tricopter sitl params SCENARIO.toml: the matching ArduPilot parameters on stdout; "
-        "tricopter sitl fly-check SCENARIO.toml: launch ArduPilot ($ARDUPILOT_SITL or --arducopter) against "
-        "the bridge and fly arm, take-off to 5 m, yaw 90 deg, land (docs/sitl.md)",
+        "tricopter sitl fly-check SCENARIO.toml [--instance N] [--out DIR]: launch ArduPilot (--arducopter, else "
+        "$ARDUPILOT_SITL, else arducopter on PATH) against the bridge and fly arm, take-off to 5 m, yaw 90 deg, "
+        "land (docs/sitl.md). The scenario needs a [sitl] table.",
     )
     p.add_argument("target", nargs="+", metavar="SCENARIO | params SCENARIO | fly-check SCENARIO")
-    p.add_argument("--address", default="127.0.0.1", help="the address to listen on (default 127.0.0.1)")
-    p.add_argument("--instance", type=bounded(int, 0, strict=False, upper=100), default=0,
-                   help="ArduPilot's -I instance: UDP port 9002 + 10 N")  # fmt: skip
-    p.add_argument("--out", help="output directory (default out/<scenario>)")
-    p.add_argument("--arducopter", help="fly-check: the arducopter binary (default $ARDUPILOT_SITL)")
+    p.add_argument("--address", default=None, help="serving: the IPv4 address to listen on (default 127.0.0.1)")
+    p.add_argument("--instance", type=bounded(int, 0, strict=False, upper=100), default=None,
+                   help="ArduPilot's -I instance: UDP port 9002 + 10 N (default 0)")  # fmt: skip
+    p.add_argument("--out", help="serving, fly-check: output directory (default out/<scenario>)")
+    p.add_argument("--arducopter", help="fly-check: the arducopter SITL program (default $ARDUPILOT_SITL)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_sitl)
 
 
+_NOT_USED = {
+    "params": ("--address", "--instance", "--out"),
+    "fly-check": ("--address",),
+    "serve": (),
+}
+"""Options a command does not use (given, they are refused rather than ignored)."""
+_WHY = {
+    "params": "it writes the parameters to stdout: redirect them to a file",
+    "fly-check": "it runs the bridge and ArduCopter on 127.0.0.1; run it in `unshare -rn` to keep them off the network",
+}
+
+
 def _cmd_sitl(args: argparse.Namespace) -> int:
     what = args.target
-    if what[0] in ("params", "fly-check"):
-        if len(what) != 2:
-            raise TricopterError(f"usage: tricopter sitl {what[0]} SCENARIO.toml (got {len(what) - 1} files)")
-        return _sitl_params(args, what[1]) if what[0] == "params" else _sitl_fly_check(args, what[1])
-    if len(what) != 1:
+    command = what[0] if what[0] in ("params", "fly-check") else "serve"
+    if command != "serve":
+        files = what[1:]
+        if len(files) != 1:
+            named = f": {', '.join(files)}" if files else ""
+            raise TricopterError(f"usage: tricopter sitl {command} SCENARIO.toml (got {len(files)} files{named})")
+    elif len(what) != 1:
         raise TricopterError(
-            f"usage: tricopter sitl SCENARIO.toml | params SCENARIO.toml | fly-check SCENARIO.toml, got {what}"
+            "usage: tricopter sitl SCENARIO.toml | params SCENARIO.toml | fly-check SCENARIO.toml, got "
+            f"{len(what)} scenarios: {', '.join(what)}"
         )
+    if args.arducopter is not None and command != "fly-check":
+        raise TricopterError(
+            f"--arducopter is used only by 'tricopter sitl fly-check', got --arducopter {args.arducopter}"
+        )
+    for option in _NOT_USED[command]:
+        value = getattr(args, option[2:])
+        if value is not None:
+            raise TricopterError(f"{option} is not used by 'tricopter sitl {command}' ({_WHY[command]}), got "
+                                 f"{option} {value}")  # fmt: skip
+    if command == "params":
+        return _sitl_params(args, what[1])
+    if command == "fly-check":
+        return _sitl_fly_check(args, what[1])
     return _sitl_serve(args, what[0])
 
 
+def _checked_address(text: str) -> str:
+    """``--address``: an IPv4 address, or a host name that resolves to one."""
+    if not text.strip():
+        raise TricopterError(f"--address must name an IPv4 address or a host, got {text!r}")
+    hint = " (give the address alone: the port is 9002 + 10 N of --instance N)" if text.count(":") == 1 else ""
+    if re.fullmatch(r"[0-9.]+", text):
+        try:
+            socket.inet_aton(text)
+            if text.count(".") == 3:
+                return text
+        except OSError:
+            pass
+        raise TricopterError(f"--address {text}: not an IPv4 address (four numbers 0-255, as 127.0.0.1)")
+    try:
+        socket.getaddrinfo(text, None, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise TricopterError(
+            f"--address {text}: not an IPv4 address or a host name that resolves to one ({reason}){hint}"
+        ) from None
+    return text
+
+
 def _sitl_params(args: argparse.Namespace, file: str) -> int:
-    from ..sim.sitl_table import SitlConfig
     from ..sitl.params import ardupilot_params, format_params
     from ..sitl.serve import load_sitl_scenario
 
     scenario = load_sitl_scenario(file)
-    params = ardupilot_params(scenario.vehicle, scenario.sitl or SitlConfig())
+    params = ardupilot_params(scenario.vehicle, scenario.sitl)
     header = (
         f"ArduPilot parameters for {file} (vehicle {scenario.vehicle.name}), from tricopter {__version__}\n"
         f"arducopter --model JSON:127.0.0.1 --defaults copter.parm,THIS_FILE (docs/sitl.md)"
@@ -69,27 +122,34 @@ def _sitl_serve(args: argparse.Namespace, file: str) -> int:
     from ..sim.interrupt import stop_requests
     from ..sitl.serve import bridge_for, load_sitl_scenario, save_flight
 
+    address = _checked_address(args.address) if args.address is not None else "127.0.0.1"
+    instance = args.instance if args.instance is not None else 0
     scenario = load_sitl_scenario(file)
     out = check_output_dir(args.out if args.out is not None else Path("out") / Path(file).stem)
-    bridge = bridge_for(scenario, args.address, args.instance)
-    try:
+    bridge = bridge_for(scenario, address, instance, warm_up=False)
+    try:  # the port first: a taken one is refused before the step compiles
         host, port = bridge.open()
     except OSError as exc:
+        named = f"--address {address} " if args.address is not None else ""
         raise TricopterError(
-            f"--address {args.address} --instance {args.instance}: cannot listen on UDP {args.address}:"
-            f"{bridge.port}: {exc.strerror or exc}"
+            f"{named}--instance {instance}: cannot listen on UDP {address}:{bridge.port}: {exc.strerror or exc}"
         ) from None
+    try:
+        bridge.warm_up()
+    except BaseException:
+        bridge.close()
+        raise
     note(
         f"serving {file} on udp {host}:{port}; start ArduPilot with: arducopter --model JSON:{host}"
-        f" -I{args.instance} --defaults copter.parm,vehicle.parm (tricopter sitl params {file} > vehicle.parm)"
+        f" -I{instance} --defaults copter.parm,vehicle.parm (tricopter sitl params {file} > vehicle.parm)"
     )
 
     def progress(stats) -> None:
         rtf = stats.as_dict()["real_time_factor"]
         note(
             f"sitl: t = {stats.sim_time_s:8.2f} s, {stats.frames} frames ({stats.duplicates} repeated, "
-            f"{stats.missed} missed, {sum(stats.not_frames.values())} not frames, {stats.restarts} restarts)"
-            + (f", {rtf:.1f}x real time" if rtf else "")
+            f"{stats.missed} missed, {stats.resyncs} gaps not stepped, {sum(stats.not_frames.values())} not frames, "
+            f"{stats.restarts} restarts)" + (f", {rtf:.1f}x real time" if rtf else "")
         )
 
     try:
@@ -99,10 +159,16 @@ def _sitl_serve(args: argparse.Namespace, file: str) -> int:
         bridge.close()
     where, paths, problem = save_with_fallback(lambda d: save_flight(bridge, scenario, d), out, "sitl")
     stats = bridge.stats
+    dropped = f", {stats.segments_dropped} dropped (see sitl.json)" if stats.segments_dropped else ""
     print(
         f"sitl ended: {reason} after {stats.frames} frames ({stats.sim_time_s:.2f} s of physics, "
-        f"{len(bridge.segments)} segment(s)); wrote {len(paths)} files under {where}"
+        f"{stats.segments_started} segment(s){dropped}); wrote {len(paths)} files under {where}"
     )
+    if stats.rate_changes:
+        note(
+            f"sitl: ArduPilot's frame rate changed {stats.rate_changes} times; each segment kept the step of its "
+            "first frame (docs/sitl.md)"
+        )
     if problem:
         note(f"error: {problem}; the results are in {where}")
         return EXIT_ELSEWHERE
@@ -110,10 +176,11 @@ def _sitl_serve(args: argparse.Namespace, file: str) -> int:
 
 
 def _sitl_fly_check(args: argparse.Namespace, file: str) -> int:
+    from ..outputs import check_output_dir
     from ..sitl.fly_check import fly_check
 
-    report = fly_check(file, arducopter=args.arducopter, out=Path(args.out) if args.out else None, notify=note)
+    out = check_output_dir(args.out) if args.out is not None else None
+    instance = args.instance if args.instance is not None else 0
+    report = fly_check(file, arducopter=args.arducopter, out=out, notify=note, instance=instance)
     print(json.dumps(report, indent=2))
     return EXIT_OK if report["passed"] else EXIT_ELSEWHERE
-
-

@@ -14,11 +14,21 @@ in its frames (world north-east-down from the home point, body forward-right-dow
 - ``timestamp``: the physics time, one step per frame.
 
 The peer can send anything. :class:`Bridge` answers a repeated frame count with the same reply
-without stepping, steps over missed frames (holding the new command), starts a new segment of the
-log from the initial state when the count goes back (ArduPilot restarted) or jumps more than
-``max_frame_jump``, counts and ignores datagrams that are not frames, and ends cleanly when the
-peer goes silent (``peer_timeout``), when interrupted, or when the physics ends the run
-(``ground_impact``, ``attitude_limit``, a non-finite state).
+without stepping; steps over missed frames (holding the new command) when the count jumps ahead
+by at most ``max_frame_jump``, and after a longer gap steps that one frame and goes on from its
+count (a ``resync``: such a gap is lost datagrams or another sender, never ArduPilot restarting);
+answers a count behind the last one with the last reply (``stale``: a late datagram) unless it is
+a restart's, at most :data:`RESTART_COUNT` (ArduPilot starts counting again from 0), which starts
+a new segment of the log from the initial state; keeps each segment's first frame rate as its
+physics step (the interface leaves the step to the physics, and ArduPilot takes its clock from the
+replies' timestamps), counting the frames whose rate changed; counts and ignores datagrams that
+are not frames; and ends cleanly when no frame has come for ``timeout_s`` (``wait_s`` before the
+first one: ``peer_timeout``, however much else arrives), when interrupted, or when the physics
+ends the run (``ground_impact``, ``attitude_limit``, a non-finite state).
+
+Memory and saving stay bounded whatever the peer does: at most :data:`MAX_SEGMENTS` segments are
+kept (when another starts, the shortest finished one, the oldest of equals, is dropped and counted),
+and a segment's log grows in chunks from a few hundred rows.
 """
 
 from __future__ import annotations
@@ -41,7 +51,16 @@ from ..state import P_W, Q_WB, V_W, W_B
 from .protocol import FRAME_16, FRAME_32, MAGIC_16, MAGIC_32, format_reply
 from .pwm import command_from_pwm_into
 
-__all__ = ["BASE_PORT", "OUT_SIZE", "Bridge", "BridgeStats", "free_instance", "sitl_frame_into"]
+__all__ = [
+    "BASE_PORT",
+    "MAX_SEGMENTS",
+    "OUT_SIZE",
+    "RESTART_COUNT",
+    "Bridge",
+    "BridgeStats",
+    "free_instance",
+    "sitl_frame_into",
+]
 
 BASE_PORT = 9002
 """ArduPilot sends instance ``N``'s frames to UDP ``9002 + 10 N``."""
@@ -49,10 +68,14 @@ OUT_SIZE = 17
 """``[t, gyro (3), accel (3), position (3), velocity (3), quaternion (4)]``."""
 _P, _V, _Q, _W = P_W.start, V_W.start, Q_WB.start, W_B.start
 _H = math.sqrt(0.5)
+_FIRST_CHUNK_ROWS = 256
 _CHUNK_ROWS = 20_000
-_RESTART_COUNT = 10
-"""A frame count behind the last one and at most this is a restart of ArduPilot; a larger one is
-a late datagram."""
+RESTART_COUNT = 10
+"""A frame count behind the last one and at most this is a restart of ArduPilot (which counts from
+0 again); a larger one is a late datagram."""
+MAX_SEGMENTS = 16
+"""Segments kept (and saved): when another starts, the shortest finished one (the oldest of equals)
+is dropped, so that a peer restarting on every other frame costs bounded memory and saving."""
 
 
 def free_instance(address: str = "127.0.0.1", first: int = 50, last: int = 200) -> int:
@@ -121,15 +144,21 @@ def sitl_frame_into(runs, sps, pwm, sig, k, stride, log, sig_log, row, home, out
 
 @dataclass
 class BridgeStats:
-    """What the peer did: frames stepped, duplicates answered, frames missed and stepped over,
-    restarts, datagrams that were not frames (by reason), segments of the log."""
+    """What the peer did: frames stepped, duplicates answered, late frames (``stale``), frames
+    missed and stepped over, gaps too long to step (``resyncs``), restarts, frames whose rate
+    changed from the one before, datagrams that were not frames (by reason), segments of the log
+    started and dropped (with their frames)."""
 
     frames: int = 0
     duplicates: int = 0
     stale: int = 0
     missed: int = 0
+    resyncs: int = 0
     restarts: int = 0
     rate_changes: int = 0
+    segments_started: int = 0
+    segments_dropped: int = 0
+    frames_dropped: int = 0
     not_frames: dict[str, int] = field(default_factory=dict)
     send_errors: int = 0
     first_frame_wall_s: float | None = None
@@ -147,8 +176,12 @@ class BridgeStats:
             "duplicates": self.duplicates,
             "stale": self.stale,
             "missed": self.missed,
+            "resyncs": self.resyncs,
             "restarts": self.restarts,
             "rate_changes": self.rate_changes,
+            "segments_started": self.segments_started,
+            "segments_dropped": self.segments_dropped,
+            "frames_dropped": self.frames_dropped,
             "not_frames": dict(self.not_frames),
             "send_errors": self.send_errors,
             "sim_time_s": self.sim_time_s,
@@ -158,9 +191,11 @@ class BridgeStats:
 
 
 class _Segment:
-    """One stretch of physics from the initial state (a new one on every peer restart)."""
+    """One stretch of physics from the initial state (a new one on every peer restart), the
+    ``number``-th the bridge started, stepping ``1 / rate_hz``."""
 
-    def __init__(self, make_run, rate_hz: int, log_rate_hz: float, n_signals: int):
+    def __init__(self, make_run, rate_hz: int, log_rate_hz: float, n_signals: int, number: int):
+        self.number = number
         packed = make_run(rate_hz)
         self.runs = np.zeros(1, dtype=packed.dtype).view(np.recarray)
         self.runs[0] = packed
@@ -177,19 +212,21 @@ class _Segment:
         self.sig = np.zeros(n_signals)  # this segment's last PWM (for its final row)
         self.result: SimResult | None = None
         self.chunks: list[tuple[np.ndarray, np.ndarray]] = []
-        self._new_chunk()
+        self._new_chunk(_FIRST_CHUNK_ROWS)
 
-    def _new_chunk(self) -> None:
-        self.log = new_records(LOG_ROW, _CHUNK_ROWS).view(np.ndarray)
-        self.sig_log = np.zeros((_CHUNK_ROWS, self.n_signals))
+    def _new_chunk(self, rows: int) -> None:
+        self.log = new_records(LOG_ROW, rows).view(np.ndarray)
+        self.sig_log = np.zeros((rows, self.n_signals))
         self.row = 0
+        self.full = rows - 2  # at this row the next period's and a final row might not fit
         self.chunks.append((self.log, self.sig_log))
 
     def room(self) -> None:
-        """A new chunk when the next row might not fit (two rows: a period's and a final one)."""
-        if self.row >= _CHUNK_ROWS - 2:
+        """A new chunk when the next row might not fit (two rows: a period's and a final one);
+        chunks grow fourfold up to ``_CHUNK_ROWS`` (a short segment costs little memory)."""
+        if self.row >= self.full:
             self.chunks[-1] = (self.log[: self.row], self.sig_log[: self.row])
-            self._new_chunk()
+            self._new_chunk(min(4 * self.log.shape[0], _CHUNK_ROWS))
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         self.chunks[-1] = (self.log[: self.row], self.sig_log[: self.row])
@@ -230,6 +267,7 @@ class Bridge:
         self.signal_names = tuple(f"pwm{i + 1}_us" for i in range(n_channels))
         self.stats = BridgeStats()
         self.segments: list[_Segment] = []
+        self.last_rate_hz: int | None = None
         self.termination = "interrupted"
         self.out = np.zeros(OUT_SIZE)
         self.pwm = np.zeros(32)
@@ -242,6 +280,7 @@ class Bridge:
         self.handle(FRAME_16.pack(MAGIC_16, 1000, 1, *([0] * 16)))
         self.segments.clear()
         self.stats = BridgeStats()
+        self.last_rate_hz = None
 
     # -- the socket -----------------------------------------------------------------------
     def open(self) -> tuple[str, int]:
@@ -281,26 +320,27 @@ class Bridge:
         seg = self.segments[-1] if self.segments else None
         if seg is not None and seg.reason != GOING_ON:
             return seg.reply  # the physics has ended: the last state, unchanged
+        jump = 1
         if seg is not None and seg.last_count is not None:
             if count == seg.last_count:
                 self.stats.duplicates += 1
                 return seg.reply
             jump = (count - seg.last_count) & 0xFFFFFFFF  # the count wraps at 2^32
             if jump > 0x7FFFFFFF:  # behind the last frame
-                if count > _RESTART_COUNT:  # a late or reordered datagram: not a frame to fly
+                if count > RESTART_COUNT:  # a late or reordered datagram: not a frame to fly
                     self.stats.stale += 1
                     return seg.reply
                 self.stats.restarts += 1  # ArduPilot restarted: its count starts again near 0
                 seg = None
-            elif jump > self.sitl.max_frame_jump:
-                self.stats.restarts += 1
-                seg = None
-            elif rate != seg.rate_hz:
-                self.stats.rate_changes += 1
-                seg = None
+            elif jump > self.sitl.max_frame_jump:  # not ArduPilot restarting: step this frame, go on
+                self.stats.resyncs += 1
+                jump = 1
+        if rate != self.last_rate_hz:
+            if self.last_rate_hz is not None:
+                self.stats.rate_changes += 1  # the segment keeps its step (the module docstring)
+            self.last_rate_hz = rate
         if seg is None:
-            seg = _Segment(self.make_run, rate, self.sitl.log_rate_hz, len(self.sig))
-            self.segments.append(seg)
+            seg = self._new_segment(rate)
             jump = 1
         pwm = self.pwm
         pwm[:channels] = np.frombuffer(data, dtype="<u2", count=channels, offset=8)
@@ -324,6 +364,19 @@ class Bridge:
         seg.reply = format_reply(self.out)
         return seg.reply
 
+    def _new_segment(self, rate_hz: int) -> _Segment:
+        """A segment from the initial state, after dropping the shortest finished one (the oldest
+        of equals) when :data:`MAX_SEGMENTS` are kept already."""
+        if len(self.segments) >= MAX_SEGMENTS:
+            i = min(range(len(self.segments)), key=lambda j: (self.segments[j].k, j))
+            gone = self.segments.pop(i)
+            self.stats.segments_dropped += 1
+            self.stats.frames_dropped += gone.k
+        self.stats.segments_started += 1
+        seg = _Segment(self.make_run, rate_hz, self.sitl.log_rate_hz, len(self.sig), self.stats.segments_started)
+        self.segments.append(seg)
+        return seg
+
     # -- the loop ---------------------------------------------------------------------------
     def serve(
         self,
@@ -331,15 +384,22 @@ class Bridge:
         progress: Callable[[BridgeStats], None] | None = None,
         max_frames: int | None = None,
     ) -> str:
-        """Answer frames until the peer goes silent, ``stop()`` turns true, the physics ends the
+        """Answer frames until no frame has come for ``timeout_s`` (``wait_s`` before the first;
+        datagrams that are not frames do not count), ``stop()`` turns true, the physics ends the
         run, or ``max_frames`` have been stepped; returns the termination reason."""
         sock = self.sock
-        assert sock is not None, "open() first"
+        if sock is None:
+            raise RuntimeError("Bridge.serve: open() the socket first")
         sock.settimeout(0.2)
         started = time.monotonic()
         last_frame = None
         last_report = started
         recv, send, handle, monotonic = sock.recvfrom, sock.sendto, self.handle, time.monotonic
+        wait_s, timeout_s = self.sitl.wait_s, self.sitl.timeout_s
+
+        def silent(now: float) -> bool:
+            return now - started > wait_s if last_frame is None else now - last_frame > timeout_s
+
         n = 0
         while True:
             n += 1
@@ -351,17 +411,16 @@ class Bridge:
                 if progress is not None and now - last_report >= 2.0:
                     progress(self.stats)
                     last_report = now
+                if silent(now):  # only datagrams that are not frames for too long
+                    self.termination = "peer_timeout"
+                    break
             try:
                 data, peer = recv(4096)
             except TimeoutError:
-                now = monotonic()
                 if stop is not None and stop():
                     self.termination = "interrupted"
                     break
-                if last_frame is None and now - started > self.sitl.wait_s:
-                    self.termination = "peer_timeout"
-                    break
-                if last_frame is not None and now - last_frame > self.sitl.timeout_s:
+                if silent(monotonic()):
                     self.termination = "peer_timeout"
                     break
                 continue
@@ -372,6 +431,9 @@ class Bridge:
                 continue
             reply = handle(data)
             if reply is None:
+                if last_frame is not None and silent(monotonic()):
+                    self.termination = "peer_timeout"
+                    break
                 continue
             last_frame = monotonic()
             if self.stats.first_frame_wall_s is None:

@@ -1,7 +1,8 @@
 """The ArduPilot parameters that match a scenario's vehicle: ``tricopter sitl params``.
 
 ArduCopter flies a tricopter with ``FRAME_CLASS = 7``: motors on the channels of the ``[sitl]``
-table (functions 33, 34 and 36: front-right, front-left, rear), the tail servo with function 39
+table (functions 33, 34 and 36: front-right, front-left, rear; ``SERVO_32_ENABLE = 1`` when one of
+the channels is above 16), the tail servo with function 39
 and its PWM range and reversal, ``MOT_YAW_SV_ANGLE`` the vehicle's tilt limit (ArduPilot's range
 5–80°), the motor PWM range, ``MOT_THST_EXPO``, ``MOT_SPIN_MIN`` and ``MOT_SPIN_MAX`` the ESC
 model's own (so that ArduPilot's thrust linearisation is exact, :mod:`tricopter.sim.sitl_table`),
@@ -31,6 +32,8 @@ def ardupilot_params(vehicle: VehicleParams, sitl: SitlConfig) -> dict[str, floa
     hover = sum((w / vehicle.rotor.speed_max_radps) ** 2 for w in op.omega_radps) / 3.0
     params: dict[str, float] = {"FRAME_CLASS": 7, "FRAME_TYPE": 0}
     used = set(sitl.motor_channels) | {sitl.servo_channel}
+    if max(used) > 16:  # ArduPilot sends channels 17-32 only in its 32-channel frames
+        params["SERVO_32_ENABLE"] = 1
     for ch in (1, 2, 3, 4):
         if ch not in used:
             params[f"SERVO{ch}_FUNCTION"] = 0
