@@ -30,6 +30,20 @@ from .geometry import arrow_scales, disc_B, disc_radius_m, rotor_normals_B, to_w
 __all__ = ["ReplayFigure", "ffmpeg_available"]
 
 
+class _PaletteGifWriter(PillowWriter):
+    """Matplotlib's GIF writer, keeping each frame as the palette image the GIF will store (one
+    byte a pixel, a third of the RGB frame it would keep until the end): the same file, in a third
+    of the memory."""
+
+    def grab_frame(self, **savefig_kwargs):
+        super().grab_frame(**savefig_kwargs)
+        frame = self._frames[-1]
+        if frame.mode == "RGB":  # as Pillow's GIF encoder converts it when it saves
+            from PIL import Image
+
+            self._frames[-1] = frame.convert("P", palette=Image.Palette.ADAPTIVE)
+
+
 def ffmpeg_available() -> bool:
     """Whether matplotlib can write MP4 here (an ``ffmpeg`` on the PATH)."""
     return shutil.which(matplotlib.rcParams["animation.ffmpeg_path"]) is not None
@@ -178,7 +192,7 @@ class ReplayFigure:
         if fmt == "mp4":
             writer = FFMpegWriter(fps=self.flight.fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
         else:
-            writer = PillowWriter(fps=self.flight.fps)
+            writer = _PaletteGifWriter(fps=self.flight.fps)
         n = self.flight.n_frames
 
         def update(k):

@@ -30,9 +30,9 @@ _SCENARIOS = Path(__file__).resolve().parents[3] / "scenarios"
 MAX_FRAMES = 6000
 """The most frames one replay holds: four minutes at 25 frames/s (the whole 200 s Jin & Xian
 experiment at 25 frames/s fits). Matplotlib draws about ten GIF frames a second and a GIF keeps
-every frame in memory until it is written (about 0.9 MB each at 720 x 405 px), so a bound is
-what stands between a mistyped ``--speed 1e-9`` and hours of drawing or a machine out of
-memory."""
+every frame in memory until it is written (0.3 MB each at 720 x 405 px as palette images: 1.8 GB
+at the bound), so a bound is what stands between a mistyped ``--speed 1e-9`` and hours of drawing
+or a machine out of memory."""
 
 
 @dataclass(frozen=True)
