@@ -68,6 +68,8 @@ def test_golden_run_is_reproduced(stored, name):
     case = META[name]
     # the tables were recorded with the backend key of the time, which issue 10 removed
     table = {k: v for k, v in copy.deepcopy(case["table"]).items() if k != "backend"}
+    # recorded before the kinds had free-flight designs: every run flew the papers' design
+    table["controller"]["design"] = "paper"
     scenario = scenario_from_table(table, base_dir=ROOT / "scenarios")
     result = run_scenario(scenario, seed=case["seed"])
     assert result.termination == case["termination"]

@@ -300,10 +300,20 @@ def test_tracking_cli_writes_the_suite(tmp_path):
 
 
 # -- the inner kinds under the position loop --------------------------------------------------
-@pytest.mark.parametrize(("kind", "bandwidth"), [("cascaded_pid", 0.5), ("adaptive_st", 0.4), ("lqg", 0.2),
-                                                 ("pid", 0.1), ("hinf", 0.1)])  # fmt: skip
-def test_each_kind_brings_its_outer_bandwidth_and_a_file_can_override_it(kind, bandwidth):
-    table = with_changes(MISSION, **{"controller.kind": kind})
+@pytest.mark.parametrize(
+    ("kind", "design", "bandwidth"),
+    [
+        ("cascaded_pid", "free_flight", 0.5),
+        ("cascaded_pid", "paper", 0.5),
+        ("adaptive_st", "paper", 0.4),
+        ("lqg", "paper", 0.2),
+        ("pid", "paper", 0.1),
+        ("pid", "free_flight", 0.5),
+        ("hinf", "paper", 0.1),
+    ],
+)
+def test_each_kind_brings_its_outer_bandwidth_and_a_file_can_override_it(kind, design, bandwidth):
+    table = with_changes(MISSION, **{"controller.kind": kind, "controller.design": design})
     assert scenario_from_table(table).position_gains.bandwidth_hz == bandwidth
     table["position_control"] = {"bandwidth_hz": 0.33}
     assert scenario_from_table(table).position_gains.bandwidth_hz == 0.33

@@ -26,8 +26,12 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_linearize)
 
-    p = sub.add_parser("design", help="rebuild a controller design from code and report it")
-    p.add_argument("what", choices=("hinf",), help="which design")
+    p = sub.add_parser("design", help="a kind's design on a vehicle: gains, poles, crossovers and margins")
+    p.add_argument("what", choices=("hinf", "pid"), help="which kind")
+    p.add_argument(
+        "--mount", choices=("testbed", "free"), default="testbed",
+        help="testbed: the paper's design (default); free: the free-flight design",
+    )  # fmt: skip
     p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
     p.add_argument(
         "--rate-hz", type=bounded(float, 1.0, strict=False, upper=1e5), default=500.0, help="control rate (Hz)"
@@ -88,14 +92,24 @@ def _cmd_linearize(args: argparse.Namespace) -> int:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from ..control.hinf import HinfConfig, design_hinf, design_to_dict, format_design
+    from ..control.registry import CONTROLLER_KINDS
 
     params = load_vehicle_arg(args.vehicle)
-    design = design_hinf(params, HinfConfig(), args.rate_hz)
-    if args.json:
-        print(json.dumps(design_to_dict(design), indent=2))
+    design = "paper" if args.mount == "testbed" else "free_flight"
+    kind = CONTROLLER_KINDS[args.what]
+    config = kind.free_flight if design == "free_flight" and kind.free_flight is not None else None
+    if args.what == "hinf":
+        from ..control.hinf import HinfConfig, design_hinf, design_to_dict, format_design
+
+        result = design_hinf(params, config or HinfConfig(), args.rate_hz)
+        report, text = design_to_dict(result), format_design(result)
     else:
-        print(format_design(design))
+        from ..control.pid import ChannelPIDGains
+        from ..control.pid_report import format_pid_design, pid_design_report
+
+        report = pid_design_report(params, config or ChannelPIDGains(), args.rate_hz, design)
+        text = format_pid_design(report)
+    print(json.dumps(report, indent=2) if args.json else text)
     return 0
 
 

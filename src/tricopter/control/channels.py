@@ -18,7 +18,7 @@ import numpy as np
 from ..allocation import MIXER, MixerModel, allocate_core
 from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA
-from ..rotation import euler_rates_core, wrap_angle_core
+from ..rotation import euler_rate_matrix_core, euler_rate_matrix_dot_core, euler_rates_core, wrap_angle_core
 from ..state import INPUT_SIZE
 
 __all__ = [
@@ -32,6 +32,8 @@ __all__ = [
     "channel_errors",
     "channel_errors_into",
     "channel_mixer_record",
+    "euler_accelerations_of_torques",
+    "torques_of_euler_accelerations_into",
 ]
 
 I_YAW = 2
@@ -46,6 +48,7 @@ CHANNEL_MIXER = np.dtype(
         ("mass_kg", "f8"),  # of the nominal vehicle
         ("gravity_mps2", "f8"),
         ("J_kgm2", "f8", (3, 3)),
+        ("J_inv_per_kgm2", "f8", (3, 3)),
     ],
     align=True,
 )
@@ -57,6 +60,7 @@ def channel_mixer_record(model: VehicleParams, mixer: MixerModel) -> np.record:
     rec.mixer = mixer.record
     rec.mass_kg, rec.gravity_mps2 = model.mass_kg, model.gravity_mps2
     rec.J_kgm2[:] = model.J
+    rec.J_inv_per_kgm2[:] = np.linalg.inv(model.J)
     return rec
 
 
@@ -81,6 +85,42 @@ def channel_errors_into(y, ref, err, rate):
     rate[1] = ref[5] - r1
     rate[2] = ref[6] - r2
     rate[3] = ref[7] - y[11]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def torques_of_euler_accelerations_into(cm, y, acc, effort):
+    """The body torques ``effort[0:3]`` (N m, before the gyroscopic term) that give the Euler-angle
+    accelerations ``acc[0:3]`` at the measured attitude and rates, with the nominal inertia.
+
+    1. ``eta_dot = Psi^{-1} w_B`` (the measured Euler rates),
+    2. ``w_dot_B = Psi acc + Psi_dot eta_dot`` (the derivative of ``w_B = Psi eta_dot``),
+    3. ``tau = J w_dot_B``.
+    """
+    roll, pitch = y[0], y[1]
+    d0, d1, d2 = euler_rates_core(roll, pitch, y[3], y[4], y[5])
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = euler_rate_matrix_core(roll, pitch)
+    q0, q1, q2, q3, q4, q5, q6, q7, q8 = euler_rate_matrix_dot_core(roll, pitch, d0, d1)
+    w0 = p0 * acc[0] + p1 * acc[1] + p2 * acc[2] + (q0 * d0 + q1 * d1 + q2 * d2)
+    w1 = p3 * acc[0] + p4 * acc[1] + p5 * acc[2] + (q3 * d0 + q4 * d1 + q5 * d2)
+    w2 = p6 * acc[0] + p7 * acc[1] + p8 * acc[2] + (q6 * d0 + q7 * d1 + q8 * d2)
+    J = cm.J_kgm2
+    for k in range(3):
+        effort[k] = J[k, 0] * w0 + J[k, 1] * w1 + J[k, 2] * w2
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def euler_accelerations_of_torques(cm, y, t0, t1, t2):
+    """The Euler-angle accelerations the body torques ``(t0, t1, t2)`` give at the measured attitude
+    and rates (the inverse of :func:`torques_of_euler_accelerations_into`): ``Psi^{-1} (J^{-1} tau -
+    Psi_dot eta_dot)``."""
+    roll, pitch = y[0], y[1]
+    d0, d1, d2 = euler_rates_core(roll, pitch, y[3], y[4], y[5])
+    q0, q1, q2, q3, q4, q5, q6, q7, q8 = euler_rate_matrix_dot_core(roll, pitch, d0, d1)
+    Ji = cm.J_inv_per_kgm2
+    w0 = Ji[0, 0] * t0 + Ji[0, 1] * t1 + Ji[0, 2] * t2 - (q0 * d0 + q1 * d1 + q2 * d2)
+    w1 = Ji[1, 0] * t0 + Ji[1, 1] * t1 + Ji[1, 2] * t2 - (q3 * d0 + q4 * d1 + q5 * d2)
+    w2 = Ji[2, 0] * t0 + Ji[2, 1] * t1 + Ji[2, 2] * t2 - (q6 * d0 + q7 * d1 + q8 * d2)
+    return euler_rates_core(roll, pitch, w0, w1, w2)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

@@ -72,17 +72,10 @@ from .hinf_config import (
     HinfWeights,
     read_config,
 )
-from .hinf_design import (
-    ChannelDesign,
-    HinfDesign,
-    LoopMargins,
-    design_fits,
-    design_hinf,
-    generalized_plant,
-    loop_margins,
-)
+from .hinf_design import ChannelDesign, HinfDesign, design_fits, design_hinf, generalized_plant
 from .hinf_report import design_to_dict, format_design
 from .kinds import ControllerKind
+from .margins import LoopMargins, loop_margins
 
 if TYPE_CHECKING:
     import control

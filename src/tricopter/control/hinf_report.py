@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from .._lazy import lazy_import
-from .hinf_design import ChannelDesign, HinfDesign, LoopMargins
+from .hinf_design import ChannelDesign, HinfDesign
+from .margins import LoopMargins
 
 control = lazy_import("control")  # python-control: loaded when first used
 

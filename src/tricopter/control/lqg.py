@@ -29,13 +29,12 @@ import numpy as np
 from .._lazy import lazy_import
 from .._schema import TableReader
 from ..allocation import MixerModel
-from ..dynamics.linearize import EulerLayout, linearize
-from ..dynamics.plant import Mount
 from ..errors import ParameterError
 from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA, REF_ACC
-from ..state import N_ROTORS
 from .base import CompiledController, KindKernels
+from .channel_model import CHANNEL_NAMES as _CHANNEL_NAMES
+from .channel_model import channel_plants
 from .channels import CHANNEL_MIXER, channel_command_into, channel_errors_into, channel_mixer_record
 from .kinds import ControllerKind, read_gains, within
 
@@ -55,9 +54,7 @@ __all__ = [
     "update",
 ]
 
-_FORCE_Z, _TORQUE = 2, slice(3, 6)
 _ACC = REF_ACC.start
-_CHANNEL_NAMES = ("roll", "pitch", "yaw", "altitude")
 
 
 @dataclass(frozen=True)
@@ -136,16 +133,10 @@ def _design_channel(b: float, lag_s: float, dt: float, i: int, gains: LQGGains) 
 
 
 def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> list[ChannelDesign]:
-    """Discrete LQG per channel from the linearization of ``model`` at hover (test-bed trim)."""
-    lin = linearize(model, mount=Mount.TESTBED, disturbance_inputs=True)
-    L = EulerLayout
-    n_cmd = N_ROTORS + 1
-    rate_rows = np.arange(L.SIZE)[L.EULER_RATE]
-    b = [lin.B[rate_rows[i], n_cmd + np.arange(6)[_TORQUE][i]] for i in range(3)]
-    b.append(lin.B[L.V_W.start + 2, n_cmd + _FORCE_Z])
-    motor_lag = -1.0 / lin.A[L.OMEGA.start, L.OMEGA.start]
-    servo_lag = -1.0 / lin.A[L.I_TILT, L.I_TILT]
-    lags = (motor_lag, motor_lag, servo_lag, motor_lag)
+    """Discrete LQG per channel on the design plants of ``model``
+    (:func:`~tricopter.control.channel_model.channel_plants`)."""
+    plants = channel_plants(model)
+    b, lags = plants.b, plants.lag_s
     dt = 1.0 / rate_hz
     out = []
     for i in range(N_ETA):

@@ -13,10 +13,12 @@ from dataclasses import dataclass
 from functools import cache
 
 import control
+import numpy as np
 
+from ..errors import ParameterError
 from .loop_metrics import loop_metrics
 
-__all__ = ["PidGains", "pid_controller", "tuned_pid_gains"]
+__all__ = ["PidGains", "actuator_pole_gains", "pid_controller", "tuned_pid_gains"]
 
 
 @dataclass(frozen=True)
@@ -97,3 +99,56 @@ def tuned_pid_gains(b: float, order: int, settling_s: float = 2.0, filter_ratio:
         return PidGains(math.log(50.0) / (settling_s * b), 0.0, 0.0, filter_ratio)
     w = _unit_pid_settling_s(filter_ratio) / settling_s
     return PidGains(1.9 * w**2 / b, 0.5 * w**3 / b, 2.3 * w / b, filter_ratio)
+
+
+def actuator_pole_gains(
+    lag_s: float, integral_radps: float, pair_radps: float, pair_damping: float
+) -> tuple[PidGains, float]:
+    """The PID on ``1/(s² (tau s + 1))`` (derivative on the measured rate) with every closed-loop
+    pole placed, and the set-point weight that cancels the slowest.
+
+    1. The loop's characteristic polynomial is ``tau s⁴ + s³ + kd s² + kp s + ki``: its poles sum to
+       ``-1/tau`` whatever the gains, so three are chosen and the lag places the fourth.
+    2. Chosen: the integral's pole ``-z``, and a pair ``-w (zeta ± j sqrt(1 - zeta²))``; the fourth
+       is ``-p4`` with ``p4 = 1/tau - z - 2 zeta w``. With ``(s + p4)(s² + 2 zeta w s + w²) = s³ + a2 s²
+       + a1 s + a0``: ``kd = tau (a1 + z a2)``, ``kp = tau (a0 + z a1)``, ``ki = tau z a0``.
+    3. A set point entering the proportional term weighted by ``beta = a0 / (a0 + z a1)`` makes the
+       zero of ``beta kp s + ki`` fall on ``-z``: the response to a set point the reference's
+       feed-forward does not carry is ``a0 / (s³ + a2 s² + a1 s + a0)``, with no slow tail.
+
+    Parameters
+    ----------
+    lag_s : float
+        The actuator's time constant ``tau`` (s).
+    integral_radps : float
+        ``z`` (rad/s).
+    pair_radps : float
+        ``w`` (rad/s).
+    pair_damping : float
+        ``zeta``.
+
+    Returns
+    -------
+    gains : PidGains
+        For an acceleration output (a plant gain of 1).
+    beta : float
+        The set-point weight of step 3.
+
+    Raises
+    ------
+    ParameterError
+        When the lag leaves no room for the chosen poles (``p4 <= z``).
+    """
+    z, w, zeta, tau = float(integral_radps), float(pair_radps), float(pair_damping), float(lag_s)
+    p4 = 1.0 / tau - z - 2.0 * zeta * w
+    if not p4 > z:
+        raise ParameterError(
+            f"the actuator lag {tau:.4g} s puts the fourth pole at {p4:.4g} rad/s: the poles of a PID on this "
+            f"channel sum to -1/lag = {-1.0 / tau:.4g} rad/s, so integral_pole_radps + 2 pair_damping pair_radps "
+            f"= {z + 2.0 * zeta * w:.4g} must stay below {1.0 / tau - z:.4g} (got integral_pole_radps = {z:g}, "
+            f"pair_radps = {w:g}, pair_damping = {zeta:g})"
+        )
+    root = w * complex(-zeta, math.sqrt(max(1.0 - zeta**2, 0.0)))
+    _, a2, a1, a0 = np.poly([-p4, root, root.conjugate()]).real
+    kd, kp, ki = tau * (a1 + z * a2), tau * (a0 + z * a1), tau * z * a0
+    return PidGains(float(kp), float(ki), float(kd)), float(a0 / (a0 + z * a1))

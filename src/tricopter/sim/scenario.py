@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .._schema import TableReader, merge_tables
+from ..control.kinds import DESIGNS
 from ..control.position import PositionGains
 from ..control.registry import CONTROLLER_KINDS
 from ..disturbances.models import MAX_DISTURBANCES, DisturbanceSet, DrydenWind, GustWind, Push, SteadyWind, WrenchWindow
@@ -111,6 +112,9 @@ class Scenario:
     position_gains : PositionGains
     sitl : SitlConfig or None
         The ``[sitl]`` table: the actuator side ArduPilot assumes, for ``tricopter sitl``.
+    controller_design : str
+        ``[controller] design``: ``"paper"`` (the published design) or ``"free_flight"``
+        (:data:`~tricopter.control.kinds.DESIGNS`).
     """
 
     vehicle: VehicleParams
@@ -132,6 +136,7 @@ class Scenario:
     trajectory: Trajectory | None = None
     position_gains: PositionGains = field(default_factory=PositionGains)
     sitl: SitlConfig | None = None
+    controller_design: str = "paper"
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -499,9 +504,11 @@ def scenario_from_table(
         v_tab = table.get("vehicle") if isinstance(table.get("vehicle"), dict) else {}
         base_ref = {k: v for k, v in v_tab.items() if k in ("preset", "file")}
         model = _read_vehicle_ref(TableReader(base_ref, "controller.model", issues), base, "controller.model")
+    # documented default: the published design on the test bed, the free-flight one in free flight
+    design = c.string("design", "paper" if mount_name == "testbed" else "free_flight", choices=DESIGNS)
     config = None
-    if kind is not None:
-        config = CONTROLLER_KINDS[kind].read(c)
+    if kind is not None and design is not None:
+        config = CONTROLLER_KINDS[kind].read_config(c, design)
     c.finish()
 
     end = (duration, r.where("duration_s"))
@@ -511,7 +518,8 @@ def scenario_from_table(
         start = initial.position_m if initial is not None else None
         trajectory_table = r.table("trajectory")
         trajectory = read_trajectory(trajectory_table, duration, start)
-        bandwidth = CONTROLLER_KINDS[kind].position_bandwidth_hz if kind is not None else PositionGains.bandwidth_hz
+        known = kind is not None and design is not None
+        bandwidth = CONTROLLER_KINDS[kind].position_bandwidth(design) if known else PositionGains.bandwidth_hz
         position_gains = read_position_gains(r.table("position_control"), bandwidth)
         if r.has("reference"):
             r.add_issue(
@@ -595,6 +603,7 @@ def scenario_from_table(
         controller_model=model,
         controller_kind=kind,
         controller_config=config,
+        controller_design=design,
         mount=_MOUNTS[mount_name],
         sim=SimConfig(duration_s=duration, dt_s=dt, control_rate_hz=rate),
         seed=seed,
