@@ -17,6 +17,8 @@ from tricopter.control.channels import (
     euler_accelerations_of_torques,
     torques_of_euler_accelerations_into,
 )
+from tricopter.control.lqg import FREE_FLIGHT as LQG_FREE_FLIGHT
+from tricopter.control.lqg import LQGController, LQGGains
 from tricopter.control.margins import loop_margins
 from tricopter.control.pid import FREE_FLIGHT, ChannelPID, ChannelPIDGains
 from tricopter.control.pid_design import actuator_pole_gains
@@ -59,21 +61,44 @@ def test_a_scenario_whose_pid_poles_do_not_fit_names_the_channel():
         check_flyable(scenario_from_table(table))
 
 
+def _free_flight_controller(kind: str):
+    if kind == "pid":
+        return ChannelPID(JIN, FREE_FLIGHT, 500.0)
+    return LQGController(JIN, LQG_FREE_FLIGHT, 500.0)
+
+
+@pytest.mark.parametrize("kind", ["pid", "lqg"])
 @pytest.mark.parametrize("name", CHANNEL_NAMES)
-def test_the_free_flight_pid_has_margins_on_every_channel(name):
-    ctrl = ChannelPID(JIN, FREE_FLIGHT, 500.0)
-    m = loop_margins(ctrl.loops()[name])
+def test_the_free_flight_designs_have_margins_on_every_channel(kind, name):
+    m = loop_margins(_free_flight_controller(kind).loops()[name])
     assert m.phase_margin_deg >= 30.0, m
     assert m.gain_margin_db >= 6.0, m
     if name in ("roll", "pitch"):
         assert m.crossover_radps >= 10.0, m  # room for a 0.5 Hz position loop in front
 
 
-def test_the_paper_pid_is_the_yang_design_unchanged():
+def test_the_paper_designs_are_the_yang_designs_unchanged():
     paper = ChannelPID(JIN, ChannelPIDGains(), 500.0)
     assert all(beta == 1.0 for _, beta in paper.design)
     assert not paper.params.euler_coupling
     assert np.all(paper.params.setpoint_weight == 1.0)
+    lqg = LQGController(JIN, LQGGains(), 500.0)
+    assert not lqg.params.reference_free and not lqg.params.euler_coupling
+    assert np.all(lqg.params.setpoint_weight == 1.0)
+
+
+def test_the_lqg_set_point_weight_cancels_the_integrator_pole():
+    """The weighted set point's zero ``-Ki/(K0 weight)`` sits on the integrator's closed-loop pole,
+    the slowest real eigenvalue of the augmented regulator ``A - B K`` the design reports."""
+    ctrl = LQGController(JIN, LQG_FREE_FLIGHT, 500.0)
+    dt = 1 / 500.0
+    for i, ch in enumerate(ctrl.channels):
+        K = np.asarray(ch.K).reshape(-1)
+        regulator = np.log(ch.closed_loop_poles[:4].astype(complex)) / dt
+        slowest = -regulator[np.abs(regulator.imag) < 1e-9].real.max()
+        weight = ctrl.params.setpoint_weight[i]
+        assert K[3] / (K[0] * weight) == pytest.approx(slowest, rel=1e-9)
+        assert ctrl.params.setpoint_gain[i] == pytest.approx(1 - math.exp(-K[3] / K[0] * dt), rel=1e-12)
 
 
 # -- Euler accelerations and body torques ----------------------------------------------------------
@@ -163,7 +188,9 @@ def test_the_free_flight_pid_follows_a_roll_step_as_its_design_says():
 
 
 # -- flying the tracking cases --------------------------------------------------------------------
-@pytest.mark.parametrize(("case", "kind"), [("circle", "pid"), ("yaw_turn", "pid")])
+@pytest.mark.parametrize(
+    ("case", "kind"), [("circle", "pid"), ("yaw_turn", "pid"), ("circle", "lqg"), ("hover_wind", "lqg")]
+)
 def test_the_free_flight_design_flies_the_tracking_case(case, kind):
     path = tracking.suite_dir() / f"{case}.toml"
     table = copy.deepcopy(read_toml(path))
@@ -171,7 +198,7 @@ def test_the_free_flight_design_flies_the_tracking_case(case, kind):
     scenario = scenario_from_table(table, base_dir=path.parent)
     metrics = tracking.fly_case((case, kind, scenario))["metrics"]
     assert metrics["termination_reason"] == "completed"
-    goal = {"circle": ("rms_pos_m", 0.02), "yaw_turn": ("max_pos_m", 0.12)}[case]
+    goal = {"circle": ("rms_pos_m", 0.02), "yaw_turn": ("max_pos_m", 0.12), "hover_wind": ("rms_pos_m", 0.025)}[case]
     assert metrics[goal[0]] <= goal[1], metrics
 
 
@@ -188,3 +215,6 @@ def test_design_pid_reports_the_free_flight_margins(capsys):
     assert [-3.0, 0.0] == pytest.approx(roll["closed_loop_poles"][0], abs=1e-6)  # the integral's pole
     assert main(["design", "pid"]) == 0
     assert "paper design (settling" in capsys.readouterr().out
+    assert main(["design", "lqg", "--mount", "free", "--json"]) == 0
+    lqg = json.loads(capsys.readouterr().out)["channels"]["roll"]
+    assert lqg["phase_margin_deg"] >= 30.0 and 0.0 < lqg["setpoint_weight"] < 1.0

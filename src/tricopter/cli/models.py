@@ -27,7 +27,7 @@ def register(sub) -> None:
     p.set_defaults(func=_cmd_linearize)
 
     p = sub.add_parser("design", help="a kind's design on a vehicle: gains, poles, crossovers and margins")
-    p.add_argument("what", choices=("hinf", "pid"), help="which kind")
+    p.add_argument("what", choices=("hinf", "lqg", "pid"), help="which kind")
     p.add_argument(
         "--mount", choices=("testbed", "free"), default="testbed",
         help="testbed: the paper's design (default); free: the free-flight design",
@@ -104,11 +104,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
         result = design_hinf(params, config or HinfConfig(), args.rate_hz)
         report, text = design_to_dict(result), format_design(result)
     else:
+        from ..control.design_report import design_report, format_design_report
+        from ..control.lqg import LQGGains
         from ..control.pid import ChannelPIDGains
-        from ..control.pid_report import format_pid_design, pid_design_report
 
-        report = pid_design_report(params, config or ChannelPIDGains(), args.rate_hz, design)
-        text = format_pid_design(report)
+        default = ChannelPIDGains() if args.what == "pid" else LQGGains()
+        report = design_report(args.what, params, config or default, args.rate_hz, design)
+        text = format_design_report(report)
     print(json.dumps(report, indent=2) if args.json else text)
     return 0
 

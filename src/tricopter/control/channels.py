@@ -33,6 +33,7 @@ __all__ = [
     "channel_errors_into",
     "channel_mixer_record",
     "euler_accelerations_of_torques",
+    "setpoint_errors_into",
     "torques_of_euler_accelerations_into",
 ]
 
@@ -85,6 +86,32 @@ def channel_errors_into(y, ref, err, rate):
     rate[1] = ref[5] - r1
     rate[2] = ref[6] - r2
     rate[3] = ref[7] - y[11]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def setpoint_errors_into(weight, gain, lp, first, ref, dt, err, out):
+    """The errors of the set points the proportional and integral terms see, into ``out`` (4).
+
+    A set point the reference's feed-forward does not carry is weighted: with ``l`` following the
+    feed-forward rate exactly and the rest through the pole ``c`` (``gain = 1 - exp(-c dt)``),
+
+    1. ``r_f = r - (1 - weight) (r - l)`` (yaw differences wrapped), ``out = err - (r - r_f)``,
+    2. ``l <- l + dt r'_ff + gain (r - l)``,
+
+    which is the filter ``(weight s + c) / (s + c)`` on that part of the set point, and nothing
+    on a set point the feed-forward carries. ``weight = 1`` passes every set point as it is.
+    ``first``: ``l`` starts at the set point (the caller says when).
+    """
+    for i in range(N_ETA):
+        if first:
+            lp[i] = ref[i]
+        d = ref[i] - lp[i]
+        if i == I_YAW:
+            d = wrap_angle_core(d)
+        out[i] = err[i] - (1.0 - weight[i]) * d
+        lp[i] += dt * ref[N_ETA + i] + gain[i] * d
+        if i == I_YAW:
+            lp[i] = wrap_angle_core(lp[i])
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

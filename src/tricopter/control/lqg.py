@@ -32,16 +32,28 @@ from ..allocation import MixerModel
 from ..errors import ParameterError
 from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA, REF_ACC
+from ..rotation import wrap_angle_core
 from .base import CompiledController, KindKernels
 from .channel_model import CHANNEL_NAMES as _CHANNEL_NAMES
 from .channel_model import channel_plants
-from .channels import CHANNEL_MIXER, channel_command_into, channel_errors_into, channel_mixer_record
+from .channels import (
+    CHANNEL_MIXER,
+    I_ALT,
+    I_YAW,
+    channel_command_into,
+    channel_errors_into,
+    channel_mixer_record,
+    euler_accelerations_of_torques,
+    setpoint_errors_into,
+    torques_of_euler_accelerations_into,
+)
 from .kinds import ControllerKind, read_gains, within
 
 control = lazy_import("control")  # python-control: loaded when first used
 _scipy_linalg = lazy_import("scipy.linalg")
 
 __all__ = [
+    "FREE_FLIGHT",
     "LQG_CHANNEL",
     "LQG_KIND",
     "LQG_PARAMS",
@@ -49,8 +61,10 @@ __all__ = [
     "ChannelDesign",
     "LQGController",
     "LQGGains",
+    "compensator",
     "design_channels",
     "reset",
+    "setpoint_weighting",
     "update",
 ]
 
@@ -75,6 +89,19 @@ class LQGGains:
         Measurement noise of the output (rad, rad, rad, m).
     meas_rate_std : tuple of 4 float
         Measurement noise of the rate (rad/s, m/s).
+    reference_free_observer : bool
+        Off (the paper design): the observer estimates the errors ``[y - r, y_dot - r_dot, a]``, so
+        a set point the feed-forward does not carry enters it as a jump of the measurement and its
+        slow mode (the actuator's estimate) shows in the response. On: it estimates ``[y, y_dot,
+        a]`` from the measurements alone and the regulator acts on the estimate minus the set point.
+    setpoint_weighting : bool
+        The set point of the proportional and integral terms through the filter whose zero cancels
+        the regulator's integrator pole (:func:`~tricopter.control.channels.setpoint_errors_into`,
+        weight ``(Ki/K0) / p_i`` with ``K0``, ``Ki`` the gains on the error and its integral and
+        ``-p_i`` the integrator's closed-loop pole).
+    euler_coupling : bool
+        The Euler accelerations turned into body torques through the kinematics and the full
+        nominal inertia (:func:`~tricopter.control.channels.torques_of_euler_accelerations_into`).
     """
 
     y_max: tuple[float, float, float, float] = field(default=(0.02, 0.02, 0.03, 0.05), metadata=within(1e-6, 1e3))
@@ -89,6 +116,17 @@ class LQGGains:
     meas_rate_std: tuple[float, float, float, float] = field(
         default=(0.005, 0.005, 0.005, 0.01), metadata=within(1e-9, 1e3)
     )
+    reference_free_observer: bool = False
+    setpoint_weighting: bool = False
+    euler_coupling: bool = False
+
+
+FREE_FLIGHT = LQGGains(reference_free_observer=True, setpoint_weighting=True)
+"""The free-flight design: the paper's Bryson and Kalman weights (roll and pitch cross over near
+25 rad/s), the observer on the measured outputs (the set point never enters it), and the set point
+weighted so that the integrator's pole does not show in the response to the position loop's
+feedback. (With ``euler_coupling`` on as well, the yaw of the hover-in-wind and yaw-turn cases
+diverges under the position loop; left off until that is understood.)"""
 
 
 @dataclass(frozen=True)
@@ -160,6 +198,50 @@ def design_channels(model: VehicleParams, gains: LQGGains, rate_hz: float) -> li
     return out
 
 
+def compensator(ch: ChannelDesign, dt_s: float) -> control.StateSpace:
+    """The discrete compensator of a channel from the measurement ``m = [y, y_dot]`` (the set point
+    held at zero) to the effort, ``u = C_K(z) m`` (the loop is ``-C_K G``).
+
+    Its state is ``[x_hat before the update, xi, u_prev]``; with ``M = I - L C`` the update is
+    ``x_hat = M (A x_hat + B u_prev) + L m``, ``u = -K_x x_hat - K_i xi``, ``xi <- xi + dt m_0``.
+    """
+    A, B, C, L = ch.A, np.asarray(ch.B).reshape(3, 1), ch.C, ch.L
+    K = np.asarray(ch.K).reshape(1, 4)
+    Kx, Ki = K[:, :3], K[:, 3:]
+    M = np.eye(3) - L @ C
+    Aw, Bw = np.zeros((5, 5)), np.zeros((5, 2))
+    Aw[0:3, 0:3], Aw[0:3, 4:5], Bw[0:3] = M @ A, M @ B, L
+    Aw[3, 3], Bw[3, 0] = 1.0, dt_s
+    Cu = np.zeros((1, 5))
+    Cu[:, 0:3], Cu[:, 4:5], Cu[:, 3:4] = -Kx @ M @ A, -Kx @ M @ B, -Ki
+    Du = -Kx @ L
+    Aw[4], Bw[4] = Cu[0], Du[0]
+    return control.ss(Aw, Bw, Cu, Du, dt_s)
+
+
+def setpoint_weighting(ch: ChannelDesign, dt_s: float) -> tuple[float, float]:
+    """The set-point weight and filter pole ``(weight, c)`` that cancel the integrator's pole.
+
+    1. The regulator ``u = -K0 (y - r) - ... - Ki xi`` with ``xi`` the integral of ``y - r`` has the
+       zero ``-c = -Ki/K0`` in the path from a set point the feed-forward does not carry.
+    2. Its integrator's closed-loop pole ``-p_i`` is the slowest real pole of ``A - B K`` (as ``s =
+       ln(z)/dt``).
+    3. The filter ``(weight s + c) / (s + c)`` with ``weight = c / p_i`` puts its zero on ``-p_i``
+       and its pole on ``-c``, so neither shows in the response (at most 1).
+    """
+    n = ch.A.shape[0]
+    Aa = np.block([[ch.A, np.zeros((n, 1))], [dt_s * ch.C[:1], np.eye(1)]])
+    Ba = np.vstack([np.asarray(ch.B).reshape(n, 1), [[0.0]]])
+    K = np.asarray(ch.K).reshape(1, n + 1)
+    s = np.log(np.linalg.eigvals(Aa - Ba @ K).astype(complex)) / dt_s
+    real = s[np.abs(s.imag) < 1e-9].real
+    c = float(K[0, n] / K[0, 0])
+    if real.size == 0 or not c > 0.0:
+        return 1.0, 0.0
+    p_int = float(-real.max())
+    return min(1.0, c / p_int), c
+
+
 LQG_CHANNEL = np.dtype(
     [
         ("b", "f8"),  # effort -> acceleration: 1/J_i (1/(kg m^2)), 1/m (1/kg) for altitude
@@ -176,16 +258,23 @@ LQG_PARAMS = np.dtype(
         ("mix", CHANNEL_MIXER),  # the nominal vehicle and its mixer
         ("dt_s", "f8"),
         ("channel", LQG_CHANNEL, (N_ETA,)),  # roll, pitch, yaw, altitude
+        ("reference_free", "?"),  # the observer estimates [y, y_dot, a] from the measurements alone
+        ("setpoint_weight", "f8", (N_ETA,)),  # 1: the set point as it is
+        ("setpoint_gain", "f8", (N_ETA,)),
+        ("euler_coupling", "?"),
     ],
     align=True,
 )
 LQG_STATE = np.dtype(
     [
-        ("x_hat", "f8", (N_ETA, 3)),  # estimate of [y - r, y_dot - r_dot, a] per channel
+        ("x_hat", "f8", (N_ETA, 3)),  # estimate of [y - r, y_dot - r_dot, a] ([y, y_dot, a]: reference_free)
         ("xi", "f8", (N_ETA,)),  # integral of y - r
         ("u_prev", "f8", (N_ETA,)),  # the effort the mixer applied at the last update (observer input)
         ("first", "?"),  # the next update initialises the estimate from the measurement
-        # scratch of an update (not state): errors, their rates, efforts, applied efforts
+        ("setpoint_lp", "f8", (N_ETA,)),
+        # scratch of an update (not state): errors, their rates, the weighted errors, efforts, applied
+        ("setpoint_error", "f8", (N_ETA,)),
+        ("acc", "f8", (N_ETA,)),
         ("error", "f8", (N_ETA,)),
         ("error_rate", "f8", (N_ETA,)),
         ("effort", "f8", (N_ETA,)),
@@ -201,9 +290,11 @@ def update(t_s, y, ref, cp, cs, u, sig):
     """One update: the command into ``u`` (4), the signals ``[u_roll, u_pitch, u_yaw, u_alt,
     saturated]`` (the efforts) into ``sig``; advances ``cs``.
 
-    Per channel, in error coordinates (the output is ``y - r = -error``): the Kalman update
-    ``x_hat = p + L (m - C p)`` of the prior ``p = A x_hat + B u_prev``, then the effort
-    ``-K [x_hat, xi] + r_ddot / b``.
+    Per channel: the Kalman update ``x_hat = p + L (m - C p)`` of the prior ``p = A x_hat + B
+    u_prev``, then the effort ``-K [x_hat - x_r, xi] + r_ddot / b``. The paper design works in error
+    coordinates (``m = [y - r, y_dot - r_dot]``, ``x_r = 0``); with ``reference_free`` the observer
+    takes the measurements alone (``m = [y, y_dot]``, yaw innovations wrapped) and ``x_r = [r_f,
+    r_dot_ff, 0]`` with ``r_f`` the weighted set point; ``xi`` integrates ``y - r_f``.
 
     Parameters
     ----------
@@ -218,11 +309,19 @@ def update(t_s, y, ref, cp, cs, u, sig):
     err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
     channel_errors_into(y, ref, err, rate)
     first = cs.first
+    dt = cp.dt_s
+    e_f = cs.setpoint_error
+    setpoint_errors_into(cp.setpoint_weight, cp.setpoint_gain, cs.setpoint_lp, first, ref, dt, err, e_f)
+    free = cp.reference_free
     for i in range(N_ETA):
         ch = cp.channel[i]
         x = cs.x_hat[i]
-        m0 = -err[i]
-        m1 = -rate[i]
+        if free:  # the measured output and its rate
+            m0 = y[8] if i == I_ALT else y[i]
+            m1 = ref[N_ETA + i] - rate[i]
+        else:
+            m0 = -err[i]
+            m1 = -rate[i]
         if first:
             x[0] = m0
             x[1] = m1
@@ -235,24 +334,42 @@ def update(t_s, y, ref, cp, cs, u, sig):
             p2 = (A[2, 0] * x[0] + A[2, 1] * x[1] + A[2, 2] * x[2]) + B[2] * u_prev
             v0 = m0 - (C[0, 0] * p0 + C[0, 1] * p1 + C[0, 2] * p2)  # innovation
             v1 = m1 - (C[1, 0] * p0 + C[1, 1] * p1 + C[1, 2] * p2)
+            if free and i == I_YAW:
+                v0 = wrap_angle_core(v0)
             x[0] = p0 + (L[0, 0] * v0 + L[0, 1] * v1)
             x[1] = p1 + (L[1, 0] * v0 + L[1, 1] * v1)
             x[2] = p2 + (L[2, 0] * v0 + L[2, 1] * v1)
+            if free and i == I_YAW:
+                x[0] = m0 + wrap_angle_core(x[0] - m0)
+        if free:  # the estimate minus the (weighted) set point
+            d0 = x[0] - m0
+            if i == I_YAW:
+                d0 = wrap_angle_core(d0)
+            x0, x1 = d0 - e_f[i], x[1] - m1 - rate[i]
+        else:
+            x0, x1 = x[0], x[1]
         K = ch.K
-        kx = K[0] * x[0] + K[1] * x[1] + K[2] * x[2] + K[3] * cs.xi[i]
+        kx = K[0] * x0 + K[1] * x1 + K[2] * x[2] + K[3] * cs.xi[i]
         effort[i] = -kx + ref[_ACC + i] / ch.b
     cs.first = False
+    if cp.euler_coupling:  # the channels' Euler accelerations through the kinematics and the full inertia
+        acc = cs.acc
+        for i in range(3):
+            acc[i] = effort[i] * cp.channel[i].b
+        torques_of_euler_accelerations_into(cp.mix, y, acc, effort)
     b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
     saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
+    for i in range(N_ETA):
+        sig[i] = effort[i]
+    if cp.euler_coupling:  # what was applied, as the channels' efforts again
+        a0, a1, a2 = euler_accelerations_of_torques(cp.mix, y, applied[0], applied[1], applied[2])
+        applied[0], applied[1], applied[2] = a0 / cp.channel[0].b, a1 / cp.channel[1].b, a2 / cp.channel[2].b
     # the observer takes what the mixer could apply; the integrator holds while saturated
     for i in range(N_ETA):
         cs.u_prev[i] = applied[i]
     if not saturated:
-        dt = cp.dt_s
         for i in range(N_ETA):
-            cs.xi[i] += dt * -err[i]
-    for i in range(N_ETA):
-        sig[i] = effort[i]
+            cs.xi[i] += dt * -e_f[i]
     sig[N_ETA] = 1.0 if saturated else 0.0
 
 
@@ -264,6 +381,7 @@ def reset(cp, cs):
             cs.x_hat[i, j] = 0.0
         cs.xi[i] = 0.0
         cs.u_prev[i] = 0.0
+        cs.setpoint_lp[i] = 0.0
     cs.first = True
 
 
@@ -311,14 +429,31 @@ class LQGController(CompiledController):
         p.dt_s = 1.0 / self.rate_hz
         for i, (name, ch) in enumerate(zip(_CHANNEL_NAMES, self.channels, strict=True)):
             _channel_record(p.channel[i], name, ch)
+        p.reference_free = bool(gains.reference_free_observer)
+        p.euler_coupling = bool(gains.euler_coupling)
+        p.setpoint_weight[:] = 1.0
+        if gains.setpoint_weighting:
+            for i, ch in enumerate(self.channels):
+                p.setpoint_weight[i], zc = setpoint_weighting(ch, p.dt_s)
+                p.setpoint_gain[i] = -np.expm1(-zc * p.dt_s)
         self.params = p
         self.state = new_record(LQG_STATE)
         self._init_buffers()
         self.reset()
 
+    def loops(self) -> dict[str, control.StateSpace]:
+        """Each channel's loop broken at the plant input: the discrete compensator (observer,
+        integrator and gains) on the discrete design plant (:func:`compensator`)."""
+        dt = 1.0 / self.rate_hz
+        out = {}
+        for name, ch in zip(_CHANNEL_NAMES, self.channels, strict=True):
+            plant = control.ss(ch.A, np.asarray(ch.B).reshape(3, 1), ch.C, np.zeros((2, 1)), dt)
+            out[name] = control.ss(-compensator(ch, dt) * plant)
+        return out
 
-def _read(reader: TableReader) -> LQGGains | None:
-    return read_gains(reader.table("gains"), LQGGains)
+
+def _read(reader: TableReader, defaults: LQGGains | None = None) -> LQGGains | None:
+    return read_gains(reader.table("gains"), LQGGains, defaults)
 
 
 # the default weights lag the roll set point by 45 deg at 2 rad/s and 66 deg at 3 rad/s: a position
@@ -328,4 +463,6 @@ LQG_KIND = ControllerKind(
     read=_read,
     build=lambda gains, model, rate_hz: LQGController(model, gains, rate_hz),
     position_bandwidth_hz=0.2,
+    free_flight=FREE_FLIGHT,
+    free_flight_position_bandwidth_hz=0.5,
 )

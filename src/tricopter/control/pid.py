@@ -38,17 +38,16 @@ from ..allocation import MixerModel
 from ..errors import ParameterError
 from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA, REF_ACC
-from ..rotation import wrap_angle_core
 from .base import CompiledController, KindKernels
 from .channel_model import CHANNEL_NAMES, channel_loop, channel_plants
 from .channels import (
     CHANNEL_MIXER,
     I_ALT,
-    I_YAW,
     channel_command_into,
     channel_errors_into,
     channel_mixer_record,
     euler_accelerations_of_torques,
+    setpoint_errors_into,
     torques_of_euler_accelerations_into,
 )
 from .kinds import ControllerKind, one_of, read_gains, within
@@ -137,7 +136,8 @@ CHANNEL_PID_STATE = np.dtype(
         ("pid", PID_STATE, (N_ETA,)),
         ("setpoint_lp", "f8", (N_ETA,)),  # l: the set point through the pole ki/kp, feed-forward exact
         ("setpoint_started", "?"),
-        # scratch of an update (not state): errors, their rates, efforts, applied efforts
+        # scratch of an update (not state): errors, their rates, the weighted errors, efforts, applied
+        ("setpoint_error", "f8", (N_ETA,)),
         ("error", "f8", (N_ETA,)),
         ("error_rate", "f8", (N_ETA,)),
         ("effort", "f8", (N_ETA,)),
@@ -165,22 +165,14 @@ def update(t_s, y, ref, cp, cs, u, sig):
     err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
     channel_errors_into(y, ref, err, rate)
     inertia = cp.inertia
-    lp = cs.setpoint_lp
-    if not cs.setpoint_started:
-        for i in range(N_ETA):
-            lp[i] = ref[i]
-        cs.setpoint_started = True
+    e_f = cs.setpoint_error  # the set point of P and I weighted (the feed-forward's as it is)
+    setpoint_errors_into(
+        cp.setpoint_weight, cp.setpoint_gain, cs.setpoint_lp, not cs.setpoint_started, ref, cp.pid[0].dt_s, err, e_f
+    )
+    cs.setpoint_started = True
     for i in range(N_ETA):
-        # the set point of P and I: r - (1 - beta) (r - l); l follows the feed-forward rate exactly
-        d = ref[i] - lp[i]
-        if i == I_YAW:
-            d = wrap_angle_core(d)
-        e_f = err[i] - (1.0 - cp.setpoint_weight[i]) * d
-        lp[i] += cp.pid[i].dt_s * ref[N_ETA + i] + cp.setpoint_gain[i] * d
-        if i == I_YAW:
-            lp[i] = wrap_angle_core(lp[i])
         # D on the measured rate; the reference acceleration fed forward
-        acc = pid_update(cp.pid[i], cs.pid[i], e_f, True, -rate[i])
+        acc = pid_update(cp.pid[i], cs.pid[i], e_f[i], True, -rate[i])
         acc += ref[_ACC + i]
         sig[i] = acc
         effort[i] = acc * inertia[i]
