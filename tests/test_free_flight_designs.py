@@ -101,6 +101,45 @@ def test_the_lqg_set_point_weight_cancels_the_integrator_pole():
         assert ctrl.params.setpoint_gain[i] == pytest.approx(1 - math.exp(-K[3] / K[0] * dt), rel=1e-12)
 
 
+def test_the_free_flight_hinf_has_margins_and_no_hidden_loop_gain():
+    from tricopter.control.hinf import FREE_FLIGHT as HINF_FREE_FLIGHT
+    from tricopter.control.hinf import design_hinf
+
+    design = design_hinf(JIN, HINF_FREE_FLIGHT, 500.0)
+    assert design.gain_mismatch == pytest.approx(1.0)  # the mixer on the model's b
+    for ch in design.channels:
+        for m in (ch.margins, ch.margins_discrete):
+            assert m.phase_margin_deg >= 30.0, (ch.name, m)
+        assert ch.margins_discrete.gain_margin_db >= 6.0, (ch.name, ch.margins_discrete)
+        assert ch.margins.crossover_radps >= (10.0 if ch.name != "altitude" else 4.0), (ch.name, ch.margins)
+
+
+def test_the_adaptive_st_free_flight_design_starts_from_the_model():
+    from tricopter.control.adaptive_st import FREE_FLIGHT as ST_FREE_FLIGHT
+    from tricopter.control.adaptive_st import AdaptiveSTGains, AdaptiveSuperTwisting
+
+    free = AdaptiveSuperTwisting(JIN, ST_FREE_FLIGHT, 500.0)
+    assert free.b_hat == pytest.approx(JIN.rotor.thrust_coeff_Ns2prad2 * 1e6)  # N/(krad/s)^2
+    assert free.r_hat == pytest.approx(JIN.rotor.reaction_coeff_m * free.b_hat)
+    paper = AdaptiveSuperTwisting(JIN, AdaptiveSTGains(), 500.0)
+    assert (paper.b_hat, paper.r_hat) == (0.6, 0.0)
+    heavy = load_vehicle("yang2013")  # b far outside the paper's projection bounds
+    with pytest.raises(ParameterError, match="b_lower and b_upper"):
+        AdaptiveSuperTwisting(heavy, ST_FREE_FLIGHT, 500.0)
+
+
+@pytest.mark.parametrize("kind", ["hinf", "pid", "lqg", "adaptive_st", "cascaded_pid"])
+def test_a_free_flight_roll_step_overshoots_less_than_ten_percent(kind):
+    """A 5 deg roll step no feed-forward carries (noiseless sensors, free flight): every kind's
+    free-flight design follows it within 10 % overshoot and 2 % of the step after 1 s."""
+    result = run_scenario(scenario_from_table(_hover_table(kind)))
+    t, roll = result.t_s, np.degrees(result.euler_rad[:, 0])
+    before = roll[(t > 0.9) & (t < 1.0)].mean()
+    after = roll[t > 1.0] - before
+    assert after.max() < 5.0 * 1.10, after.max()
+    assert abs(after[-100:].mean() - 5.0) < 0.1
+
+
 # -- Euler accelerations and body torques ----------------------------------------------------------
 def _measurement(euler, w_B):
     y = np.zeros(12)
@@ -189,7 +228,15 @@ def test_the_free_flight_pid_follows_a_roll_step_as_its_design_says():
 
 # -- flying the tracking cases --------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("case", "kind"), [("circle", "pid"), ("yaw_turn", "pid"), ("circle", "lqg"), ("hover_wind", "lqg")]
+    ("case", "kind"),
+    [
+        ("circle", "pid"),
+        ("yaw_turn", "pid"),
+        ("circle", "lqg"),
+        ("hover_wind", "lqg"),
+        ("circle_wind", "hinf"),
+        ("mission", "adaptive_st"),
+    ],
 )
 def test_the_free_flight_design_flies_the_tracking_case(case, kind):
     path = tracking.suite_dir() / f"{case}.toml"
@@ -198,7 +245,13 @@ def test_the_free_flight_design_flies_the_tracking_case(case, kind):
     scenario = scenario_from_table(table, base_dir=path.parent)
     metrics = tracking.fly_case((case, kind, scenario))["metrics"]
     assert metrics["termination_reason"] == "completed"
-    goal = {"circle": ("rms_pos_m", 0.02), "yaw_turn": ("max_pos_m", 0.12), "hover_wind": ("rms_pos_m", 0.025)}[case]
+    goal = {
+        "circle": ("rms_pos_m", 0.02),
+        "yaw_turn": ("max_pos_m", 0.12),
+        "hover_wind": ("rms_pos_m", 0.025),
+        "circle_wind": ("rms_pos_m", 0.04),
+        "mission": ("rms_pos_m", 0.05),
+    }[case]
     assert metrics[goal[0]] <= goal[1], metrics
 
 

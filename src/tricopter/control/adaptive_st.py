@@ -52,6 +52,7 @@ from ..allocation import (
     phi_inverse_core,
     phi_r_apply_core,
 )
+from ..errors import ParameterError
 from ..params import VehicleParams, new_record
 from ..references.setpoint import N_ETA
 from ..rotation import euler_rate_matrix_core, euler_rate_matrix_dot_core, euler_rates_core, wrap_angle_core
@@ -63,9 +64,11 @@ __all__ = [
     "ADAPTIVE_ST_KIND",
     "ADAPTIVE_ST_PARAMS",
     "ADAPTIVE_ST_STATE",
+    "FREE_FLIGHT",
     "AdaptiveSTGains",
     "AdaptiveSuperTwisting",
     "adaptation_gradient",
+    "initial_estimates",
     "lyapunov_v0",
     "reset",
     "smooth_projection",
@@ -92,7 +95,11 @@ class AdaptiveSTGains:
     b_lower, b_upper, epsilon : float
         Projection bounds of ``b_hat`` (N/(krad/s)²) and the projection's boundary layer.
     b_hat0, r_hat0 : float
-        Initial estimates (N/(krad/s)², N m/(krad/s)²).
+        Initial estimates (N/(krad/s)², N m/(krad/s)²), with ``initial_estimates = "gains"``.
+    initial_estimates : {"gains", "model"}
+        ``"gains"`` (the paper design: ``b_hat0 = 0.6``, 25 % below the truth, ``r_hat0 = 0``) or
+        ``"model"`` (the free-flight design): the nominal model's own ``b`` and ``r = c b``, so
+        that the adaptation starts where the model is and does not climb a metre while it learns.
     sigma : float
         Regularisation of ``|s|^1/2`` in the gradient's denominator (spec §4.6).
     gain_reading : {"torque", "literal"}
@@ -131,6 +138,11 @@ class AdaptiveSTGains:
     freeze_on_saturation: bool = False
     dead_zone: float = 0.0
     priority: Literal["elementwise", "attitude"] = "elementwise"
+    initial_estimates: Literal["gains", "model"] = "gains"
+
+
+FREE_FLIGHT = AdaptiveSTGains(initial_estimates="model")
+"""The free-flight design: the paper's gains, the adaptation started from the nominal model."""
 
 
 ADAPTIVE_ST_PARAMS = np.dtype(
@@ -472,7 +484,8 @@ class AdaptiveSuperTwisting(CompiledController):
         p.freeze_on_saturation = bool(g.freeze_on_saturation)
         p.dead_zone = g.dead_zone
         p.attitude_priority = g.priority == "attitude"
-        p.b_hat0_N_per_kradps2, p.r_hat0_Nm_per_kradps2 = g.b_hat0, g.r_hat0
+        b_hat0, r_hat0 = initial_estimates(model, g)
+        p.b_hat0_N_per_kradps2, p.r_hat0_Nm_per_kradps2 = b_hat0, r_hat0
         self.params = p
         self.state = new_record(ADAPTIVE_ST_STATE)
         self._init_buffers()
@@ -521,22 +534,51 @@ class AdaptiveSuperTwisting(CompiledController):
         )
 
 
-def _read(reader: TableReader) -> AdaptiveSTGains | None:
+def initial_estimates(model: VehicleParams, gains: AdaptiveSTGains) -> tuple[float, float]:
+    """``(b_hat0, r_hat0)`` in N/(krad/s)² and N m/(krad/s)²: the gains' or the nominal model's
+    (``initial_estimates``).
+
+    Raises
+    ------
+    ParameterError
+        The model's ``b`` outside the projection's ``[b_lower - epsilon, b_upper + epsilon]``.
+    """
+    if gains.initial_estimates == "gains":
+        return gains.b_hat0, gains.r_hat0
+    b = model.rotor.thrust_coeff_Ns2prad2 / _U_PER_U_SI
+    lo, hi = gains.b_lower - gains.epsilon, gains.b_upper + gains.epsilon
+    if not lo <= b <= hi:
+        raise ParameterError(
+            f"adaptive_st: initial_estimates = 'model' starts b_hat at the model's b = {b:.4g} N/(krad/s)^2, outside "
+            f"the projection's [b_lower - epsilon, b_upper + epsilon] = [{lo:g}, {hi:g}]: set controller.gains.b_lower "
+            "and b_upper around the model's b"
+        )
+    return b, model.rotor.reaction_coeff_m * b
+
+
+_OPTIONS = {
+    "gain_reading": ("torque", "literal"),
+    "gradient": ("regularized", "paper"),
+    "priority": ("elementwise", "attitude"),
+    "initial_estimates": ("gains", "model"),
+}
+
+
+def _read(reader: TableReader, defaults: AdaptiveSTGains | None = None) -> AdaptiveSTGains | None:
+    defaults = AdaptiveSTGains() if defaults is None else defaults
     gains = reader.table("gains")
     # enumerated options are strings; read them before the numeric fields
-    reading = gains.string("gain_reading", "torque", choices=("torque", "literal"))
-    gradient = gains.string("gradient", "regularized", choices=("regularized", "paper"))
-    priority = gains.string("priority", "elementwise", choices=("elementwise", "attitude"))
-    numeric = {k: v for k, v in gains.data.items() if k not in ("gain_reading", "gradient", "priority")}
+    options = {k: gains.string(k, getattr(defaults, k), choices=choices) for k, choices in _OPTIONS.items()}
+    numeric = {k: v for k, v in gains.data.items() if k not in _OPTIONS}
     sub = TableReader(numeric, gains.path, gains.issues)
-    out = read_gains(sub, _NumericGains)  # checks types, ranges and unknown keys of the rest
+    out = read_gains(sub, _NumericGains, defaults)  # checks types, ranges and unknown keys of the rest
     for key in numeric:
         gains.raw(key)
     gains.finish()
-    if out is None or None in (reading, gradient, priority):
+    if out is None or None in options.values():
         return None
     fields = {f: getattr(out, f) for f in _NumericGains.__dataclass_fields__}
-    result = AdaptiveSTGains(gain_reading=reading, gradient=gradient, priority=priority, **fields)
+    result = AdaptiveSTGains(**options, **fields)
     issues = []
     if not result.b_lower - result.epsilon > 0.0:
         issues.append("b_lower - epsilon must be > 0 (the projection keeps b_hat >= b_lower - epsilon)")
@@ -585,4 +627,6 @@ ADAPTIVE_ST_KIND = ControllerKind(
     read=_read,
     build=lambda gains, model, rate_hz: AdaptiveSuperTwisting(model, gains, rate_hz),
     position_bandwidth_hz=0.4,
+    free_flight=FREE_FLIGHT,
+    free_flight_position_bandwidth_hz=0.5,
 )

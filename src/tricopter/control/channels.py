@@ -33,6 +33,7 @@ __all__ = [
     "channel_errors_into",
     "channel_mixer_record",
     "euler_accelerations_of_torques",
+    "reference_model_into",
     "setpoint_errors_into",
     "torques_of_euler_accelerations_into",
 ]
@@ -112,6 +113,38 @@ def setpoint_errors_into(weight, gain, lp, first, ref, dt, err, out):
         lp[i] += dt * ref[N_ETA + i] + gain[i] * d
         if i == I_YAW:
             lp[i] = wrap_angle_core(lp[i])
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def reference_model_into(omega, rm, vm, first, ref, dt, out):
+    """A critically damped reference model per channel, the reference's feed-forward passed
+    through: ``out`` (REF layout) is the model's set point, rate and acceleration.
+
+    With ``d = r - r_m`` (yaw wrapped) and ``w = omega``:
+
+    1. ``a_m = r''_ff + w² d + 2 w (r'_ff - v_m)``: a set point the feed-forward carries is
+       followed exactly (``d`` stays 0), the rest as ``w² / (s + w)²``;
+    2. ``out = [r_m, v_m, a_m]``, then ``v_m <- v_m + dt a_m``, ``r_m <- r_m + dt v_m``.
+
+    ``omega = 0`` passes the channel's reference as it is. ``first``: the model starts at the set
+    point and its feed-forward rate.
+    """
+    for i in range(N_ETA):
+        if omega[i] <= 0.0:
+            out[i], out[N_ETA + i], out[2 * N_ETA + i] = ref[i], ref[N_ETA + i], ref[2 * N_ETA + i]
+            continue
+        if first:
+            rm[i], vm[i] = ref[i], ref[N_ETA + i]
+        d = ref[i] - rm[i]
+        if i == I_YAW:
+            d = wrap_angle_core(d)
+        w = omega[i]
+        a = ref[2 * N_ETA + i] + w * w * d + 2.0 * w * (ref[N_ETA + i] - vm[i])
+        out[i], out[N_ETA + i], out[2 * N_ETA + i] = rm[i], vm[i], a
+        vm[i] += dt * a
+        rm[i] += dt * vm[i]
+        if i == I_YAW:
+            rm[i] = wrap_angle_core(rm[i])
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

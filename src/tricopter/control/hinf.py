@@ -61,13 +61,21 @@ import scipy.linalg
 from ..allocation import MixerModel
 from ..params import VehicleParams, new_record
 from .base import CompiledController, KindKernels
-from .channels import CHANNEL_MIXER, I_ALT, channel_command_into, channel_errors_into, channel_mixer_record
+from .channels import (
+    CHANNEL_MIXER,
+    I_ALT,
+    channel_command_into,
+    channel_errors_into,
+    channel_mixer_record,
+    reference_model_into,
+)
 from .hinf_config import (
     CHANNELS,
     DEFAULT_ALTITUDE,
     DEFAULT_PITCH,
     DEFAULT_ROLL,
     DEFAULT_YAW,
+    FREE_FLIGHT,
     HinfConfig,
     HinfWeights,
     read_config,
@@ -128,12 +136,19 @@ HINF_PARAMS = np.dtype(
     [
         ("mix", CHANNEL_MIXER),  # the nominal vehicle and the mixer with the fixed b and r
         ("channel", HINF_CHANNEL, (N_CHANNELS,)),  # roll, pitch, yaw, altitude
+        ("dt_s", "f8"),
+        ("reference_model_radps", "f8", (N_CHANNELS,)),  # 0: the set point as it is
+        ("inertia", "f8", (N_CHANNELS,)),  # J_ii and m (nominal): the model's acceleration fed forward
     ],
     align=True,
 )
 HINF_STATE = np.dtype(
     [
         ("x", "f8", (N_CHANNELS, HINF_MAX_ORDER)),  # each channel's controller state
+        ("model_r", "f8", (N_CHANNELS,)),  # the reference model's set point and rate
+        ("model_v", "f8", (N_CHANNELS,)),
+        ("model_started", "?"),
+        ("model_ref", "f8", (3 * N_CHANNELS,)),  # scratch: the model's reference (REF layout)
         # scratch of an update (not state): the next state of a channel, errors, their rates,
         # efforts, applied efforts
         ("x_next", "f8", (HINF_MAX_ORDER,)),
@@ -167,7 +182,10 @@ def update(t_s, y, ref, cp, cs, u, sig):
     u, sig : numpy.ndarray
     """
     err, rate, effort, applied = cs.error, cs.error_rate, cs.effort, cs.applied
-    channel_errors_into(y, ref, err, rate)
+    mref = cs.model_ref  # the reference model's (the reference itself where it is off)
+    reference_model_into(cp.reference_model_radps, cs.model_r, cs.model_v, not cs.model_started, ref, cp.dt_s, mref)
+    cs.model_started = True
+    channel_errors_into(y, mref, err, rate)
     for ch in range(N_CHANNELS):
         k = cp.channel[ch]
         x = cs.x[ch]
@@ -175,6 +193,8 @@ def update(t_s, y, ref, cp, cs, u, sig):
         for j in range(k.n_states):
             cx += k.C[j] * x[j]
         effort[ch] = cx + (k.D[0] * err[ch] + k.D[1] * rate[ch])
+        if cp.reference_model_radps[ch] > 0.0:  # its acceleration, through the nominal inertia
+            effort[ch] += cp.inertia[ch] * mref[2 * N_CHANNELS + ch]
     b, r = cp.mix.mixer.thrust_coeff_Ns2prad2, cp.mix.mixer.reaction_ratio_Nms2prad2
     saturated = channel_command_into(effort, y, cp.mix, b, r, u, applied)
     x_next = cs.x_next
@@ -203,8 +223,9 @@ def update(t_s, y, ref, cp, cs, u, sig):
 
 @nb.njit(cache=True)
 def reset(cp, cs):
-    """Every controller state zeroed."""
+    """Every controller state zeroed; the reference model starts at the next set point."""
     cs.x[:, :] = 0.0
+    cs.model_started = False
 
 
 def _slow_mode_form(Kd: control.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None]:
@@ -312,6 +333,9 @@ class HinfController(CompiledController):
         rho = math.exp(-dt / config.antiwindup_tracking_s)
         for i, ch in enumerate(design.channels):
             _fill_channel(p.channel[i], ch.name, ch.controller_discrete, config.antiwindup, rho)
+        p.dt_s = dt
+        p.reference_model_radps[:] = config.reference_model_radps
+        p.inertia[:] = [*np.diag(model.J), model.mass_kg]
         self.params = p
         self.state = new_record(HINF_STATE)
         self._init_buffers()
@@ -328,4 +352,11 @@ def _build(config: HinfConfig, model: VehicleParams, rate_hz: float) -> HinfCont
 # the spec's design (error feedback, a slow integral mode) lags the roll set point by 25 deg at
 # 1 rad/s and 80 deg at 2 rad/s: a position loop of 0.1 Hz (crossover 1.7 rad/s) keeps 17 deg of
 # phase margin, one of 0.15 Hz none
-HINF_KIND = ControllerKind(name="hinf", read=read_config, build=_build, position_bandwidth_hz=0.1)
+HINF_KIND = ControllerKind(
+    name="hinf",
+    read=read_config,
+    build=_build,
+    position_bandwidth_hz=0.1,
+    free_flight=FREE_FLIGHT,
+    free_flight_position_bandwidth_hz=0.5,
+)

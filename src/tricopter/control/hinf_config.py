@@ -41,6 +41,7 @@ Scenario configuration (:data:`tricopter.control.hinf.HINF_KIND`)
     mixer_reaction_ratio_Nms2prad2 = 0.0
     antiwindup = true
     antiwindup_tracking_s = 0.1
+    reference_model_radps = [0, 0, 0, 0]    # free flight: [12, 12, 10, 5]
     [controller.hinf.roll]                  # likewise pitch, yaw, altitude
     bandwidth_radps = 27.0                  # any HinfWeights field; the others keep the
     effort_corner_radps = 8.66              # channel's own default
@@ -66,6 +67,7 @@ __all__ = [
     "DEFAULT_PITCH",
     "DEFAULT_ROLL",
     "DEFAULT_YAW",
+    "FREE_FLIGHT",
     "HinfConfig",
     "HinfWeights",
     "read_config",
@@ -194,6 +196,12 @@ class HinfConfig:
         Back-calculation on the slow mode of each channel while the mixer saturates.
     antiwindup_tracking_s : float
         Tracking time constant ``T_t`` of the back-calculation.
+    reference_model_radps : tuple of 4 float
+        The second degree of freedom (0, the paper's pure error feedback, by default): per channel
+        a critically damped reference model of this bandwidth
+        (:func:`~tricopter.control.channels.reference_model_into`) makes the set point the errors
+        are taken against, and its acceleration is fed forward through the nominal inertia, so a
+        set-point step is followed as ``w² / (s + w)²`` instead of through the loop's slow mode.
     """
 
     roll: HinfWeights = DEFAULT_ROLL
@@ -206,6 +214,7 @@ class HinfConfig:
     mixer_reaction_ratio_Nms2prad2: float = 0.0
     antiwindup: bool = True
     antiwindup_tracking_s: float = 0.1
+    reference_model_radps: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         issues = []
@@ -224,6 +233,9 @@ class HinfConfig:
             )
         if not math.isfinite(self.mixer_reaction_ratio_Nms2prad2):
             issues.append(ValidationIssue("mixer_reaction_ratio_Nms2prad2", "must be finite"))
+        w = self.reference_model_radps
+        if len(w) != len(CHANNELS) or not all(isinstance(v, (int, float)) and 0.0 <= v <= 1e3 for v in w):
+            issues.append(ValidationIssue("reference_model_radps", f"must be 4 numbers in [0, 1000], got {w!r}"))
         if issues:
             raise ParameterError(issues)
 
@@ -235,7 +247,12 @@ class HinfConfig:
     def design_inputs(self) -> HinfConfig:
         """This configuration with the settings that do not affect :func:`design_hinf` at their
         defaults (to check that a design fits a configuration)."""
-        return dataclasses.replace(self, antiwindup=True, antiwindup_tracking_s=HinfConfig.antiwindup_tracking_s)
+        return dataclasses.replace(
+            self,
+            antiwindup=True,
+            antiwindup_tracking_s=HinfConfig.antiwindup_tracking_s,
+            reference_model_radps=HinfConfig.reference_model_radps,
+        )
 
 
 def _read_weights(r: TableReader, default: HinfWeights) -> HinfWeights | None:
@@ -249,14 +266,15 @@ def _read_weights(r: TableReader, default: HinfWeights) -> HinfWeights | None:
     return HinfWeights(**values) if len(r.issues) == n_issues else None
 
 
-def read_config(reader: TableReader) -> HinfConfig | None:
+def read_config(reader: TableReader, defaults: HinfConfig | None = None) -> HinfConfig | None:
     """``[controller.hinf]`` (settings) with ``[controller.hinf.<channel>]`` (weights); every key
-    optional (the documented default), unknown keys rejected; None (and issues) when invalid."""
+    optional (the documented default, or ``defaults``'), unknown keys rejected; None (and issues)
+    when invalid."""
     r = reader.table("hinf")
     n_issues = len(r.issues)
-    default = HinfConfig()
+    default = HinfConfig() if defaults is None else defaults
     values: dict[str, Any] = {name: _read_weights(r.table(name), getattr(default, name)) for name in CHANNELS}
-    values["actuator_lag_s"] = r.number("actuator_lag_s", None, gt=0.0, le=1.0)
+    values["actuator_lag_s"] = r.number("actuator_lag_s", default.actuator_lag_s, gt=0.0, le=1.0)
     values["integrator_shift_radps"] = r.number("integrator_shift_radps", default.integrator_shift_radps, gt=0.0)
     key = "mixer_thrust_coeff_Ns2prad2"
     if r.raw(key) == "model":
@@ -270,5 +288,28 @@ def read_config(reader: TableReader) -> HinfConfig | None:
     )
     values["antiwindup"] = r.boolean("antiwindup", default.antiwindup)
     values["antiwindup_tracking_s"] = r.number("antiwindup_tracking_s", default.antiwindup_tracking_s, gt=0.0)
+    values["reference_model_radps"] = r.vector(
+        "reference_model_radps", len(CHANNELS), default.reference_model_radps, ge=0.0, le=1e3
+    )
     r.finish()
     return HinfConfig(**values) if len(r.issues) == n_issues else None
+
+
+def _moved(weights: HinfWeights, bandwidth: float, corner: float, rolloff: float) -> HinfWeights:
+    return dataclasses.replace(
+        weights, bandwidth_radps=bandwidth, effort_corner_radps=corner, effort_rolloff_radps=rolloff
+    )
+
+
+FREE_FLIGHT = HinfConfig(
+    roll=_moved(DEFAULT_ROLL, 47.25, 15.16, 315.0),
+    pitch=_moved(DEFAULT_PITCH, 47.25, 13.2, 315.0),
+    yaw=_moved(DEFAULT_YAW, 42.5, 12.0, 283.5),
+    altitude=_moved(DEFAULT_ALTITUDE, 23.4, 2.42, 156.0),
+    mixer_thrust_coeff_Ns2prad2=None,
+    reference_model_radps=(12.0, 12.0, 10.0, 5.0),
+)
+"""The free-flight design: the paper's rule for the weights (``w_b`` and ``w_hi`` 3 and 20 times
+the crossover's scale) with the effort corners moved up for crossovers of 12.3, 11.5, 10.9 and
+4.9 rad/s on jin2017 (as far as the 30 ms lags allow at about 60 deg of phase margin), the mixer on
+the model's ``b`` (no hidden loop gain), and the reference model as the second degree of freedom."""

@@ -65,6 +65,14 @@ def format_design(design: HinfDesign) -> str:
         f"model b / mixer b = {d.gain_mismatch:.3f} (real loop gain vs design)",
         "  margins: loop broken at the plant input, L = K [G; sG], true double integrator with the design lag",
     ]
+    w = d.config.reference_model_radps
+    if any(v > 0.0 for v in w):
+        lines.append(
+            "  set points through a critically damped reference model w^2/(s + w)^2, its acceleration fed "
+            f"forward: w = {', '.join(f'{v:g}' for v in w)} rad/s (roll, pitch, yaw, altitude)"
+        )
+    else:
+        lines.append("  pure error feedback: no reference model, no feed-forward (the paper's design)")
     for ch in d.channels:
         lines.append("")
         lines.append(f"{ch.name} (J = {ch.inertia:.4g} {'kg' if ch.name == 'altitude' else 'kg m^2'})")
@@ -157,6 +165,7 @@ def design_to_dict(design: HinfDesign) -> dict[str, Any]:
         "mixer_thrust_coeff_Ns2prad2": d.mixer_thrust_coeff_Ns2prad2,
         "mixer_reaction_ratio_Nms2prad2": d.mixer_reaction_ratio_Nms2prad2,
         "gain_mismatch": d.gain_mismatch,
+        "reference_model_radps": list(d.config.reference_model_radps),
         "design_time_s": d.design_time_s,
         "channels": channels,
     }
