@@ -20,7 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("analysis",),
     ("sim",),
     ("sweep", "sitl", "replay", "experiments"),
-    ("rl",),
+    ("tune", "rl"),
     ("bench",),
     ("cli",),
     ("_entry",),

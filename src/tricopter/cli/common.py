@@ -19,6 +19,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USAGE",
     "bounded",
+    "controller_files",
     "integer",
     "load_vehicle_arg",
     "nonnegative_float",
@@ -90,6 +91,20 @@ def number(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
+def controller_files(paths: list[str] | None) -> dict[str, dict]:
+    """``--controller FILE`` options read, by their kind (a kind given twice refused)."""
+    from ..sim.scenario import read_controller_file
+
+    out: dict[str, dict] = {}
+    for path in paths or ():
+        tables = read_controller_file(path)
+        kind = tables["controller"]["kind"]
+        if kind in out:
+            raise TricopterError(f"--controller {path}: a second file of kind {kind!r}; give one file per kind")
+        out[kind] = tables
+    return out
 
 
 def load_vehicle_arg(name: str):

@@ -7,7 +7,17 @@ import argparse
 from pathlib import Path
 
 from ..errors import TricopterError
-from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, integer, note, number, removed_backend_option, save_report
+from .common import (
+    EXIT_ELSEWHERE,
+    EXIT_OK,
+    bounded,
+    controller_files,
+    integer,
+    note,
+    number,
+    removed_backend_option,
+    save_report,
+)
 
 __all__ = ["register"]
 
@@ -34,6 +44,10 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--cases", nargs="+", choices=CASES, help="default: all")
     p.add_argument("--controllers", nargs="+", choices=KINDS, help="default: all inner kinds")
+    p.add_argument(
+        "--controller", action="append", metavar="FILE",
+        help="fly that file's kind with its gains instead of its defaults (tricopter tune's tuned.toml); repeatable",
+    )  # fmt: skip
     p.add_argument("--workers", type=bounded(int, 0, strict=True, upper=64), default=2, help="parallel processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_tracking)
@@ -105,11 +119,13 @@ def _cmd_tracking(args: argparse.Namespace) -> int:
             raise TricopterError(f"{option} names {', '.join(map(repr, twice))} more than once")
     cases = tuple(args.cases) if args.cases else tracking.CASES
     kinds = tuple(args.controllers) if args.controllers else tracking.KINDS
+    files = controller_files(args.controller)
+    kinds = (*kinds, *(k for k in files if k not in kinds))  # a file's kind flies with its gains
     out = check_output_dir(args.out)
     note(f"tracking suite: {len(cases)} cases x {len(kinds)} inner kinds on {args.workers} processes")
     t0 = time.perf_counter()
     notify = None if args.quiet else note
-    metrics, traces = tracking.run_suite(cases, kinds, workers=args.workers, notify=notify)
+    metrics, traces = tracking.run_suite(cases, kinds, workers=args.workers, notify=notify, controller_files=files)
     wall = time.perf_counter() - t0
 
     return save_report(

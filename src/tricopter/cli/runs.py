@@ -26,6 +26,8 @@ def register(sub) -> None:
     p.add_argument("file", help="scenario TOML file")
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
     p.add_argument("--seed", type=integer, help="override the scenario's seed (an integer >= 0)")
+    p.add_argument("--controller", help="fly this controller file instead ([controller], [position_control]: "
+                   "tricopter tune's tuned.toml)")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     removed_backend_option(p)
@@ -49,7 +51,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..sim.run import run_scenario
     from ..sim.scenario import is_sitl_only, load_scenario
 
-    scenario = load_scenario(args.file, overrides(seed=("--seed", args.seed)))
+    scenario = load_scenario(args.file, overrides(seed=("--seed", args.seed)), controller_file=args.controller)
     if is_sitl_only(scenario):
         raise TricopterError(
             f"{args.file} is an ArduPilot SITL scenario ([sitl] and no [controller]: ArduPilot is the controller); "

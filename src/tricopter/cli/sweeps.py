@@ -7,7 +7,17 @@ import argparse
 from pathlib import Path
 
 from ..errors import TricopterError
-from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, integer, note, options_checked, overrides, positive_int
+from .common import (
+    EXIT_ELSEWHERE,
+    EXIT_OK,
+    bounded,
+    controller_files,
+    integer,
+    note,
+    options_checked,
+    overrides,
+    positive_int,
+)
 
 __all__ = ["register"]
 
@@ -21,6 +31,10 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int, help="cores on this machine (default: all it may use)")
     p.add_argument("--n-runs", type=integer, help="override the file's n_runs (finished runs are kept)")
     p.add_argument("--restart", action="store_true", help="discard finished chunks in --out")
+    p.add_argument(
+        "--controller", action="append", metavar="FILE",
+        help="fly that file's kind with its gains (tricopter tune's tuned.toml); repeatable",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
 
@@ -36,7 +50,9 @@ def register(sub) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from ..sweep import load_sweep, run_sweep
 
-    spec = load_sweep(args.file, overrides(n_runs=("--n-runs", args.n_runs)))
+    spec = load_sweep(
+        args.file, overrides(n_runs=("--n-runs", args.n_runs)), controller_files=controller_files(args.controller)
+    )
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise TricopterError(f"--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
     if args.scheduler and args.workers is not None:

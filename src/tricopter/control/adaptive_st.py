@@ -58,7 +58,7 @@ from ..references.setpoint import N_ETA
 from ..rotation import euler_rate_matrix_core, euler_rate_matrix_dot_core, euler_rates_core, wrap_angle_core
 from ..units import RADPS_PER_KRADPS
 from .base import CompiledController, KindKernels
-from .kinds import POSITIVE, ControllerKind, read_gains
+from .kinds import POSITIVE, ControllerKind, Tunable, read_gains
 
 __all__ = [
     "ADAPTIVE_ST_KIND",
@@ -620,6 +620,17 @@ class _NumericGains:
     dead_zone: float = 0.0
 
 
+_TUNABLES = (
+    Tunable("roll_pitch_lambda", ("gains", "lambda_"), (0, 1), 0.33, 3.0),
+    Tunable("roll_pitch_k1", ("gains", "k1"), (0, 1), 0.2, 5.0),
+    Tunable("roll_pitch_k2", ("gains", "k2"), (0, 1), 0.2, 5.0),
+    Tunable("roll_pitch_k3", ("gains", "k3"), (0, 1), 0.2, 5.0),
+    Tunable("yaw_lambda", ("gains", "lambda_"), (2,), 0.33, 3.0),
+    Tunable("yaw_k1", ("gains", "k1"), (2,), 0.2, 5.0),
+    Tunable("altitude_lambda", ("gains", "lambda_"), (3,), 0.33, 3.0),
+    Tunable("gamma1", ("gains", "gamma1"), (), 0.1, 10.0),
+)
+
 # the super-twisting roll loop (-3 dB at 5.5 rad/s) lags 24 deg at 2 rad/s and 52 deg at 5: a
 # position loop of 0.4 Hz (crossover 4.7 rad/s) keeps about 25 deg of phase margin, 0.8 Hz 4 deg
 ADAPTIVE_ST_KIND = ControllerKind(
@@ -629,4 +640,5 @@ ADAPTIVE_ST_KIND = ControllerKind(
     position_bandwidth_hz=0.4,
     free_flight=FREE_FLIGHT,
     free_flight_position_bandwidth_hz=0.5,
+    tunables={"paper": _TUNABLES, "free_flight": _TUNABLES},
 )

@@ -82,7 +82,7 @@ from .hinf_config import (
 )
 from .hinf_design import ChannelDesign, HinfDesign, design_fits, design_hinf, generalized_plant
 from .hinf_report import design_to_dict, format_design
-from .kinds import ControllerKind
+from .kinds import ControllerKind, Tunable
 from .margins import LoopMargins, loop_margins
 
 if TYPE_CHECKING:
@@ -352,6 +352,13 @@ def _build(config: HinfConfig, model: VehicleParams, rate_hz: float) -> HinfCont
 # the spec's design (error feedback, a slow integral mode) lags the roll set point by 25 deg at
 # 1 rad/s and 80 deg at 2 rad/s: a position loop of 0.1 Hz (crossover 1.7 rad/s) keeps 17 deg of
 # phase margin, one of 0.15 Hz none
+_TUNABLES = (
+    Tunable("roll_effort_corner", ("hinf", "roll", "effort_corner_radps"), (), 0.5, 1.6),
+    Tunable("pitch_effort_corner", ("hinf", "pitch", "effort_corner_radps"), (), 0.5, 1.6),
+    Tunable("yaw_effort_corner", ("hinf", "yaw", "effort_corner_radps"), (), 0.5, 1.6),
+    Tunable("altitude_effort_corner", ("hinf", "altitude", "effort_corner_radps"), (), 0.5, 2.0),
+)
+
 HINF_KIND = ControllerKind(
     name="hinf",
     read=read_config,
@@ -359,4 +366,12 @@ HINF_KIND = ControllerKind(
     position_bandwidth_hz=0.1,
     free_flight=FREE_FLIGHT,
     free_flight_position_bandwidth_hz=0.5,
+    tunables={
+        "paper": _TUNABLES,
+        "free_flight": (
+            *_TUNABLES,
+            Tunable("roll_pitch_reference_model", ("hinf", "reference_model_radps"), (0, 1), 0.4, 2.0),
+            Tunable("yaw_reference_model", ("hinf", "reference_model_radps"), (2,), 0.4, 2.0),
+        ),
+    },
 )

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
 from .._schema import TableReader
 from ..params import VehicleParams
 from .base import Controller
 
-__all__ = ["DESIGNS", "POSITIVE", "ControllerKind", "one_of", "read_gains", "within"]
+__all__ = ["DESIGNS", "POSITIVE", "ControllerKind", "Tunable", "one_of", "read_gains", "within"]
 
 DESIGNS: tuple[str, ...] = ("paper", "free_flight")
 """The designs a scenario can ask a kind for (``[controller] design``): its published one, for the
@@ -26,6 +26,37 @@ def within(low: float, high: float) -> dict:
     """Field metadata: the gain (each item of a tuple) must be in ``[low, high]``, the range in which
     its design is well posed (see :func:`read_gains`)."""
     return {"range": (low, high)}
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """A gain the tuner (``tricopter tune``) may move, declared by its kind beside its gains.
+
+    Attributes
+    ----------
+    name : str
+        The tuner's name for it (a column of the study's history), e.g. ``"roll_pitch_pair"``.
+    key : tuple of str
+        Its key path in the scenario's ``[controller]`` table, e.g. ``("gains", "pair_radps")``.
+    indices : tuple of int
+        For a per-channel key, the elements it sets (``(0, 1)``: roll and pitch together); empty
+        for a scalar key.
+    low, high : float
+        Its range (inclusive).
+    log : bool
+        Searched on a log scale.
+    relative : bool
+        The value searched is a factor on the design's own value of each element it sets (so that
+        a declaration suits any vehicle and ties channels of different size), not the gain itself.
+    """
+
+    name: str
+    key: tuple[str, ...]
+    indices: tuple[int, ...]
+    low: float
+    high: float
+    log: bool = True
+    relative: bool = True
 
 
 @dataclass(frozen=True)
@@ -50,6 +81,9 @@ class ControllerKind:
         The default configuration of the kind's free-flight design (None: the kind has one design).
     free_flight_position_bandwidth_hz : float, optional
         ``position_bandwidth_hz`` in front of the free-flight design.
+    tunables : tuple of Tunable
+        What ``tricopter tune`` may move, by design name (``{"paper": (...), "free_flight": (...)}``;
+        a design missing from it has none).
     """
 
     name: str
@@ -58,6 +92,7 @@ class ControllerKind:
     position_bandwidth_hz: float = 0.8
     free_flight: Any = None
     free_flight_position_bandwidth_hz: float | None = None
+    tunables: dict[str, tuple[Tunable, ...]] = field(default_factory=dict)
 
     def read_config(self, reader: TableReader, design: str) -> Any:
         """The configuration of ``design`` (one of :data:`DESIGNS`), its defaults replaced by what

@@ -47,7 +47,7 @@ from .channels import (
     setpoint_errors_into,
     torques_of_euler_accelerations_into,
 )
-from .kinds import ControllerKind, read_gains, within
+from .kinds import ControllerKind, Tunable, read_gains, within
 
 control = lazy_import("control")  # python-control: loaded when first used
 _scipy_linalg = lazy_import("scipy.linalg")
@@ -456,6 +456,15 @@ def _read(reader: TableReader, defaults: LQGGains | None = None) -> LQGGains | N
     return read_gains(reader.table("gains"), LQGGains, defaults)
 
 
+_TUNABLES = (
+    Tunable("roll_pitch_y_max", ("gains", "y_max"), (0, 1), 0.25, 4.0),
+    Tunable("roll_pitch_integral_time", ("gains", "integral_time_s"), (0, 1), 0.25, 4.0),
+    Tunable("roll_pitch_acc_max", ("gains", "acc_max"), (0, 1), 0.25, 4.0),
+    Tunable("roll_pitch_process_noise", ("gains", "process_acc_std"), (0, 1), 0.1, 10.0),
+    Tunable("yaw_y_max", ("gains", "y_max"), (2,), 0.25, 4.0),
+    Tunable("altitude_y_max", ("gains", "y_max"), (3,), 0.25, 4.0),
+)
+
 # the default weights lag the roll set point by 45 deg at 2 rad/s and 66 deg at 3 rad/s: a position
 # loop of 0.2 Hz (crossover 2.4 rad/s) keeps 19 deg of phase margin, one of 0.3 Hz none
 LQG_KIND = ControllerKind(
@@ -465,4 +474,5 @@ LQG_KIND = ControllerKind(
     position_bandwidth_hz=0.2,
     free_flight=FREE_FLIGHT,
     free_flight_position_bandwidth_hz=0.5,
+    tunables={"paper": _TUNABLES, "free_flight": _TUNABLES},
 )

@@ -50,7 +50,7 @@ from .channels import (
     setpoint_errors_into,
     torques_of_euler_accelerations_into,
 )
-from .kinds import ControllerKind, one_of, read_gains, within
+from .kinds import ControllerKind, Tunable, one_of, read_gains, within
 from .pid_element import PID, PID_STATE, pid_commit, pid_record, pid_reset, pid_update
 
 if TYPE_CHECKING:
@@ -287,4 +287,19 @@ PID_KIND = ControllerKind(
     position_bandwidth_hz=0.1,
     free_flight=FREE_FLIGHT,
     free_flight_position_bandwidth_hz=0.5,
+    tunables={
+        "paper": (
+            Tunable("roll_pitch_settling", ("gains", "settling_s"), (0, 1), 0.2, 3.0),
+            Tunable("yaw_settling", ("gains", "settling_s"), (2,), 0.2, 3.0),
+            Tunable("altitude_settling", ("gains", "settling_s"), (3,), 0.2, 3.0),
+        ),
+        "free_flight": (
+            Tunable("roll_pitch_pair", ("gains", "pair_radps"), (0, 1), 0.5, 1.3),
+            Tunable("roll_pitch_damping", ("gains", "pair_damping"), (0, 1), 0.35, 0.9, log=False, relative=False),
+            Tunable("roll_pitch_integral", ("gains", "integral_pole_radps"), (0, 1), 0.25, 2.0),
+            Tunable("yaw_pair", ("gains", "pair_radps"), (2,), 0.5, 1.5),
+            Tunable("yaw_damping", ("gains", "pair_damping"), (2,), 0.35, 0.9, log=False, relative=False),
+            Tunable("altitude_pair", ("gains", "pair_radps"), (3,), 0.5, 1.8),
+        ),
+    },
 )

@@ -26,7 +26,7 @@ from ..params import read_toml
 from ..rotation import euler_from_quat
 from ..sim.parallel import run_jobs
 from ..sim.run import run_scenario
-from ..sim.scenario import Scenario, scenario_from_table, with_controller
+from ..sim.scenario import Scenario, scenario_from_table, with_controller, with_controller_file
 from ..state import OMEGA, P_W, Q_WB, TILT
 
 __all__ = [
@@ -69,9 +69,13 @@ def suite_dir() -> Path:
 
 
 def case_scenarios(
-    cases: tuple[str, ...] = CASES, kinds: tuple[str, ...] = KINDS, directory: Path | None = None
+    cases: tuple[str, ...] = CASES,
+    kinds: tuple[str, ...] = KINDS,
+    directory: Path | None = None,
+    controller_files: dict[str, dict[str, Any]] | None = None,
 ) -> dict[tuple[str, str], Scenario]:
-    """``{(case, kind): scenario}``, each case file flown by each kind.
+    """``{(case, kind): scenario}``, each case file flown by each kind (with its default gains, or
+    those of ``controller_files[kind]``, :func:`~tricopter.sim.scenario.read_controller_file`).
 
     Raises
     ------
@@ -85,7 +89,9 @@ def case_scenarios(
         path = directory / f"{case}.toml"
         table = read_toml(path)
         for kind in kinds:
-            out[case, kind] = scenario_from_table(with_controller(table, kind), base_dir=path.parent, source=str(path))
+            files = controller_files or {}
+            t = with_controller_file(table, files[kind]) if kind in files else with_controller(table, kind)
+            out[case, kind] = scenario_from_table(t, base_dir=path.parent, source=str(path))
             if out[case, kind].trajectory is None:
                 raise ScenarioError(
                     "the tracking suite needs a [trajectory] (it measures the position against it)", source=str(path)
@@ -140,6 +146,7 @@ def run_suite(
     workers: int = 2,
     notify: Callable[[str], None] | None = None,
     directory: Path | None = None,
+    controller_files: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[dict[str, Any], dict[tuple[str, str], dict[str, Any]]]:
     """Fly the suite; ``(metrics, traces)`` with ``metrics = {case: {kind: {...}}}`` (each with its
     ``goals_met``) and ``traces[(case, kind)]`` for the figures.
@@ -152,7 +159,7 @@ def run_suite(
     bad = [k for k in kinds if k not in CONTROLLER_KINDS]
     if bad:
         raise ValueError(f"unknown controller kinds {bad}; choose from {sorted(CONTROLLER_KINDS)}")
-    scenarios = case_scenarios(cases, kinds, directory)
+    scenarios = case_scenarios(cases, kinds, directory, controller_files)
     jobs = [(case, kind, scenarios[case, kind]) for case in cases for kind in kinds]
 
     def done(i: int, out: dict[str, Any]) -> None:

@@ -42,8 +42,10 @@ __all__ = [
     "build_disturbances",
     "is_sitl_only",
     "load_scenario",
+    "read_controller_file",
     "scenario_from_table",
     "with_controller",
+    "with_controller_file",
 ]
 
 _MOUNTS = {"free": Mount.FREE, "testbed": Mount.TESTBED}
@@ -635,10 +637,67 @@ def with_controller(table: dict[str, Any], kind: str) -> dict[str, Any]:
     return out
 
 
-def load_scenario(path: str | Path, overrides: dict[str, tuple[str, Any]] | None = None) -> Scenario:
+CONTROLLER_FILE_TABLES = ("controller", "position_control")
+"""What a controller file (``tricopter tune``'s ``tuned.toml``) may hold."""
+
+
+def read_controller_file(path: str | Path, option: str = "--controller") -> dict[str, Any]:
+    """A controller file's tables: ``[controller]`` (with its ``kind``) and optionally
+    ``[position_control]``, as ``tricopter tune`` writes them.
+
+    Raises
+    ------
+    ScenarioError
+        The file cannot be read, holds another table, or has no ``[controller] kind`` (the
+        problems name ``option`` and the key).
+    """
+    table = read_toml(Path(path))
+    issues = []
+    for key in table:
+        if key not in CONTROLLER_FILE_TABLES:
+            allowed = ", ".join(CONTROLLER_FILE_TABLES)
+            issues.append(ValidationIssue(key, f"is not a table of a controller file (allowed: {allowed})"))
+    ctrl = table.get("controller")
+    if not isinstance(ctrl, dict):
+        issues.append(ValidationIssue("controller", f"must be a table with a kind, got {ctrl!r}"))
+    elif ctrl.get("kind") not in CONTROLLER_KINDS:
+        issues.append(
+            ValidationIssue("controller.kind", f"must be one of {sorted(CONTROLLER_KINDS)}, got {ctrl.get('kind')!r}")
+        )
+    if "position_control" in table and not isinstance(table["position_control"], dict):
+        issues.append(ValidationIssue("position_control", f"must be a table, got {table['position_control']!r}"))
+    if issues:
+        raise ScenarioError(issues, source=f"{option} {path}")
+    return table
+
+
+def with_controller_file(table: dict[str, Any], tables: dict[str, Any]) -> dict[str, Any]:
+    """A scenario table flown with a controller file's tables (:func:`read_controller_file`): its
+    ``[controller]`` replaces the scenario's (the scenario's ``[controller.model]`` kept unless the
+    file has its own), its ``[position_control]`` the scenario's."""
+    out = copy.deepcopy(table)
+    ctrl = copy.deepcopy(tables["controller"])
+    own = table.get("controller")
+    if "model" not in ctrl and isinstance(own, dict) and "model" in own:
+        ctrl["model"] = copy.deepcopy(own["model"])
+    out["controller"] = ctrl
+    if "position_control" in tables:
+        out["position_control"] = copy.deepcopy(tables["position_control"])
+    return out
+
+
+def load_scenario(
+    path: str | Path,
+    overrides: dict[str, tuple[str, Any]] | None = None,
+    controller_file: str | Path | None = None,
+) -> Scenario:
     """Read and validate a scenario file (relative vehicle files resolve from its directory).
 
     ``overrides`` replace top-level keys after the file itself is checked (see
-    :func:`scenario_from_table`)."""
+    :func:`scenario_from_table`); ``controller_file`` replaces its controller
+    (:func:`with_controller_file`)."""
     p = Path(path)
-    return scenario_from_table(read_toml(p), base_dir=p.parent, source=str(path), overrides=overrides)
+    table = read_toml(p)
+    if controller_file is not None:
+        table = with_controller_file(table, read_controller_file(controller_file))
+    return scenario_from_table(table, base_dir=p.parent, source=str(path), overrides=overrides)

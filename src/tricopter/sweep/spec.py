@@ -26,7 +26,7 @@ from ..params import read_toml
 from ..sim.batch import DISTRIBUTIONS, UNCERTAIN, Uncertain
 from ..sim.online_metrics import MetricSpec, metric_columns
 from ..sim.run import build_controller
-from ..sim.scenario import CONTROLLER_KINDS, scenario_from_table, with_controller
+from ..sim.scenario import CONTROLLER_KINDS, scenario_from_table, with_controller, with_controller_file
 
 __all__ = ["MAX_RUNS", "RESERVED_COLUMNS", "SweepSpec", "load_sweep", "sweep_from_table", "uncertain_from_table"]
 
@@ -254,11 +254,14 @@ def sweep_from_table(
     base_dir: str | Path = ".",
     source: str = "",
     overrides: dict[str, tuple[str, Any]] | None = None,
+    controller_files: dict[str, dict[str, Any]] | None = None,
 ) -> SweepSpec:
     """Validate a parsed sweep file; raises ScenarioError listing every problem.
 
     ``overrides`` replace top-level keys (``{"n_runs": ("--n-runs", 200)}``) after the file's own
     values are checked, with the same ranges; their problems name the option.
+    ``controller_files`` (kind -> the tables of a controller file,
+    :func:`~tricopter.sim.scenario.read_controller_file`) fly those kinds with those tables.
     """
     issues: list[ValidationIssue] = []
     base = Path(base_dir)
@@ -306,8 +309,13 @@ def sweep_from_table(
             controllers = tuple(controllers_raw)
     duration = from_s = None
     if scen_table is not None:
+        files = controller_files or {}
+        missing = sorted(set(files) - set(controllers))
+        if missing and controllers:
+            flown = list(controllers)
+            r.add_issue(None, f"--controller files of kinds {missing} the sweep does not fly (controllers = {flown})")
         for kind in controllers:
-            t = with_controller(scen_table, kind)
+            t = with_controller_file(scen_table, files[kind]) if kind in files else with_controller(scen_table, kind)
             try:
                 scen = scenario_from_table(t, base_dir=path.parent, source=f"{path} ({kind})")
             except ScenarioError as exc:
@@ -369,6 +377,8 @@ def sweep_from_table(
             plot_metrics = tuple(plot_raw)
     elif success:
         plot_metrics = tuple(success)
+    if r.has("tune"):
+        r.skip("tune")  # how `tricopter tune` searches: read (and checked) by tricopter.tune.settings
     r.finish()
     if issues:
         raise ScenarioError(issues, source=source)
@@ -388,7 +398,14 @@ def sweep_from_table(
     )
 
 
-def load_sweep(path: str | Path, overrides: dict[str, tuple[str, Any]] | None = None) -> SweepSpec:
-    """Read and validate a sweep file (``overrides`` as in :func:`sweep_from_table`)."""
+def load_sweep(
+    path: str | Path,
+    overrides: dict[str, tuple[str, Any]] | None = None,
+    controller_files: dict[str, dict[str, Any]] | None = None,
+) -> SweepSpec:
+    """Read and validate a sweep file (``overrides`` and ``controller_files`` as in
+    :func:`sweep_from_table`)."""
     path = Path(path)
-    return sweep_from_table(read_toml(path), base_dir=path.parent, source=str(path), overrides=overrides)
+    return sweep_from_table(
+        read_toml(path), base_dir=path.parent, source=str(path), overrides=overrides, controller_files=controller_files
+    )

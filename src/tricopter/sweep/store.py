@@ -268,8 +268,8 @@ def _describe(holder: dict) -> str:
 
 
 @contextlib.contextmanager
-def sweep_lock(out: Path, notify: Notify) -> Iterator[None]:
-    """Hold ``DIR/.lock`` exclusively for the life of the context.
+def sweep_lock(out: Path, notify: Notify, what: str = "sweep") -> Iterator[None]:
+    """Hold ``DIR/.lock`` exclusively for the life of the context (``what``: the work, for messages).
 
     The lock is an ``flock``: the kernel drops it when the holding process ends in any way, so a
     killed sweep never leaves a lock that blocks the next. A second process is refused with the
@@ -292,15 +292,15 @@ def sweep_lock(out: Path, notify: Notify) -> Iterator[None]:
             raise OutputError(
                 ValidationIssue(
                     "--out",
-                    f"{out} is in use by another sweep ({_describe(holder)}); "
+                    f"{out} is in use by another {what} ({_describe(holder)}); "
                     "wait for it to finish or choose another directory",
                 )
             ) from None
         except OSError as exc:  # a file system without locks: go on, but say so
-            notify(f"cannot lock {path} ({exc.strerror}); make sure no other sweep writes to {out}")
+            notify(f"cannot lock {path} ({exc.strerror}); make sure no other {what} writes to {out}")
         previous = _read_holder(fd)
         if previous:
-            notify(f"{out} was left by a sweep that stopped without finishing ({_describe(previous)}); resuming it")
+            notify(f"{out} was left by a {what} that stopped without finishing ({_describe(previous)}); resuming it")
         me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(), "command": " ".join(sys.argv)}
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(me).encode(), 0)
