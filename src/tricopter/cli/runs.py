@@ -103,14 +103,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ..sim.run import check_flyable
     from ..sim.scenario import scenario_from_table
     from ..sweep import sweep_from_table
+    from ..tune.settings import read_tune_settings
 
     status = EXIT_OK
     for file in args.files:
         try:
             table = read_toml(Path(file))
             if _is_sweep(table):
-                for scenario in sweep_from_table(table, base_dir=Path(file).parent, source=file).scenarios.values():
+                spec = sweep_from_table(table, base_dir=Path(file).parent, source=file)
+                for scenario in spec.scenarios.values():
                     check_flyable(scenario)
+                if "tune" in table:
+                    read_tune_settings(table, spec.success, source=file)
             else:
                 check_flyable(scenario_from_table(table, base_dir=Path(file).parent, source=file))
         except TricopterError as exc:

@@ -139,6 +139,7 @@ def trial_table(problem: Problem, params: dict[str, float]) -> dict[str, Any]:
     """The scenario table with the trial's gains set (each tunable's elements, factors applied)."""
     table = copy.deepcopy(problem.table)
     table["controller"] = {**table.get("controller", {}), "design": problem.design}
+    started: set[tuple[str, ...]] = set()
     for t in problem.tunables:
         x = float(params[t.name])
         values = [b * x if t.relative else x for b in problem.base[t.name]]
@@ -146,11 +147,12 @@ def trial_table(problem: Problem, params: dict[str, float]) -> dict[str, Any]:
         for part in t.key[:-1]:
             node = node.setdefault(part, {})
         last = t.key[-1]
-        if t.indices:  # the design's whole per-channel value, the tunable's elements replaced
-            full = [float(v) for v in _value(_config_of(problem), _scenario_of(problem), t.key)]
+        if t.indices:  # the design's whole per-channel value (once), the tunable's elements replaced
+            if t.key not in started:
+                node[last] = [float(v) for v in _value(_config_of(problem), _scenario_of(problem), t.key)]
+                started.add(t.key)
             for i, v in zip(t.indices, values, strict=True):
-                full[i] = v
-            node[last] = full
+                node[last][i] = v
         else:
             node[last] = values[0]
     return table

@@ -134,22 +134,23 @@ def _recover(study, storage, notify: Callable[[str], None]) -> None:
 
 
 def _record(trial: Any) -> dict[str, Any]:
+    score = trial.user_attrs.get("score", {})
     return {
         "number": trial.number,
         "objective": trial.value,
         "params": dict(trial.params),
-        "success_rate": trial.user_attrs.get("success_rate"),
-        "quantile": trial.user_attrs.get("quantile"),
-        "refused": trial.user_attrs.get("refused", ""),
-        "wall_s": trial.user_attrs.get("wall_s"),
+        "success_rate": score.get("success_rate"),
+        "quantile": score.get("quantile"),
+        "refused": score.get("refused", ""),
+        "wall_s": score.get("wall_s"),
     }
 
 
 def _tell(study, trial, score: Score, wall_s: float) -> None:
-    trial.set_user_attr("success_rate", score.success_rate)
-    trial.set_user_attr("quantile", score.quantile)
-    trial.set_user_attr("refused", score.refused)
-    trial.set_user_attr("wall_s", wall_s)
+    trial.set_user_attr(  # one attribute: one write to the database
+        "score",
+        {"success_rate": score.success_rate, "quantile": score.quantile, "refused": score.refused, "wall_s": wall_s},
+    )
     study.tell(trial, score.objective)
 
 
@@ -218,18 +219,28 @@ def run_study(
     return StudyOutcome(trials, best, trials[0], wall)
 
 
-def _progress(study, problem: Problem, say, t0: float, done_here: int, last: Score) -> None:
-    total = problem.settings.trials
-    finished = _finished(study)
-    n = len(finished)
-    best = min(finished, key=lambda t: t.value)
-    per = (time.perf_counter() - t0) / max(done_here, 1)
-    left = max(total - n, 0) * per
-    refused = f" (refused: {last.refused[:80]})" if last.refused else ""
-    say(
-        f"trial {n} of {total}: J = {last.objective:.4g}, success {100 * last.success_rate:.0f} %{refused}; "
-        f"best J = {best.value:.4g} (trial {best.number}); about {_duration(left)} left"
-    )
+class _Progress:
+    """Trial n of N, the best so far and the time left, from counts kept here (the database is
+    read once, at the start)."""
+
+    def __init__(self, study, problem: Problem, say, t0: float):
+        finished = _finished(study)
+        self.n = len(finished)
+        best = min(finished, key=lambda t: t.value) if finished else None
+        self.best = (best.value, best.number) if best is not None else (math.inf, -1)
+        self.total, self.say, self.t0, self.here = problem.settings.trials, say, t0, 0
+
+    def done(self, number: int, score: Score) -> None:
+        self.n += 1
+        self.here += 1
+        if score.objective < self.best[0]:
+            self.best = (score.objective, number)
+        left = max(self.total - self.n, 0) * (time.perf_counter() - self.t0) / self.here
+        refused = f" (refused: {score.refused[:80]})" if score.refused else ""
+        self.say(
+            f"trial {self.n} of {self.total}: J = {score.objective:.4g}, success {100 * score.success_rate:.0f} %"
+            f"{refused}; best J = {self.best[0]:.4g} (trial {self.best[1]}); about {_duration(left)} left"
+        )
 
 
 def _duration(seconds: float) -> str:
@@ -240,8 +251,8 @@ def _duration(seconds: float) -> str:
 
 def _run_local(study, problem: Problem, run: Evaluate, say, stop, t0: float) -> None:
     distributions = _distributions(problem)
-    done_here = 0
-    while len(_finished(study)) < problem.settings.trials:
+    progress = _Progress(study, problem, say, t0)
+    while progress.n < problem.settings.trials:
         if stop is not None and stop():
             raise _interrupted(study, problem)
         trial = study.ask(distributions)
@@ -252,8 +263,7 @@ def _run_local(study, problem: Problem, run: Evaluate, say, stop, t0: float) -> 
             _cut_short(study, trial)
             raise _interrupted(study, problem) from None
         _tell(study, trial, score, time.perf_counter() - t1)
-        done_here += 1
-        _progress(study, problem, say, t0, done_here, score)
+        progress.done(trial.number, score)
 
 
 def _remote_trial(problem: Problem, params: dict[str, float], evaluate_fn) -> tuple[str, Score, float]:
@@ -274,8 +284,8 @@ def _run_dask(study, problem: Problem, client, evaluate_fn, say, stop, t0: float
     distributions = _distributions(problem)
     slots = max(1, sum(client.nthreads().values()))
     pending = {}
-    done_here = 0
-    asked = len(_finished(study))
+    progress = _Progress(study, problem, say, t0)
+    asked = progress.n
     futures = as_completed()
 
     def submit() -> None:
@@ -298,8 +308,7 @@ def _run_dask(study, problem: Problem, client, evaluate_fn, say, stop, t0: float
                     "install the same version on every worker"
                 )
             _tell(study, trial, score, wall)
-            done_here += 1
-            _progress(study, problem, say, t0, done_here, score)
+            progress.done(trial.number, score)
             if stop is not None and stop():
                 raise KeyboardInterrupt
             if asked < problem.settings.trials:
