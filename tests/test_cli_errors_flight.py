@@ -535,6 +535,24 @@ POSITION_CASES = [
         ["position_control.k_i cannot be given together with integral_max_mps2 = 0", "got 0.5"],
     ),
     ("k_i nan", {"position_control.k_i": float("nan")}, ["position_control.k_i must be a finite number"]),
+    (
+        "integral ratio unstable",
+        {"position_control.integral_ratio": 2.0},
+        ["position_control.integral_ratio must be in [0, 1.8)", "got 2.0"],
+    ),
+    (
+        "integral ratio with k_i",
+        {"position_control.integral_ratio": 0.2, "position_control.k_i": 1.0},
+        ["position_control.integral_ratio cannot be given together with k_i"],
+    ),
+    (
+        "wind time without the drag feed-forward",
+        {"position_control.drag_feedforward": False, "position_control.wind_tau_s": 1.0},
+        ["position_control.wind_tau_s is used only with drag_feedforward = true"],
+    ),
+    ("wind time negative", {"position_control.wind_tau_s": -1.0}, ["position_control.wind_tau_s must be in [0, 600]"]),
+    ("max wind zero", {"position_control.max_wind_mps": 0.0}, ["position_control.max_wind_mps must be in (0, 100]"]),
+    ("drag feed-forward text", {"position_control.drag_feedforward": "yes"}, ["position_control.drag_feedforward", "'yes'"]),
     ("tilt limit huge", {"position_control.max_tilt_deg": 80.0}, ["position_control.max_tilt_deg must be in (0, 60]"]),
     ("tilt limit zero", {"position_control.max_tilt_deg": 0.0}, ["position_control.max_tilt_deg", "got 0.0"]),
     (

@@ -81,7 +81,7 @@ def _stub(minimum: dict[str, float], tunables=()):
 
 
 def test_the_study_finds_a_known_minimum(tmp_path):
-    problem = _problem(tmp_path, trials=100, sampler="cmaes", position_bandwidth=False)
+    problem = _problem(tmp_path, trials=100, sampler="cmaes", position_loop=False)
     # a minimum far from the start (the design, near the top of most ranges), 15 % into each range
     target = {
         t.name: t.low ** 0.85 * t.high**0.15 if t.log else 0.85 * t.low + 0.15 * t.high for t in problem.tunables
@@ -163,13 +163,54 @@ def test_a_study_of_another_problem_is_refused_without_restart(tmp_path):
 
 def test_a_trial_sets_exactly_its_gains(tmp_path):
     problem = _problem(tmp_path)
-    params = {**problem.start(), "roll_pitch_pair": 1.2, "yaw_damping": 0.4, "position_bandwidth": 0.5}
+    params = {
+        **problem.start(),
+        "roll_pitch_pair": 1.2,
+        "yaw_damping": 0.4,
+        "position_bandwidth": 0.5,
+        "position_integral": 3.0,
+    }
     table = trial_table(problem, params)
     gains = table["controller"]["gains"]
     assert gains["pair_radps"] == pytest.approx([14 * 1.2, 14 * 1.2, 10.0, 6.0])
     assert gains["pair_damping"] == pytest.approx([0.55, 0.55, 0.4, 0.7])  # yaw's element, the rest the design's
     assert table["position_control"]["bandwidth_hz"] == pytest.approx(0.5 * 0.5)
+    assert table["position_control"]["integral_ratio"] == pytest.approx(0.1 * 3.0)
     assert table["controller"]["design"] == "free_flight"
+
+
+def test_the_objective_of_two_metrics_is_the_mean_of_their_quantiles(tmp_path):
+    from tricopter.tune.problem import score
+
+    problem = _problem(tmp_path, metrics=("all.pos_m.rms", "all.roll_deg.rms"), quantile=0.5)
+    spec = _with_success_bounds(problem, {"all.pos_m.rms": 0.05, "all.roll_deg.rms": 2.0})
+    rows = pd.DataFrame(
+        {
+            "termination": ["completed", "completed", "completed", "ground_impact"],
+            "all.pos_m.rms": [0.01, 0.02, 0.10, float("nan")],
+            "all.roll_deg.rms": [1.0, 3.0, 1.0, 1.0],
+        }
+    )
+    s = score(rows, spec)
+    # normalised: rms 0.2, 0.4, 2, 10 (not completed) -> median 1.2; roll 0.5, 1.5, 0.5, 10 -> 1.0
+    # success: run 0 only (run 1's roll and run 2's rms exceed their bounds) -> 25 %
+    assert s.quantile == pytest.approx((1.2 + 1.0) / 2)
+    assert s.success_rate == pytest.approx(0.25)
+    assert s.objective == pytest.approx(0.75 + 1.1)
+
+
+def _with_success_bounds(problem, success):
+    import dataclasses
+
+    return dataclasses.replace(problem, spec=dataclasses.replace(problem.spec, success=success))
+
+
+def test_metric_reads_one_name_or_a_list():
+    success = {"a.x.rms": 1.0, "b.y.max_abs": 2.0}
+    assert read_tune_settings({}, success).metrics == ("a.x.rms",)
+    assert read_tune_settings({"tune": {"metric": "b.y.max_abs"}}, success).metrics == ("b.y.max_abs",)
+    both = read_tune_settings({"tune": {"metric": ["b.y.max_abs", "a.x.rms"]}}, success)
+    assert both.metrics == ("b.y.max_abs", "a.x.rms")
 
 
 # -- a real study through the command line ----------------------------------------------------------
@@ -240,6 +281,20 @@ BAD = [
         ["--controller", "pid"],
         {"tune": {"metric": "all.roll_deg.rms"}},
         ["tune.metric", "must be one of the sweep's [success] columns"],
+    ),
+    (
+        "a metric of the list not a success column",
+        ["--controller", "pid"],
+        {"tune": {"metric": ["all.pos_m.rms", "all.yaw_deg.rms"]}},
+        ["tune.metric", "must be one of the sweep's [success] columns", "'all.yaw_deg.rms'"],
+    ),
+    ("metric list empty", ["--controller", "pid"], {"tune": {"metric": []}}, ["tune.metric", "non-empty list", "[]"]),
+    ("metric a number", ["--controller", "pid"], {"tune": {"metric": 3}}, ["tune.metric", "got 3"]),
+    (
+        "metric named twice",
+        ["--controller", "pid"],
+        {"tune": {"metric": ["all.pos_m.rms", "all.pos_m.rms"]}},
+        ["tune.metric names a column twice"],
     ),
     ("no success table", ["--controller", "pid"], {"success": ...}, ["must be one of the sweep's [success] columns"]),
     ("quantile", ["--controller", "pid"], {"tune": {"quantile": 1.5}}, ["tune.quantile must be in (0, 1], got 1.5"]),

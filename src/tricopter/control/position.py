@@ -24,7 +24,16 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    (the side force a yaw acceleration of the trajectory needs from a tail at ``x = -l1``), with the
    trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
    or behind) caught up at most ``max_yaw_rate_degps`` faster;
-4. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
+4. **the drag fed forward**: the nominal model's body drag against the air the trajectory moves
+   through, ``a_drag = (lin / m) u + (quad / m) |u| u`` with ``u = v_d - w_hat`` (x and y, the
+   model's mean of its two horizontal coefficients), added to ``a_d``; the wind ``w_hat`` is what
+   the integral holds, explained as wind: each period a fraction ``beta = T / wind_tau_s`` of the
+   integral's acceleration ``I`` moves into the wind, ``w_hat += beta J^-1 I`` with ``J =
+   d a_drag / d w_hat = -(c 1 + d u u^T / |u|^2)``, ``c = lin/m + (quad/m) max(|u|, 0.5 m/s)``,
+   ``d = (quad/m) |u|`` and ``I -= beta I``, so the command is unchanged then and the drag's
+   variation along a path through the wind (a circle's at its own frequency, which a loop of a
+   few rad/s cannot reject) is fed forward instead of followed (``drag_feedforward``);
+5. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
    and pitch rates from the feedforward part, the trajectory's acceleration half a period ahead
    and behind: the jerk fed forward), ``eta_ddot_d`` the second difference of the same three roll
    and pitch angles (for the kinds that feed it forward: pid, lqg, adaptive_st), ``a_d,z``.
@@ -82,6 +91,11 @@ POSITION_CONTROL = np.dtype(
         ("yaw_lean_m", "f8"),  # J_zz / (l1 m) of the nominal model: a yaw acceleration's side force
         ("max_yaw_rate_radps", "f8"),  # catching up beyond the trajectory's own yaw rate
         ("period_s", "f8"),
+        ("drag_ff", "i8"),  # feed the nominal model's drag forward, the wind from the integral
+        ("drag_lin_m", "f8"),  # lin / m of the nominal model, 1/s
+        ("drag_quad_m", "f8"),  # quad / m, 1/m
+        ("wind_beta", "f8"),  # the integral's fraction explained as wind per period
+        ("max_wind_mps", "f8"),
     ],
     align=True,
 )
@@ -98,6 +112,8 @@ POSITION_STATE = np.dtype(
         ("started", "i8"),
         ("landed", "i8"),  # a mission's landing detected: the motors idle
         ("land_timer_s", "f8"),  # how long the landing conditions have held
+        ("wind_W_mps", "f8", (2,)),  # the wind the integral has been explained as
+        ("drag_ff_mps2", "f8", (2,)),  # the drag's acceleration fed forward
         ("scratch", "f8", (TRAJ_SIZE,)),
     ],
     align=True,
@@ -111,14 +127,20 @@ POSITION_LOG_NAMES: tuple[str, ...] = (
     "pos_ctrl_a_y_mps2",
     "pos_ctrl_lean_rad",
     "pos_ctrl_landed",
+    "pos_ctrl_wind_W_x_mps",
+    "pos_ctrl_wind_W_y_mps",
+    "pos_ctrl_drag_ff_x_mps2",
+    "pos_ctrl_drag_ff_y_mps2",
 )
 """Logged columns of a run with a trajectory: the trajectory, the commanded horizontal
-acceleration and the tail's lean."""
+acceleration, the tail's lean, the wind the integral is explained as and the drag fed forward."""
 POSITION_LOG_SIZE = len(POSITION_LOG_NAMES)
 _TAN_MAX_LEAN = math.tan(math.radians(10.0))
 LANDED_HEIGHT_M = 0.1
 LANDED_SPEED_MPS = 0.05
 LANDED_HOLD_S = 0.25
+DRAG_MIN_AIRSPEED_MPS = 0.5
+"""The airspeed below which the wind's update uses this one's slope (quadratic drag has none at 0)."""
 
 
 @dataclass(frozen=True)
@@ -126,13 +148,15 @@ class PositionGains:
     """Gains of the position loop (per horizontal axis, the same for x and y).
 
     Defaults: a closed loop of natural frequency ``bandwidth_hz`` with damping 0.9 and an
-    integrator a tenth as fast (``k_p = w^2``, ``k_v = 1.8 w``, ``k_i = 0.1 w^3``).
+    integrator ``integral_ratio`` (a tenth) as fast (``k_p = w^2``, ``k_v = 1.8 w``, ``k_i =
+    integral_ratio w^3``).
     """
 
     bandwidth_hz: float = 0.8
     k_p: float | None = None
     k_v: float | None = None
     k_i: float | None = None
+    integral_ratio: float = 0.1
     integral_max_mps2: float = 2.0
     max_correction_speed_mps: float = 2.0
     max_feedback_accel_mps2: float = 3.0
@@ -140,12 +164,15 @@ class PositionGains:
     lean_for_side_force: bool = True
     lean_tau_s: float = 1.0
     max_yaw_rate_degps: float = 90.0
+    drag_feedforward: bool = True
+    wind_tau_s: float = 2.0
+    max_wind_mps: float = 15.0
 
     def resolved(self) -> tuple[float, float, float]:
         w = 2.0 * math.pi * self.bandwidth_hz
         k_p = self.k_p if self.k_p is not None else w * w
         k_v = self.k_v if self.k_v is not None else 1.8 * w
-        k_i = self.k_i if self.k_i is not None else 0.1 * w**3
+        k_i = self.k_i if self.k_i is not None else self.integral_ratio * w**3
         return k_p, k_v, k_i
 
 
@@ -169,6 +196,12 @@ def position_params(gains: PositionGains, model, rate_hz: float) -> np.record:
     pc.lean_a = math.exp(-1.0 / (rate_hz * gains.lean_tau_s)) if gains.lean_tau_s > 0.0 else 0.0
     pc.max_yaw_rate_radps = math.radians(gains.max_yaw_rate_degps)
     pc.period_s = 1.0 / rate_hz
+    lin, quad = model.drag.linear_Nspm, model.drag.quadratic_Ns2pm2
+    pc.drag_lin_m = 0.5 * (lin[0] + lin[1]) / model.mass_kg
+    pc.drag_quad_m = 0.5 * (quad[0] + quad[1]) / model.mass_kg
+    pc.drag_ff = int(gains.drag_feedforward and (pc.drag_lin_m > 0.0 or pc.drag_quad_m > 0.0))
+    pc.wind_beta = min(pc.period_s / gains.wind_tau_s, 1.0) if gains.wind_tau_s > 0.0 else 0.0
+    pc.max_wind_mps = gains.max_wind_mps
     return pc
 
 
@@ -185,6 +218,9 @@ def reset_position_into(ps):
     ps.started = 0
     ps.landed = 0
     ps.land_timer_s = 0.0
+    for i in range(2):
+        ps.wind_W_mps[i] = 0.0
+        ps.drag_ff_mps2[i] = 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -207,6 +243,40 @@ def _limit(ax, ay, az_specific, tan_max):
         f = h_max / h if h > 0.0 else 0.0
         return ax * f, ay * f, True
     return ax, ay, False
+
+
+@nb.njit(cache=True, inline="always")
+def _drag_accel(pc, u0, u1):
+    """The acceleration the nominal model's drag takes from a body moving at ``u`` through the
+    air, reversed (what must be added to move so): ``(lin/m) u + (quad/m) |u| u``."""
+    n = math.sqrt(u0 * u0 + u1 * u1)
+    k = pc.drag_lin_m + pc.drag_quad_m * n
+    return k * u0, k * u1
+
+
+@nb.njit(cache=True)
+def _explain_integral_as_wind(pc, ps, u0, u1):
+    """Move the fraction ``wind_beta`` of the integral's acceleration into the wind estimate
+    (``w_hat += beta J^-1 I``, ``I -= beta I``; see the module docstring)."""
+    i0 = pc.k_i[0] * ps.integral_m_s[0] * pc.wind_beta
+    i1 = pc.k_i[1] * ps.integral_m_s[1] * pc.wind_beta
+    n = math.sqrt(u0 * u0 + u1 * u1)
+    c = pc.drag_lin_m + pc.drag_quad_m * max(n, DRAG_MIN_AIRSPEED_MPS)
+    d = pc.drag_quad_m * n
+    # J = -(c 1 + d e e^T), e = u / |u|: J^-1 = -(1 - d / (c + d) e e^T) / c
+    if n > 0.0:
+        e0, e1 = u0 / n, u1 / n
+        along = (e0 * i0 + e1 * i1) * d / (c + d)
+        x0, x1 = -(i0 - along * e0) / c, -(i1 - along * e1) / c
+    else:
+        x0, x1 = -i0 / c, -i1 / c
+    w0, w1 = ps.wind_W_mps[0] + x0, ps.wind_W_mps[1] + x1
+    w = math.sqrt(w0 * w0 + w1 * w1)
+    if w > pc.max_wind_mps:  # bounded: the integral keeps what the wind cannot explain
+        return
+    ps.wind_W_mps[0], ps.wind_W_mps[1] = w0, w1
+    for i in range(2):
+        ps.integral_m_s[i] *= 1.0 - pc.wind_beta
 
 
 @nb.njit(cache=True)
@@ -246,6 +316,12 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
             else:  # the filter starts at its first input
                 ps.lean_trim, ps.lean_primed = now, 1
     ps.yaw_rad, ps.started = yaw_d, 1
+    # the drag of the air the trajectory moves through, fed forward with the trajectory's acceleration
+    ff0, ff1 = 0.0, 0.0
+    if pc.drag_ff:
+        ff0, ff1 = _drag_accel(pc, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1])
+    ps.drag_ff_mps2[0], ps.drag_ff_mps2[1] = ff0, ff1
+    ad0, ad1 = traj[6] + ff0, traj[7] + ff1
     # the desired horizontal acceleration
     # the position correction as a velocity (K_p / K_v e_p), its length limited
     c0 = pc.k_p[0] / pc.k_v[0] * (traj[0] - y[6]) if pc.k_v[0] > 0.0 else 0.0
@@ -255,22 +331,22 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     if limited:
         c0, c1 = c0 * pc.max_correction_mps / c, c1 * pc.max_correction_mps / c
     if pc.k_v[0] > 0.0:
-        a0 = traj[6] + pc.k_v[0] * (traj[3] + c0 - y[9])
+        a0 = ad0 + pc.k_v[0] * (traj[3] + c0 - y[9])
     else:
-        a0 = traj[6] + pc.k_p[0] * (traj[0] - y[6])
+        a0 = ad0 + pc.k_p[0] * (traj[0] - y[6])
     if pc.k_v[1] > 0.0:
-        a1 = traj[7] + pc.k_v[1] * (traj[4] + c1 - y[10])
+        a1 = ad1 + pc.k_v[1] * (traj[4] + c1 - y[10])
     else:
-        a1 = traj[7] + pc.k_p[1] * (traj[1] - y[7])
+        a1 = ad1 + pc.k_p[1] * (traj[1] - y[7])
     a0 += pc.k_i[0] * ps.integral_m_s[0]
     a1 += pc.k_i[1] * ps.integral_m_s[1]
     # the feedback's part limited in length (the trajectory's own acceleration is not)
-    f0, f1 = a0 - traj[6], a1 - traj[7]
+    f0, f1 = a0 - ad0, a1 - ad1
     f = math.sqrt(f0 * f0 + f1 * f1)
     if f > pc.max_feedback_mps2:
         limited = True
-        a0 = traj[6] + f0 * pc.max_feedback_mps2 / f
-        a1 = traj[7] + f1 * pc.max_feedback_mps2 / f
+        a0 = ad0 + f0 * pc.max_feedback_mps2 / f
+        a1 = ad1 + f1 * pc.max_feedback_mps2 / f
     az = g + traj[8]
     ax, ay, saturated = _limit(a0, a1, az, pc.tan_max_tilt)
     if not (saturated or limited):  # conditional integration: no windup while a limit acts
@@ -279,6 +355,8 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
             ps.integral_m_s[i] += e_p * pc.period_s
             lim = pc.integral_max_mps2 / pc.k_i[i] if pc.k_i[i] > 0.0 else 0.0
             ps.integral_m_s[i] = min(max(ps.integral_m_s[i], -lim), lim)
+        if pc.drag_ff and pc.wind_beta > 0.0:
+            _explain_integral_as_wind(pc, ps, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1])
     ps.a_cmd_mps2[0], ps.a_cmd_mps2[1] = ax, ay
     # roll and pitch for the heading the vehicle has (its estimate), not the one it is turning to:
     # the tilt must point the force the right way now
@@ -322,3 +400,5 @@ def position_log_into(ps, out):
     out[10], out[11] = ps.a_cmd_mps2[0], ps.a_cmd_mps2[1]
     out[12] = ps.lean_rad
     out[13] = ps.landed
+    out[14], out[15] = ps.wind_W_mps[0], ps.wind_W_mps[1]
+    out[16], out[17] = ps.drag_ff_mps2[0], ps.drag_ff_mps2[1]

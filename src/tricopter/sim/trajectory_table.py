@@ -260,6 +260,7 @@ def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.band
         "k_p": r.number("k_p", None, ge=0.0, le=1e4),
         "k_v": r.number("k_v", None, ge=0.0, le=1e3),
         "k_i": r.number("k_i", None, ge=0.0, le=1e4),
+        "integral_ratio": r.number("integral_ratio", d.integral_ratio, ge=0.0, lt=1.8),
         "integral_max_mps2": r.number("integral_max_mps2", d.integral_max_mps2, ge=0.0, le=50.0),
         "max_correction_speed_mps": r.number("max_correction_speed_mps", d.max_correction_speed_mps, gt=0.0, le=50.0),
         "max_feedback_accel_mps2": r.number("max_feedback_accel_mps2", d.max_feedback_accel_mps2, gt=0.0, le=100.0),
@@ -267,7 +268,18 @@ def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.band
         "lean_for_side_force": r.boolean("lean_for_side_force", True),
         "lean_tau_s": r.number("lean_tau_s", d.lean_tau_s, ge=0.0, le=10.0),
         "max_yaw_rate_degps": r.number("max_yaw_rate_degps", d.max_yaw_rate_degps, gt=0.0, le=1e3),
+        "drag_feedforward": r.boolean("drag_feedforward", d.drag_feedforward),
+        "wind_tau_s": r.number("wind_tau_s", d.wind_tau_s, ge=0.0, le=600.0),
+        "max_wind_mps": r.number("max_wind_mps", d.max_wind_mps, gt=0.0, le=100.0),
     }
+    if r.has("k_i") and r.has("integral_ratio"):
+        r.add_issue("integral_ratio", "cannot be given together with k_i (k_i = integral_ratio w^3 unless k_i is given)")
+        values["integral_ratio"] = None
+    if values["drag_feedforward"] is False:
+        for key in ("wind_tau_s", "max_wind_mps"):
+            if r.has(key):
+                r.add_issue(key, "is used only with drag_feedforward = true")
+                values[key] = None
     if values["lean_for_side_force"] is False and r.has("lean_tau_s"):
         r.add_issue("lean_tau_s", "is used only with lean_for_side_force = true")
         values["lean_tau_s"] = None

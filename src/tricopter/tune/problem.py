@@ -31,11 +31,14 @@ from ..sweep.spec import SweepSpec
 from ..sweep.summary import with_success
 from .settings import METRIC_CAP, TuneSettings
 
-__all__ = ["POSITION_BANDWIDTH", "Problem", "Score", "evaluate", "make_problem", "penalty", "trial_table"]
+__all__ = ["POSITION_BANDWIDTH", "POSITION_INTEGRAL", "POSITION_TUNABLES", "Problem", "Score", "evaluate", "make_problem", "penalty", "trial_table"]
 
 POSITION_BANDWIDTH = Tunable("position_bandwidth", ("position_control", "bandwidth_hz"), (), 0.4, 2.0)
 """The position loop's bandwidth, tuned with the kind's gains when the scenario has a trajectory
 (a factor on the kind's default in front of its design)."""
+POSITION_INTEGRAL = Tunable("position_integral", ("position_control", "integral_ratio"), (), 0.5, 5.0)
+"""The position loop's integral, as a factor on its ``integral_ratio`` (``k_i = ratio w^3``)."""
+POSITION_TUNABLES = (POSITION_BANDWIDTH, POSITION_INTEGRAL)
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,7 @@ class Score:
     objective : float
     success_rate : float
     quantile : float
-        The quantile of the normalised metric.
+        The quantile of the normalised metric (the mean of the metrics' quantiles).
     runs : int
     refused : str
         Why the gains were refused ("" when they flew).
@@ -97,7 +100,7 @@ class Score:
 
 def _value(config: Any, scenario: Scenario, key: tuple[str, ...]) -> Any:
     if key[0] == "position_control":
-        return scenario.position_gains.bandwidth_hz
+        return getattr(scenario.position_gains, key[1])
     node = config
     for part in key[2:]:  # past "controller" and the kind's own table ("gains", "hinf")
         node = getattr(node, part)
@@ -120,8 +123,8 @@ def make_problem(spec: SweepSpec, kind: str, settings: TuneSettings) -> Problem:
     if not declared:
         raise TricopterError(f"--controller {kind!r}: its {design!r} design declares no tunable gains")
     tunables = tuple(dataclasses.replace(t, key=("controller", *t.key)) for t in declared)
-    if scenario.trajectory is not None and settings.position_bandwidth:
-        tunables = (*tunables, POSITION_BANDWIDTH)
+    if scenario.trajectory is not None and settings.position_loop:
+        tunables = (*tunables, *POSITION_TUNABLES)
     base = {}
     for t in tunables:
         value = _value(scenario.controller_config, scenario, t.key)
@@ -175,11 +178,13 @@ def score(rows: pd.DataFrame, problem: Problem) -> Score:
     """The objective of a trial's rows (see :mod:`tricopter.tune.settings`)."""
     s = problem.settings
     rows = with_success(rows, problem.spec)
-    bound = problem.spec.success[s.metric]
-    metric = rows[s.metric].to_numpy(dtype=float) / bound
     done = (rows["termination"] == "completed").to_numpy()
-    normalised = np.where(done & np.isfinite(metric), np.minimum(metric, METRIC_CAP), METRIC_CAP)
-    q = float(np.quantile(normalised, s.quantile)) if normalised.size else METRIC_CAP
+    quantiles = []
+    for name in s.metrics:
+        metric = rows[name].to_numpy(dtype=float) / problem.spec.success[name]
+        normalised = np.where(done & np.isfinite(metric), np.minimum(metric, METRIC_CAP), METRIC_CAP)
+        quantiles.append(float(np.quantile(normalised, s.quantile)) if normalised.size else METRIC_CAP)
+    q = float(np.mean(quantiles))
     rate = float(rows["success"].mean()) if len(rows) else 0.0
     return Score(s.failure_weight * (1.0 - rate) + q, rate, q, len(rows))
 

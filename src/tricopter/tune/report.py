@@ -100,8 +100,7 @@ def write_outputs(
         "design": problem.design,
         "sweep": problem.spec.source,
         "settings": dataclasses.asdict(problem.settings),
-        "objective": f"{s.failure_weight:g} * failure fraction + q{s.quantile:g} of min({s.metric} / "
-        f"{problem.spec.success[s.metric]:g}, 10)",
+        "objective": objective_text(problem),
         "trials": len(outcome.trials),
         "best": {**best, "tuned_tables": tuned_tables(problem, best["params"])},
         "start": start,
@@ -121,16 +120,23 @@ def write_outputs(
     return paths
 
 
+def objective_text(problem: Problem) -> str:
+    """The objective as a formula with the sweep's bounds."""
+    s = problem.settings
+    terms = [f"q{s.quantile:g}(min({m} / {problem.spec.success[m]:g}, 10))" for m in s.metrics]
+    mean = terms[0] if len(terms) == 1 else f"mean({', '.join(terms)})"
+    return f"{s.failure_weight:g} * failure fraction + {mean}"
+
+
 def _markdown(problem: Problem, outcome, held_out: dict[str, Score]) -> str:
     s = problem.settings
     best, start = outcome.best, outcome.start
-    bound = problem.spec.success[s.metric]
     hb, hs = held_out["best"], held_out["start"]
     gap = (hb.objective - best["objective"]) / best["objective"] * 100 if best["objective"] else float("nan")
     lines = [
         f"# Tuning {problem.kind} ({problem.design} design) on `{problem.spec.source}`",
         "",
-        f"Objective: `{s.failure_weight:g} × failure fraction + q{s.quantile:g}(min({s.metric} / {bound:g}, 10))` "
+        f"Objective: `{objective_text(problem)}` "
         f"over {s.runs_per_trial} draws of the sweep's uncertain factors (seed {problem.spec.seed}); held out: "
         f"{s.held_out_runs} fresh draws (seed {problem.spec.seed + 1}). Sampler {s.sampler} (seed {s.seed}), "
         f"{len(outcome.trials)} trials.",

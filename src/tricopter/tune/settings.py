@@ -2,12 +2,13 @@
 
 The objective of a trial, over the runs it flies (the sweep's sampled vehicles, winds and seeds):
 
-1. ``J = failure_weight * (1 - success rate) + q-quantile of min(m / bound, cap)``,
-2. ``m`` the ``metric`` column of every run (default: the sweep's first ``[success]`` column) and
-   ``bound`` its success bound; a run that did not complete counts as ``cap`` (10),
+1. ``J = failure_weight * (1 - success rate) + mean over the metrics of Q_q(min(m / bound, cap))``,
+2. ``m`` a ``metric`` column of every run (``metric`` names one or a list; default: the sweep's
+   first ``[success]`` column), ``bound`` its success bound and ``Q_q`` the ``quantile``; a run
+   that did not complete counts as ``cap`` (10),
 
-so ``J < 1`` means the high quantile of the metric is within its bound, and every failed run adds
-``failure_weight / runs``. Every key has a default; unknown keys are refused.
+so ``J < 1`` means the high quantiles of the metrics are within their bounds on average, and every
+failed run adds ``failure_weight / runs``. Every key has a default; unknown keys are refused.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ class TuneSettings:
         Runs of the sweep's draws each trial flies (runs ``0 .. runs_per_trial - 1``).
     held_out_runs : int
         Runs the best gains fly again on fresh draws (another seed), never the tuning draws.
-    metric : str
-        The metric column of the objective (a ``[success]`` column).
+    metrics : tuple of str
+        The metric columns of the objective (``[success]`` columns; ``metric`` in the file, one
+        name or a list).
     quantile : float
         The quantile of the normalised metric, in (0, 1].
     failure_weight : float
@@ -47,19 +49,19 @@ class TuneSettings:
         ``"cmaes"`` (CMA-ES, the default) or ``"tpe"``.
     seed : int
         The sampler's seed.
-    position_bandwidth : bool
-        Whether ``[position_control] bandwidth_hz`` is tuned too (scenarios with a trajectory).
+    position_loop : bool
+        Whether the position loop is tuned too: ``[position_control] bandwidth_hz`` and ``integral_ratio`` (scenarios with a trajectory).
     """
 
     trials: int = 60
     runs_per_trial: int = 40
     held_out_runs: int = 200
-    metric: str = ""
+    metrics: tuple[str, ...] = ()
     quantile: float = 0.9
     failure_weight: float = 1.0
     sampler: str = "cmaes"
     seed: int = 0
-    position_bandwidth: bool = True
+    position_loop: bool = True
 
 
 def read_tune_settings(table: dict[str, Any], success: dict[str, float], source: str = "") -> TuneSettings:
@@ -93,24 +95,43 @@ def read_tune_settings(table: dict[str, Any], success: dict[str, float], source:
         "trials": r.integer("trials", d.trials, ge=1, le=100_000),
         "runs_per_trial": r.integer("runs_per_trial", d.runs_per_trial, ge=1, le=100_000),
         "held_out_runs": r.integer("held_out_runs", d.held_out_runs, ge=1, le=1_000_000),
-        "metric": r.string("metric", next(iter(success), "")),
+        "metrics": _metrics(r, success),
         "quantile": r.number("quantile", d.quantile, gt=0.0, le=1.0),
         "failure_weight": r.number("failure_weight", d.failure_weight, ge=0.0, le=1e6),
         "sampler": r.string("sampler", d.sampler, choices=SAMPLERS),
         "seed": r.integer("seed", d.seed, ge=0),
-        "position_bandwidth": r.boolean("position_bandwidth", d.position_bandwidth),
+        "position_loop": r.boolean("position_loop", d.position_loop),
     }
     r.finish()
-    metric = values["metric"]
-    if metric is not None and metric not in success:
-        where = "tune.metric" if r.has("metric") else "success"
-        allowed = ", ".join(success) or "none: the sweep file has no [success] table"
-        issues.append(
-            ValidationIssue(
-                where,
-                f"the objective's metric must be one of the sweep's [success] columns ({allowed}), got {metric!r}",
-            )
-        )
     if issues:
         raise ScenarioError(issues, source=source)
     return TuneSettings(**values)
+
+
+def _metrics(r: TableReader, success: dict[str, float]) -> tuple[str, ...] | None:
+    """``metric``: one ``[success]`` column or a list of distinct ones (issues recorded on ``r``)."""
+    allowed = ", ".join(success) or "none: the sweep file has no [success] table"
+    if not r.has("metric"):
+        if not success:
+            r.issues.append(
+                ValidationIssue("success", f"the objective's metric must be one of the sweep's [success] columns ({allowed})")
+            )
+            return None
+        return (next(iter(success)),)
+    raw = r.raw("metric")
+    names = [raw] if isinstance(raw, str) else raw
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        r.add_issue("metric", f"must be one of the sweep's [success] columns ({allowed}) or a non-empty list of them, got {raw!r}")
+        return None
+    unknown = [n for n in names if n not in success]
+    if unknown:
+        r.add_issue(
+            "metric",
+            f"must be one of the sweep's [success] columns ({allowed}) or a list of them, "
+            f"got {', '.join(map(repr, unknown))}",
+        )
+        return None
+    if len(set(names)) != len(names):
+        r.add_issue("metric", f"names a column twice: {raw!r}")
+        return None
+    return tuple(names)
