@@ -552,7 +552,11 @@ POSITION_CASES = [
     ),
     ("wind time negative", {"position_control.wind_tau_s": -1.0}, ["position_control.wind_tau_s must be in [0, 600]"]),
     ("max wind zero", {"position_control.max_wind_mps": 0.0}, ["position_control.max_wind_mps must be in (0, 100]"]),
-    ("drag feed-forward text", {"position_control.drag_feedforward": "yes"}, ["position_control.drag_feedforward", "'yes'"]),
+    (
+        "drag feed-forward text",
+        {"position_control.drag_feedforward": "yes"},
+        ["position_control.drag_feedforward", "'yes'"],
+    ),
     ("tilt limit huge", {"position_control.max_tilt_deg": 80.0}, ["position_control.max_tilt_deg must be in (0, 60]"]),
     ("tilt limit zero", {"position_control.max_tilt_deg": 0.0}, ["position_control.max_tilt_deg", "got 0.0"]),
     (

@@ -83,9 +83,7 @@ def _stub(minimum: dict[str, float], tunables=()):
 def test_the_study_finds_a_known_minimum(tmp_path):
     problem = _problem(tmp_path, trials=100, sampler="cmaes", position_loop=False)
     # a minimum far from the start (the design, near the top of most ranges), 15 % into each range
-    target = {
-        t.name: t.low ** 0.85 * t.high**0.15 if t.log else 0.85 * t.low + 0.15 * t.high for t in problem.tunables
-    }
+    target = {t.name: t.low**0.85 * t.high**0.15 if t.log else 0.85 * t.low + 0.15 * t.high for t in problem.tunables}
     outcome = run_study(problem, tmp_path / "study", evaluate_fn=_stub(target, problem.tunables))
     assert len(outcome.trials) == 100
     assert outcome.start["number"] == 0 and outcome.start["params"] == problem.start()

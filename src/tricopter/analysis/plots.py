@@ -15,6 +15,7 @@ from .figure import REF, TRUE, decorate, plt, seen
 
 __all__ = ["plot_actuators", "plot_altitude", "plot_attitude", "plot_disturbances", "save_figures"]
 
+
 def plot_attitude(result, path: Path | None = None, xlim: tuple[float, float] | None = None):
     """Roll, pitch and yaw (deg): true, measured (or estimated) and reference."""
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 7), constrained_layout=True)

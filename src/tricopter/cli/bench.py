@@ -22,5 +22,3 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     result = run_bench(quick=args.quick)
     print(json.dumps(result, indent=2) if args.json else format_bench(result))
     return 0
-
-

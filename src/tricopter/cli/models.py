@@ -121,5 +121,3 @@ def _cmd_check_gains(args: argparse.Namespace) -> int:
     result = check_gains(load_vehicle_arg(args.vehicle))
     print(json.dumps(result, indent=2) if args.json else format_gain_check(result))
     return 0
-
-

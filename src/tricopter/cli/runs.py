@@ -146,5 +146,3 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     for p in paths:
         print(p)
     return EXIT_OK
-
-

@@ -123,5 +123,3 @@ def _cmd_sweep_run(args: argparse.Namespace) -> int:
         note(f"error: the run flown again differs from its row in {args.dir}/runs.parquet: {off}")
         return EXIT_ELSEWHERE
     return EXIT_OK
-
-

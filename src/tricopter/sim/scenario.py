@@ -409,9 +409,7 @@ def _sitl_cross_check(r: TableReader, table: dict[str, Any], mount_name: str | N
     if "trajectory" in table:
         r.add_issue("trajectory", f"is not flown {where}: {_ARDUPILOT_CONTROLS}; remove [trajectory]")
     if "position_control" in table:
-        r.add_issue(
-            "position_control", f"is not used {where}: {_ARDUPILOT_CONTROLS} with its own gains; remove it"
-        )
+        r.add_issue("position_control", f"is not used {where}: {_ARDUPILOT_CONTROLS} with its own gains; remove it")
     reference = table.get("reference")
     if isinstance(reference, dict) and "steps" in reference:
         r.add_issue("reference.steps", f"are not flown {where}: {_ARDUPILOT_CONTROLS}; remove them")

@@ -273,7 +273,9 @@ def read_position_gains(r: TableReader, bandwidth_hz: float = PositionGains.band
         "max_wind_mps": r.number("max_wind_mps", d.max_wind_mps, gt=0.0, le=100.0),
     }
     if r.has("k_i") and r.has("integral_ratio"):
-        r.add_issue("integral_ratio", "cannot be given together with k_i (k_i = integral_ratio w^3 unless k_i is given)")
+        r.add_issue(
+            "integral_ratio", "cannot be given together with k_i (k_i = integral_ratio w^3 unless k_i is given)"
+        )
         values["integral_ratio"] = None
     if values["drag_feedforward"] is False:
         for key in ("wind_tau_s", "max_wind_mps"):

@@ -33,7 +33,6 @@ SITL = np.dtype(
 )
 
 
-
 def pwm_record(sitl: SitlConfig, speed_max_radps: float, tilt_max_rad: float) -> np.record:
     """The :data:`SITL` record of ``sitl`` for a vehicle with these rotor and tilt limits."""
     sp = new_record(SITL)
@@ -47,7 +46,6 @@ def pwm_record(sitl: SitlConfig, speed_max_radps: float, tilt_max_rad: float) ->
     sp.servo_sign = -1.0 if sitl.servo_reversed else 1.0
     sp.tilt_max_rad = min(max(tilt_max_rad, math.radians(5.0)), math.radians(80.0))  # MOT_YAW_SV_ANGLE
     return sp
-
 
 
 @nb.njit(cache=True)

@@ -31,7 +31,17 @@ from ..sweep.spec import SweepSpec
 from ..sweep.summary import with_success
 from .settings import METRIC_CAP, TuneSettings
 
-__all__ = ["POSITION_BANDWIDTH", "POSITION_INTEGRAL", "POSITION_TUNABLES", "Problem", "Score", "evaluate", "make_problem", "penalty", "trial_table"]
+__all__ = [
+    "POSITION_BANDWIDTH",
+    "POSITION_INTEGRAL",
+    "POSITION_TUNABLES",
+    "Problem",
+    "Score",
+    "evaluate",
+    "make_problem",
+    "penalty",
+    "trial_table",
+]
 
 POSITION_BANDWIDTH = Tunable("position_bandwidth", ("position_control", "bandwidth_hz"), (), 0.4, 2.0)
 """The position loop's bandwidth, tuned with the kind's gains when the scenario has a trajectory

@@ -50,7 +50,8 @@ class TuneSettings:
     seed : int
         The sampler's seed.
     position_loop : bool
-        Whether the position loop is tuned too: ``[position_control] bandwidth_hz`` and ``integral_ratio`` (scenarios with a trajectory).
+        Whether the position loop is tuned too (``[position_control]`` ``bandwidth_hz`` and
+        ``integral_ratio``; scenarios with a trajectory).
     """
 
     trials: int = 60
@@ -114,14 +115,19 @@ def _metrics(r: TableReader, success: dict[str, float]) -> tuple[str, ...] | Non
     if not r.has("metric"):
         if not success:
             r.issues.append(
-                ValidationIssue("success", f"the objective's metric must be one of the sweep's [success] columns ({allowed})")
+                ValidationIssue(
+                    "success", f"the objective's metric must be one of the sweep's [success] columns ({allowed})"
+                )
             )
             return None
         return (next(iter(success)),)
     raw = r.raw("metric")
     names = [raw] if isinstance(raw, str) else raw
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        r.add_issue("metric", f"must be one of the sweep's [success] columns ({allowed}) or a non-empty list of them, got {raw!r}")
+        r.add_issue(
+            "metric",
+            f"must be one of the sweep's [success] columns ({allowed}) or a non-empty list of them, got {raw!r}",
+        )
         return None
     unknown = [n for n in names if n not in success]
     if unknown:
