@@ -21,7 +21,7 @@ from .common import (
 
 __all__ = ["register"]
 
-_JIN_ONLY = ("seed", "controllers", "scenario", "duration")
+_JIN_ONLY = ("seed", "controllers", "scenario", "duration", "controller")
 
 
 def register(sub) -> None:
@@ -33,6 +33,11 @@ def register(sub) -> None:
     p.add_argument("--controllers", nargs="+", choices=("adaptive_st", "hinf"), help="default: both")
     p.add_argument("--scenario", help="another experiment scenario file (default scenarios/jin2017_experiment.toml)")
     p.add_argument("--duration", type=number, help="shorten the experiment (s)")
+    p.add_argument(
+        "--controller", action="append", metavar="FILE",
+        help="fly that file's kind (adaptive_st or hinf) with its gains instead of the paper's "
+        "(tricopter tune's tuned.toml); repeatable",
+    )  # fmt: skip
     p.add_argument("--workers", type=bounded(int, 0, strict=True, upper=64), default=2, help="parallel processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     removed_backend_option(p)
@@ -75,13 +80,23 @@ def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
     from ..experiments import jin2017
 
     controllers = tuple(args.controllers) if args.controllers else jin2017.CONTROLLERS
+    files = controller_files(args.controller)
+    for kind in files:
+        if kind not in controllers:
+            raise TricopterError(
+                f"--controller: a file of kind {kind!r}, which this reproduction does not fly "
+                f"(--controllers {' '.join(controllers)}; the paper's kinds are adaptive_st and hinf)"
+            )
     scenarios = jin2017.experiment_scenarios(
         controllers,
         Path(args.scenario) if args.scenario else None,
         seed=args.seed,
         duration_s=args.duration,
         notify=lambda text: note(f"note: {text}"),
+        controller_files=files,
     )
+    for kind in files:
+        note(f"{kind}: the gains of {args.controller[list(files).index(kind)]}, not the paper's")
     duration = scenarios[controllers[0]].sim.duration_s
     note(f"reproducing Jin & Xian (2017): {', '.join(controllers)} on the {duration:g} s test-bed experiment")
     t0 = time.perf_counter()

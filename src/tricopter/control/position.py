@@ -25,14 +25,15 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
    or behind) caught up at most ``max_yaw_rate_degps`` faster;
 4. **the drag fed forward**: the nominal model's body drag against the air the trajectory moves
-   through, ``a_drag = (lin / m) u + (quad / m) |u| u`` with ``u = v_d - w_hat`` (x and y, the
-   model's mean of its two horizontal coefficients), added to ``a_d``; the wind ``w_hat`` is what
-   the integral holds, explained as wind: each period a fraction ``beta = T / wind_tau_s`` of the
-   integral's acceleration ``I`` moves into the wind, ``w_hat += beta J^-1 I`` with ``J =
-   d a_drag / d w_hat = -(c 1 + d u u^T / |u|^2)``, ``c = lin/m + (quad/m) max(|u|, 0.5 m/s)``,
-   ``d = (quad/m) |u|`` and ``I -= beta I``, so the command is unchanged then and the drag's
-   variation along a path through the wind (a circle's at its own frequency, which a loop of a
-   few rad/s cannot reject) is fed forward instead of followed (``drag_feedforward``);
+   through, per body axis as the model has it (at the estimated heading, the tilt neglected):
+   ``a_drag,i = (lin_i + quad_i |u_i|) u_i / m`` with ``u = R_z(-yaw) (v_d - w_hat)``,
+   added to ``a_d``; the wind ``w_hat`` is what the integral holds, explained as wind: each period
+   a fraction ``beta = T / wind_tau_s`` of the integral's acceleration ``I`` moves into the wind,
+   ``w_hat += beta J^-1 I`` with ``J = d a_drag / d w_hat = -R_z diag(c_i) R_z^T``, ``c_i =
+   (lin_i + 2 quad_i max(|u_i|, 0.5 m/s)) / m``, and ``I -= beta I``, so that the command is
+   unchanged then and the drag's variation along a path through the wind (a circle's, at its own
+   frequency, which a loop of a few rad/s cannot reject) is fed forward instead of followed
+   (``drag_feedforward``);
 5. the set points of the inner kind: ``eta_d = [roll, pitch, yaw, z_d]``, their rates (the roll
    and pitch rates from the feedforward part, the trajectory's acceleration half a period ahead
    and behind: the jerk fed forward), ``eta_ddot_d`` the second difference of the same three roll
@@ -92,8 +93,8 @@ POSITION_CONTROL = np.dtype(
         ("max_yaw_rate_radps", "f8"),  # catching up beyond the trajectory's own yaw rate
         ("period_s", "f8"),
         ("drag_ff", "i8"),  # feed the nominal model's drag forward, the wind from the integral
-        ("drag_lin_m", "f8"),  # lin / m of the nominal model, 1/s
-        ("drag_quad_m", "f8"),  # quad / m, 1/m
+        ("drag_lin_m", "f8", (2,)),  # lin / m of the nominal model along body x and y, 1/s
+        ("drag_quad_m", "f8", (2,)),  # quad / m, 1/m
         ("wind_beta", "f8"),  # the integral's fraction explained as wind per period
         ("max_wind_mps", "f8"),
     ],
@@ -140,7 +141,8 @@ LANDED_HEIGHT_M = 0.1
 LANDED_SPEED_MPS = 0.05
 LANDED_HOLD_S = 0.25
 DRAG_MIN_AIRSPEED_MPS = 0.5
-"""The airspeed below which the wind's update uses this one's slope (quadratic drag has none at 0)."""
+"""The airspeed along an axis below which the wind's update uses this one's slope (quadratic drag
+has none at 0)."""
 
 
 @dataclass(frozen=True)
@@ -197,9 +199,10 @@ def position_params(gains: PositionGains, model, rate_hz: float) -> np.record:
     pc.max_yaw_rate_radps = math.radians(gains.max_yaw_rate_degps)
     pc.period_s = 1.0 / rate_hz
     lin, quad = model.drag.linear_Nspm, model.drag.quadratic_Ns2pm2
-    pc.drag_lin_m = 0.5 * (lin[0] + lin[1]) / model.mass_kg
-    pc.drag_quad_m = 0.5 * (quad[0] + quad[1]) / model.mass_kg
-    pc.drag_ff = int(gains.drag_feedforward and (pc.drag_lin_m > 0.0 or pc.drag_quad_m > 0.0))
+    for i in range(2):
+        pc.drag_lin_m[i] = lin[i] / model.mass_kg
+        pc.drag_quad_m[i] = quad[i] / model.mass_kg
+    pc.drag_ff = int(gains.drag_feedforward and (max(lin[:2]) > 0.0 or max(quad[:2]) > 0.0))
     pc.wind_beta = min(pc.period_s / gains.wind_tau_s, 1.0) if gains.wind_tau_s > 0.0 else 0.0
     pc.max_wind_mps = gains.max_wind_mps
     return pc
@@ -246,33 +249,30 @@ def _limit(ax, ay, az_specific, tan_max):
 
 
 @nb.njit(cache=True, inline="always")
-def _drag_accel(pc, u0, u1):
-    """The acceleration the nominal model's drag takes from a body moving at ``u`` through the
-    air, reversed (what must be added to move so): ``(lin/m) u + (quad/m) |u| u``."""
-    n = math.sqrt(u0 * u0 + u1 * u1)
-    k = pc.drag_lin_m + pc.drag_quad_m * n
-    return k * u0, k * u1
+def _drag_accel(pc, u0, u1, yaw):
+    """The acceleration the nominal model's drag takes from a body moving at ``u`` (world x, y)
+    through the air at heading ``yaw``, reversed (what must be added to move so), in the world."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    bx, by = c * u0 + s * u1, -s * u0 + c * u1
+    fx = (pc.drag_lin_m[0] + pc.drag_quad_m[0] * abs(bx)) * bx
+    fy = (pc.drag_lin_m[1] + pc.drag_quad_m[1] * abs(by)) * by
+    return c * fx - s * fy, s * fx + c * fy
 
 
 @nb.njit(cache=True)
-def _explain_integral_as_wind(pc, ps, u0, u1):
+def _explain_integral_as_wind(pc, ps, u0, u1, yaw):
     """Move the fraction ``wind_beta`` of the integral's acceleration into the wind estimate
     (``w_hat += beta J^-1 I``, ``I -= beta I``; see the module docstring)."""
     i0 = pc.k_i[0] * ps.integral_m_s[0] * pc.wind_beta
     i1 = pc.k_i[1] * ps.integral_m_s[1] * pc.wind_beta
-    n = math.sqrt(u0 * u0 + u1 * u1)
-    c = pc.drag_lin_m + pc.drag_quad_m * max(n, DRAG_MIN_AIRSPEED_MPS)
-    d = pc.drag_quad_m * n
-    # J = -(c 1 + d e e^T), e = u / |u|: J^-1 = -(1 - d / (c + d) e e^T) / c
-    if n > 0.0:
-        e0, e1 = u0 / n, u1 / n
-        along = (e0 * i0 + e1 * i1) * d / (c + d)
-        x0, x1 = -(i0 - along * e0) / c, -(i1 - along * e1) / c
-    else:
-        x0, x1 = -i0 / c, -i1 / c
-    w0, w1 = ps.wind_W_mps[0] + x0, ps.wind_W_mps[1] + x1
-    w = math.sqrt(w0 * w0 + w1 * w1)
-    if w > pc.max_wind_mps:  # bounded: the integral keeps what the wind cannot explain
+    c, s = math.cos(yaw), math.sin(yaw)
+    bx, by = c * u0 + s * u1, -s * u0 + c * u1
+    ix, iy = c * i0 + s * i1, -s * i0 + c * i1  # the integral's acceleration in the body's axes
+    dx = -ix / (pc.drag_lin_m[0] + 2.0 * pc.drag_quad_m[0] * max(abs(bx), DRAG_MIN_AIRSPEED_MPS))
+    dy = -iy / (pc.drag_lin_m[1] + 2.0 * pc.drag_quad_m[1] * max(abs(by), DRAG_MIN_AIRSPEED_MPS))
+    w0 = ps.wind_W_mps[0] + c * dx - s * dy
+    w1 = ps.wind_W_mps[1] + s * dx + c * dy
+    if math.sqrt(w0 * w0 + w1 * w1) > pc.max_wind_mps:  # bounded: the integral keeps what is left
         return
     ps.wind_W_mps[0], ps.wind_W_mps[1] = w0, w1
     for i in range(2):
@@ -319,7 +319,7 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     # the drag of the air the trajectory moves through, fed forward with the trajectory's acceleration
     ff0, ff1 = 0.0, 0.0
     if pc.drag_ff:
-        ff0, ff1 = _drag_accel(pc, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1])
+        ff0, ff1 = _drag_accel(pc, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1], y[2])
     ps.drag_ff_mps2[0], ps.drag_ff_mps2[1] = ff0, ff1
     ad0, ad1 = traj[6] + ff0, traj[7] + ff1
     # the desired horizontal acceleration
@@ -356,7 +356,7 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
             lim = pc.integral_max_mps2 / pc.k_i[i] if pc.k_i[i] > 0.0 else 0.0
             ps.integral_m_s[i] = min(max(ps.integral_m_s[i], -lim), lim)
         if pc.drag_ff and pc.wind_beta > 0.0:
-            _explain_integral_as_wind(pc, ps, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1])
+            _explain_integral_as_wind(pc, ps, traj[3] - ps.wind_W_mps[0], traj[4] - ps.wind_W_mps[1], y[2])
     ps.a_cmd_mps2[0], ps.a_cmd_mps2[1] = ax, ay
     # roll and pitch for the heading the vehicle has (its estimate), not the one it is turning to:
     # the tilt must point the force the right way now

@@ -25,7 +25,7 @@ from ..sim.parallel import run_jobs
 from ..sim.progress import percent_lines
 from ..sim.results import SimResult
 from ..sim.run import run_scenario
-from ..sim.scenario import scenario_from_table, with_controller
+from ..sim.scenario import scenario_from_table, with_controller, with_controller_file
 
 __all__ = [
     "CONTROLLERS",
@@ -206,12 +206,14 @@ def experiment_scenarios(
     seed: int | None = None,
     duration_s: float | None = None,
     notify=None,
+    controller_files: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """The validated scenario of each controller: the file checked as written first, then with
     ``seed`` and ``duration_s`` as the command-line options ``--seed`` and ``--duration`` (same
     ranges; problems name the option). A shortened
     experiment leaves out the disturbances and steps that would start after its end, and says so
-    through ``notify(text)``."""
+    through ``notify(text)``. ``controller_files`` (by kind, as
+    :func:`~tricopter.sim.scenario.read_controller_file` reads them) replace a kind's gains."""
     path = Path(scenario_path or _default_scenario_path())
     table = read_toml(path)
     scenario_from_table(table, base_dir=path.parent, source=str(path))
@@ -222,7 +224,8 @@ def experiment_scenarios(
         overrides["duration_s"] = ("--duration", duration_s)
     out = {}
     for c in controllers:
-        t = with_controller(copy.deepcopy(table), c)
+        files = controller_files or {}
+        t = with_controller_file(table, files[c]) if c in files else with_controller(copy.deepcopy(table), c)
         dropped = prune_after(t, duration_s) if duration_s is not None else []
         out[c] = scenario_from_table(t, base_dir=path.parent, source=f"{path} ({c})", overrides=overrides)
         if dropped and notify is not None and c == controllers[0]:  # said once the duration is known good
