@@ -53,7 +53,7 @@ def _plant(n, run):
 @nb.njit
 def _metrics(n, run, sig):
     for k in range(n):
-        fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig)
+        fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig, run.position_state.traj)
 
 
 def _controller_loop(update):

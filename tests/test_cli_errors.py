@@ -468,6 +468,11 @@ def _sweep(tmp: Path, **changes) -> str:
     return "sw.toml"
 
 
+def _controller_file(tmp: Path, kind: str) -> str:
+    (tmp / f"{kind}.toml").write_text(f'[controller]\nkind = "{kind}"\n')
+    return f"{kind}.toml"
+
+
 def _nan_experiment(tmp: Path) -> str:
     text = (SCENARIOS / "jin2017_experiment.toml").read_text()
     text = "\n".join("duration_s = nan" if line.startswith("duration_s") else line for line in text.splitlines())
@@ -630,6 +635,30 @@ OPTION_CASES = [
         "reproduce --controllers",
         lambda t: ["reproduce", "jin2017", "--out", "o", "--controllers", "pid"],
         ["--controllers", "invalid choice"],
+    ),
+    (
+        "reproduce --controller of a kind not flown",
+        lambda t: ["reproduce", "jin2017", "--out", "o", "--controller", _controller_file(t, "pid")],
+        ["--controller: a file of kind 'pid', which this reproduction does not fly"],
+    ),
+    (
+        "reproduce --controller of a kind left out by --controllers",
+        lambda t: [
+            "reproduce",
+            "jin2017",
+            "--out",
+            "o",
+            "--controllers",
+            "hinf",
+            "--controller",
+            _controller_file(t, "adaptive_st"),
+        ],
+        ["--controller: a file of kind 'adaptive_st'", "--controllers hinf"],
+    ),
+    (
+        "reproduce yang2013 --controller",
+        lambda t: ["reproduce", "yang2013", "--out", "o", "--controller", _controller_file(t, "pid")],
+        ["--controller: only for 'reproduce jin2017'"],
     ),
     (
         "reproduce --scenario missing",

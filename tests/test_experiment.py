@@ -172,3 +172,17 @@ def test_step_metrics_known_answers():
     (m,) = step_metrics(_alt_result(t, alt, ref), sched)
     assert m["steady_offset"] == pytest.approx(0.1, abs=1e-4)
     assert m["settling_s"] is None
+
+
+def test_a_controller_file_replaces_the_papers_gains_of_its_kind_only():
+    """``reproduce jin2017 --controller FILE``: that kind flies the file's gains (the scenario's
+    nominal model kept), the other kind the paper's."""
+    from tricopter.experiments.jin2017 import experiment_scenarios
+
+    paper = experiment_scenarios(("adaptive_st", "hinf"))
+    files = {"adaptive_st": {"controller": {"kind": "adaptive_st", "gains": {"lambda_": [4.0, 4.5, 5.0, 1.5]}}}}
+    tuned = experiment_scenarios(("adaptive_st", "hinf"), controller_files=files)
+    assert tuned["adaptive_st"].controller_config.lambda_ == (4.0, 4.5, 5.0, 1.5)
+    assert paper["adaptive_st"].controller_config.lambda_ == (5.5, 6.0, 6.5, 1.0)
+    assert tuned["hinf"].controller_config == paper["hinf"].controller_config
+    assert tuned["adaptive_st"].controller_model == paper["adaptive_st"].controller_model
