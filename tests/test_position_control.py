@@ -168,3 +168,44 @@ def test_position_control_without_a_trajectory_is_refused():
     table = {**table, "reference": {"altitude_m": 1.5}, "position_control": {"bandwidth_hz": 0.5}}
     with pytest.raises(ScenarioError, match="position_control is used only with a"):
         scenario_from_table(table, base_dir=BASE)
+
+
+# -- the drag fed forward through the wind the integral is explained as ------------------------------
+WINDY_CIRCLE = with_changes(
+    HOLD,
+    duration_s=20.0,
+    controller={"kind": "pid"},
+    trajectory={"kind": "circle", "center_m": [-2.0, 0.0, 1.5], "radius_m": 2.0, "speed_mps": 2.0, "ramp_s": 2.0},
+    disturbances=[
+        {"type": "wind_steady", "start_s": 0.0, "end_s": 20.0, "velocity_W_mps": [3.0, 1.0, 0.0], "ramp_s": 1.0}
+    ],
+)
+
+
+def test_a_steady_wind_is_explained_as_itself_and_its_drag_fed_forward():
+    """In a steady 3.2 m/s wind the circle's airspeed runs from 1.2 to 5.2 m/s: the drag the loop
+    feeds forward must be the plant's, and the wind it is explained as the wind that blows (the
+    nominal model's drag is the true one here)."""
+    df, err = _fly(WINDY_CIRCLE)
+    late = df["t_s"] >= 12.0
+    wind = df.loc[late, ["pos_ctrl_wind_W_x_mps", "pos_ctrl_wind_W_y_mps"]].to_numpy()
+    assert wind.mean(axis=0) == pytest.approx([3.0, 1.0], abs=0.25)
+    # the drag fed forward against the true drag on the reference's airspeed (per body axis, at the
+    # vehicle's heading, which stays near 0 on this circle)
+    scenario = scenario_from_table(WINDY_CIRCLE, base_dir=BASE)
+    quad = scenario.vehicle.drag.quadratic_Ns2pm2
+    air = df.loc[late, ["traj_v_W_x_mps", "traj_v_W_y_mps"]].to_numpy() - [3.0, 1.0]
+    true = np.abs(air) * air * np.asarray(quad[:2]) / scenario.vehicle.mass_kg
+    fed = df.loc[late, ["pos_ctrl_drag_ff_x_mps2", "pos_ctrl_drag_ff_y_mps2"]].to_numpy()
+    assert np.abs(true).max() > 0.3  # the drag changes by more than 0.3 m/s^2 around the circle
+    assert np.sqrt(((fed - true) ** 2).mean()) < 0.1 * np.sqrt((true**2).mean())
+    # and the circle is followed far closer than without it
+    _, err_off = _fly(with_changes(WINDY_CIRCLE, **{"position_control.drag_feedforward": False}))
+    rms, rms_off = (np.sqrt((e[:, :2] ** 2).sum(axis=1).mean()) for e in (err, err_off))
+    assert rms < 0.35 * rms_off, (rms, rms_off)
+
+
+def test_without_the_drag_feed_forward_nothing_is_explained_as_wind():
+    df, _ = _fly(with_changes(WINDY_CIRCLE, **{"position_control.drag_feedforward": False}))
+    for c in ("pos_ctrl_wind_W_x_mps", "pos_ctrl_wind_W_y_mps", "pos_ctrl_drag_ff_x_mps2", "pos_ctrl_drag_ff_y_mps2"):
+        assert (df[c] == 0.0).all()
