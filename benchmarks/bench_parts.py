@@ -1,12 +1,13 @@
 """Time each part of the compiled control step on the jin2017 experiment (ns per call).
 
-Run: ``.venv/bin/python benchmarks/bench_parts.py``. Prints JSON; nothing is asserted. Each part
+Run: ``.venv/bin/python benchmarks/bench_parts.py [--calls 200000]``. Prints JSON; nothing is asserted. Each part
 is called in a compiled loop on a packed run record, so the numbers exclude Python overhead;
 ``tricopter bench`` times whole runs.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 
@@ -65,7 +66,11 @@ def _controller_loop(update):
     return loop
 
 
-def _ns(fn, *args, n=200_000) -> float:
+CALLS = 200_000
+
+
+def _ns(fn, *args, n=None) -> float:
+    n = n or CALLS
     fn(10, *args)
     t0 = time.perf_counter()
     fn(n, *args)
@@ -73,6 +78,10 @@ def _ns(fn, *args, n=200_000) -> float:
 
 
 def main() -> None:
+    global CALLS
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--calls", type=int, default=CALLS, help="calls of each part timed")
+    CALLS = ap.parse_args().calls
     out = {}
     s = _experiment_scenario("adaptive_st", 200.0)
     run = _packed(s, build_controller(s))

@@ -1,6 +1,6 @@
 """Time ``tricopter tune`` on ``sweeps/circle_robustness.toml`` per kind (the issue's ≤ 15 min).
 
-Run: ``.venv/bin/python benchmarks/bench_tune.py [--kinds pid lqg ...] [--trials N]``. Each kind is
+Run: ``.venv/bin/python benchmarks/bench_tune.py [--kinds pid lqg ...] [--trials N] [--runs N]``. Each kind is
 tuned from scratch in a temporary directory by the command itself (compiled code from the disk
 cache; the first call of a cold cache also pays the compile); prints JSON per kind: the whole
 command's wall time, the study's, the trials, seconds per trial, and the tuned and held-out
@@ -59,8 +59,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
     ap.add_argument("--trials", type=int, help="override the sweep's [tune] trials")
+    ap.add_argument("--runs", type=int, help="override its runs per trial and held out")
     args = ap.parse_args()
-    print(json.dumps({k: tune_once(k, args.trials) for k in args.kinds}, indent=2))
+    print(json.dumps({k: tune_once(k, args.trials, args.runs) for k in args.kinds}, indent=2))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import ScalarFormatter
 
 from .figure import plt
 
@@ -50,6 +51,8 @@ def _gains(history: pd.DataFrame, tunables, best: int, path: Path) -> Path:
         ax.set_ylim(tun.low, tun.high)
         if tun.log:
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(ScalarFormatter())  # 0.6, 1, 2: factors read plainly
+            ax.yaxis.set_minor_formatter(ScalarFormatter())
         ax.set_title(tun.name + (" (factor)" if tun.relative else ""), fontsize=9)
         ax.grid(True, alpha=0.3)
     for ax in axes.ravel()[n:]:
