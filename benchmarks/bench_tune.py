@@ -22,21 +22,26 @@ SWEEP = ROOT / "sweeps" / "circle_robustness.toml"
 KINDS = ("pid", "lqg", "hinf", "cascaded_pid", "adaptive_st")
 
 
-def tune_once(kind: str, trials: int | None) -> dict:
+def _sweep_with_runs(tmp: Path, runs: int) -> Path:
+    """The sweep file with ``runs`` runs per trial and held out (its scenario's path made absolute)."""
+    import tomllib
+
+    import tomli_w
+
+    table = tomllib.loads(SWEEP.read_text())
+    table["scenario"] = str((SWEEP.parent / table["scenario"]).resolve())
+    table["tune"] = {**table.get("tune", {}), "runs_per_trial": runs, "held_out_runs": runs}
+    path = tmp / SWEEP.name
+    path.write_text(tomli_w.dumps(table))
+    return path
+
+
+def tune_once(kind: str, trials: int | None, runs: int | None = None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / kind
-        cmd = [
-            sys.executable,
-            "-m",
-            "tricopter",
-            "tune",
-            str(SWEEP),
-            "--controller",
-            kind,
-            "--out",
-            str(out),
-            "--quiet",
-        ]
+        sweep = _sweep_with_runs(Path(tmp), runs) if runs else SWEEP
+        cmd = [sys.executable, "-m", "tricopter", "tune", str(sweep), "--controller", kind, "--out", str(out)]
+        cmd.append("--quiet")
         if trials is not None:
             cmd += ["--trials", str(trials)]
         t0 = time.perf_counter()
