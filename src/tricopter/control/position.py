@@ -23,8 +23,8 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    correction) plus a turn's part fed forward, ``-J_zz yaw'' / (l1 m |f|)`` of the nominal model
    (the side force a yaw acceleration of the trajectory needs from a tail at ``x = -l1``), with the
    trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
-   or behind) caught up at most ``max_yaw_rate_degps`` faster; the lean's rate and acceleration
-   are fed forward with the roll's (from the yaw acceleration a step either side);
+   or behind) caught up at most ``max_yaw_rate_degps`` faster; the lean's rate is fed forward
+   with the roll's (from the yaw acceleration a step either side);
 4. **the drag fed forward**: the nominal model's body drag against the air the trajectory moves
    through, per body axis as the model has it (at the estimated heading, the tilt neglected):
    ``a_drag,i = (lin_i + quad_i |u_i|) u_i / m`` with ``u = R_z(-yaw) (v_d - w_hat)``,
@@ -378,9 +378,10 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     yaw_rate_behind = s[13]
     # a turn's yaw acceleration needs the tail's side force F_y = -J_zz yaw'' / l1 (the tail sits at
     # x = -l1): fed forward as its ratio to the rotors' force m |f|, leaned for with the trim's;
-    # the lean's rate and acceleration fed forward too (from the yaw's acceleration a step either
-    # side: the yaw rate two half-periods ahead and behind), so the roll follows it without lag
-    lean, lean_rate, lean_acc = 0.0, 0.0, 0.0
+    # the lean's rate fed forward too (from the yaw's acceleration a step either side: the yaw rate
+    # two half-periods ahead and behind), so the roll follows it without lag; not its acceleration:
+    # a smoothstep turn's jerk jumps where it starts and ends, and the lean's rate with it
+    lean, lean_rate = 0.0, 0.0
     if pc.side_force:
         f_norm = math.sqrt(ax * ax + ay * ay + az * az)
         k = -pc.yaw_lean_m / f_norm if f_norm > 0.0 else 0.0
@@ -393,13 +394,12 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
         lean_ahead = math.atan(ps.lean_trim + k * (rate_2ahead - traj[13]) / pc.period_s)
         lean_behind = math.atan(ps.lean_trim + k * (traj[13] - rate_2behind) / pc.period_s)
         lean_rate = (lean_ahead - lean_behind) / pc.period_s
-        lean_acc = (lean_ahead - 2.0 * lean + lean_behind) / (h * h)
     ps.lean_rad = lean
     fx, fy, _ = _limit(traj[6], traj[7], az, pc.tan_max_tilt)
     rm, pm = _angles(fx, fy, az, yaw_now)
     ref[0], ref[1], ref[2], ref[3] = roll + lean, pitch, yaw_d, traj[2]
     ref[4], ref[5], ref[6], ref[7] = (r1 - r0) / pc.period_s + lean_rate, (p1 - p0) / pc.period_s, yaw_rate, traj[5]
-    ref[8], ref[9] = (r1 - 2.0 * rm + r0) / (h * h) + lean_acc, (p1 - 2.0 * pm + p0) / (h * h)
+    ref[8], ref[9] = (r1 - 2.0 * rm + r0) / (h * h), (p1 - 2.0 * pm + p0) / (h * h)
     ref[10], ref[11] = 0.0, traj[8]
 
 
