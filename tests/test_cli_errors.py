@@ -695,6 +695,12 @@ OPTION_CASES = [
     ),
     ("check-gains controller", lambda t: ["check-gains", "--controller", "hinf"], ["invalid choice: 'hinf'"]),
     ("check-gains vehicle", lambda t: ["check-gains", "--vehicle", "nope"], ["is neither a preset"]),
+    (
+        "check-gains --gains of another kind",
+        lambda t: ["check-gains", "--gains", _controller_file(t, "pid")],
+        ["--gains pid.toml: controller.kind must be 'adaptive_st'", "got 'pid'"],
+    ),
+    ("check-gains --gains missing", lambda t: ["check-gains", "--gains", "nope.toml"], ["nope.toml: cannot read file"]),
     ("bench option", lambda t: ["bench", "--slow"], ["unrecognized arguments: --slow"]),
     ("no command", lambda t: [], ["the following arguments are required: COMMAND"]),
     ("unknown command", lambda t: ["fly"], ["invalid choice: 'fly'"]),

@@ -186,3 +186,19 @@ def test_a_controller_file_replaces_the_papers_gains_of_its_kind_only():
     assert paper["adaptive_st"].controller_config.lambda_ == (5.5, 6.0, 6.5, 1.0)
     assert tuned["hinf"].controller_config == paper["hinf"].controller_config
     assert tuned["adaptive_st"].controller_model == paper["adaptive_st"].controller_model
+
+
+def test_check_gains_reads_a_controller_files_gains(tmp_path, capsys):
+    """``check-gains --gains FILE`` analyses the file's gains (tricopter tune's tuned.toml)."""
+    from tricopter.cli import main
+
+    (tmp_path / "g.toml").write_text(
+        '[controller]\nkind = "adaptive_st"\n[controller.gains]\nk3 = [0.03, 0.02, 0.012, 0.5]\n'
+    )
+    assert main(["check-gains", "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert main(["check-gains", "--json", "--gains", str(tmp_path / "g.toml")]) == 0
+    given = json.loads(capsys.readouterr().out)
+    k3 = given["readings"]["literal"]["k_acc"]["k3"]
+    assert k3[:2] == pytest.approx([0.03, 0.02])
+    assert default["readings"]["literal"]["k_acc"]["k3"][:2] != pytest.approx([0.03, 0.02])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..errors import TricopterError
 from ..units import deg, kradps, rpm
 from .common import bounded, load_vehicle_arg, nonnegative_float
 
@@ -42,6 +43,10 @@ def register(sub) -> None:
     p = sub.add_parser("check-gains", help="gain conditions of the adaptive super-twisting controller")
     p.add_argument("--controller", choices=("adaptive_st",), default="adaptive_st")
     p.add_argument("--vehicle", default="jin2017", help="preset name or vehicle TOML file (the nominal model)")
+    p.add_argument(
+        "--gains", metavar="FILE",
+        help="check the gains of a controller file (tricopter tune's tuned.toml) instead of the defaults",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_check_gains)
 
@@ -118,6 +123,32 @@ def _cmd_design(args: argparse.Namespace) -> int:
 def _cmd_check_gains(args: argparse.Namespace) -> int:
     from ..control.gain_check import check_gains, format_gain_check
 
-    result = check_gains(load_vehicle_arg(args.vehicle))
+    gains = _adaptive_gains_of_file(args.gains) if args.gains else None
+    result = check_gains(load_vehicle_arg(args.vehicle), gains)
     print(json.dumps(result, indent=2) if args.json else format_gain_check(result))
     return 0
+
+
+def _adaptive_gains_of_file(path: str):
+    """The adaptive_st gains of a controller file (its design's defaults where it gives none)."""
+    from .._schema import TableReader
+    from ..control.kinds import DESIGNS
+    from ..control.registry import CONTROLLER_KINDS
+    from ..errors import ScenarioError, ValidationIssue
+    from ..sim.scenario import read_controller_file
+
+    tables = read_controller_file(path, option="--gains")
+    issues: list[ValidationIssue] = []
+    c = TableReader(tables["controller"], "controller", issues)
+    kind = c.string("kind")
+    if kind != "adaptive_st":
+        raise TricopterError(
+            f"--gains {path}: controller.kind must be 'adaptive_st' (check-gains checks its gains), got {kind!r}"
+        )
+    design = c.string("design", "paper", choices=DESIGNS)
+    c.skip("model")
+    gains = CONTROLLER_KINDS[kind].read_config(c, design) if design is not None else None
+    c.finish()
+    if issues:
+        raise ScenarioError(issues, source=f"--gains {path}")
+    return gains
