@@ -209,3 +209,22 @@ def test_without_the_drag_feed_forward_nothing_is_explained_as_wind():
     df, _ = _fly(with_changes(WINDY_CIRCLE, **{"position_control.drag_feedforward": False}))
     for c in ("pos_ctrl_wind_W_x_mps", "pos_ctrl_wind_W_y_mps", "pos_ctrl_drag_ff_x_mps2", "pos_ctrl_drag_ff_y_mps2"):
         assert (df[c] == 0.0).all()
+
+
+@pytest.mark.parametrize(
+    ("linear", "quadratic", "fed"),
+    [
+        ((0.0, 0.0, 0.0), (0.018, 0.018, 0.03), 1),
+        ((0.1, 0.1, 0.0), (0.0, 0.0, 0.0), 1),
+        ((0.1, 0.0, 0.0), (0.0, 0.0, 0.0), 0),  # no drag along body y: no slope to explain wind by
+        ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0),
+    ],
+)
+def test_the_drag_is_fed_forward_only_with_drag_on_both_horizontal_axes(linear, quadratic, fed):
+    from tricopter.control.position import PositionGains, position_params
+    from tricopter.params import load_vehicle
+
+    model = load_vehicle("jin2017").replace(
+        **{"drag.linear_Nspm": list(linear), "drag.quadratic_Ns2pm2": list(quadratic)}
+    )
+    assert position_params(PositionGains(), model, 500.0).drag_ff == fed

@@ -203,7 +203,8 @@ def position_params(gains: PositionGains, model, rate_hz: float) -> np.record:
     for i in range(2):
         pc.drag_lin_m[i] = lin[i] / model.mass_kg
         pc.drag_quad_m[i] = quad[i] / model.mass_kg
-    pc.drag_ff = int(gains.drag_feedforward and (max(lin[:2]) > 0.0 or max(quad[:2]) > 0.0))
+    # the wind's update divides by each horizontal axis's drag slope: only with drag on both
+    pc.drag_ff = int(gains.drag_feedforward and all(lin[i] > 0.0 or quad[i] > 0.0 for i in range(2)))
     pc.wind_beta = min(pc.period_s / gains.wind_tau_s, 1.0) if gains.wind_tau_s > 0.0 else 0.0
     pc.max_wind_mps = gains.max_wind_mps
     return pc
