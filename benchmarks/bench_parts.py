@@ -14,7 +14,9 @@ import time
 import numba as nb
 import numpy as np
 
+from tricopter.allocation import allocate_core
 from tricopter.bench import _experiment_scenario, _packed
+from tricopter.control.channels import COLLECTIVE_BOOST
 from tricopter.disturbances.models import sample_disturbances_into
 from tricopter.dynamics.integrate import plant_step_into
 from tricopter.references.setpoint import reference_into
@@ -57,6 +59,12 @@ def _metrics(n, run, sig):
         fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig, run.position_state.traj)
 
 
+@nb.njit
+def _allocate(n, mixer, demand, b, r):
+    for _ in range(n):
+        allocate_core(demand[0], demand[1], demand[2], demand[3], b, r, mixer, True, COLLECTIVE_BOOST)
+
+
 def _controller_loop(update):
     @nb.njit
     def loop(n, run, cp, cs, sig):
@@ -91,11 +99,24 @@ def main() -> None:
     out["reference"] = _ns(_reference, run)
     out["plant step (RK4, normalise, ground)"] = _ns(_plant, run)
     out["online metrics"] = _ns(_metrics, run, np.zeros(8))
+    # the controllers at rest: the reference is what the sensors read (a static input with an error
+    # winds the integrators up into a saturated mixer, whose path is slower and not a flight's)
+    run.ref[:] = 0.0
+    run.ref[0], run.ref[1], run.ref[2], run.ref[3] = run.y[0], run.y[1], run.y[2], run.y[8]
+    run.y[3:6] = 0.0  # body rates
+    run.y[9:12] = 0.0  # velocities
     for kind in ("adaptive_st", "hinf", "pid", "lqg", "cascaded_pid"):
         ctrl = build_controller(_experiment_scenario(kind, 200.0))
         sig = np.zeros(len(ctrl.signal_names))
         loop = _controller_loop(ctrl.kernels.update)
         out[f"controller update ({kind})"] = _ns(loop, run, ctrl.params, ctrl.state, sig)
+    # the mixer alone: a hover's demand, and one beyond what the rotors can give (a saturated
+    # mixer searches for the torques it can keep)
+    mix = build_controller(_experiment_scenario("pid", 200.0)).params.mix
+    b, r = mix.mixer.thrust_coeff_Ns2prad2, mix.mixer.reaction_ratio_Nms2prad2
+    weight = mix.mass_kg * mix.gravity_mps2
+    out["mixer, hover demand"] = _ns(_allocate, mix.mixer, np.array([0.0, 0.0, 0.0, weight]), b, r)
+    out["mixer, saturated demand"] = _ns(_allocate, mix.mixer, np.array([2.0, -1.0, 0.5, 0.2 * weight]), b, r)
     print(json.dumps({k: round(v, 1) for k, v in out.items()}, indent=2))
 
 
