@@ -42,7 +42,7 @@ from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
 from .batch_loop import FACTOR_CODE, SETUP_OK, UNCERTAIN
 from .loop import GOING_ON, LOG_ROW, REASONS, RUN, rows_for
-from .online_metrics import METRICS, MetricSpec, finalize, metric_columns
+from .online_metrics import METRICS, MetricSpec, finalize_columns
 from .results import SimResult
 from .scenario import Scenario
 from .simulator import extra_columns_of, pack_run
@@ -358,25 +358,30 @@ def simulate_batch(
 
 
 def _collect(scenario, runs, spec, controller, outcome, stride, extra_columns):
+    """The rows of a batch, built column by column: the runs' own columns, how each ended and its
+    metrics (:func:`~tricopter.sim.online_metrics.finalize_columns` over every run at once); only
+    the rare invalid runs and the trajectories asked for are worked through one by one."""
     status, reasons, t_end, rows_written, metrics, logs, sig_logs = outcome
-    records = runs.to_dict("records")
+    if not len(runs):
+        return BatchResult(rows=pd.DataFrame([]), trajectories={} if stride > 0 else None)
+    ok = status == SETUP_OK
+    columns = {c: runs[c].to_numpy() for c in runs.columns}
+    termination = np.asarray(REASONS, dtype=object)[reasons]
+    termination[~ok] = "invalid_parameters"
+    error = np.full(len(runs), "", dtype=object)
     factor_cols = [c for c in runs.columns if c.startswith("f_")]
-    out = []
+    for j in np.flatnonzero(~ok):
+        error[j] = _why_invalid(scenario, {c: columns[c][j] for c in runs.columns}, factor_cols)
+    columns.update(termination=termination, t_end_s=np.where(ok, t_end, 0.0), error=error)
+    for name, values in finalize_columns(spec, metrics).items():
+        columns[name] = np.where(ok, values, math.nan)
     trajectories: dict[int, SimResult] = {}
-    for j, rec in enumerate(records):
-        row = dict(rec)
-        if status[j] != SETUP_OK:
-            row.update(termination="invalid_parameters", t_end_s=0.0, error=_why_invalid(scenario, rec, factor_cols))
-            row.update(dict.fromkeys(metric_columns(spec), math.nan))
-        else:
-            row.update(termination=REASONS[reasons[j]], t_end_s=float(t_end[j]), error="")
-            row.update(finalize(spec, metrics[j]))
-            if stride > 0:
-                trajectories[int(rec["run"])] = _trajectory(
-                    logs[j], sig_logs[j], int(rows_written[j]), controller, reasons[j], t_end[j], extra_columns
-                )
-        out.append(row)
-    return BatchResult(rows=pd.DataFrame(out), trajectories=trajectories if stride > 0 else None)
+    if stride > 0:
+        for j in np.flatnonzero(ok):
+            trajectories[int(columns["run"][j])] = _trajectory(
+                logs[j], sig_logs[j], int(rows_written[j]), controller, reasons[j], t_end[j], extra_columns
+            )
+    return BatchResult(rows=pd.DataFrame(columns), trajectories=trajectories if stride > 0 else None)
 
 
 def _trajectory(log, sig_log, n_rows, controller, reason, t_end, extra_columns) -> SimResult:

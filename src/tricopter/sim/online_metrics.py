@@ -37,6 +37,7 @@ __all__ = [
     "METRICS",
     "MetricSpec",
     "finalize",
+    "finalize_columns",
     "fold_sample_into",
     "metric_columns",
     "metrics_from_result",
@@ -270,42 +271,56 @@ def metric_columns(spec: MetricSpec) -> list[str]:
 _STATS = ("max_abs", "rms", "mean", "max_abs_meas", "rms_meas")
 
 
-def _window_values(s) -> dict[str, float]:
-    n = float(s["n"])
+def _window_columns(prefix: str, s: np.ndarray, out: dict[str, np.ndarray]) -> None:
+    """The five columns of a window statistic ``s`` (a record array, one per run) into ``out``."""
+    n = s["n"].astype(float)
     has = n > 0
-    return {
-        "max_abs": float(s["max_abs"]) if has else math.nan,
-        "rms": math.sqrt(s["sum_sq"] / n) if has else math.nan,
-        "mean": float(s["sum_e"] / n) if has else math.nan,
-        "max_abs_meas": float(s["max_abs_meas"]) if has else math.nan,
-        "rms_meas": math.sqrt(s["sum_sq_meas"] / n) if has else math.nan,
-    }
+    safe = np.where(has, n, 1.0)
+    nan = np.full(n.shape, math.nan)
+    out[f"{prefix}.max_abs"] = np.where(has, s["max_abs"], nan)
+    out[f"{prefix}.rms"] = np.where(has, np.sqrt(s["sum_sq"] / safe), nan)
+    out[f"{prefix}.mean"] = np.where(has, s["sum_e"] / safe, nan)
+    out[f"{prefix}.max_abs_meas"] = np.where(has, s["max_abs_meas"], nan)
+    out[f"{prefix}.rms_meas"] = np.where(has, np.sqrt(s["sum_sq_meas"] / safe), nan)
 
 
-def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
-    """Flat ``{column: value}`` (NaN where there were no samples or no recovery) of one run."""
-    out: dict[str, float] = {}
+def finalize_columns(spec: MetricSpec, m: np.ndarray) -> dict[str, np.ndarray]:
+    """The metric columns (:func:`metric_columns`, in order) of many runs at once: ``m`` a
+    :data:`METRICS` record array, one per run; NaN where there were no samples or no recovery.
+
+    1. a window's ``rms = sqrt(sum e^2 / n)``, ``mean = sum e / n``, its largest ``|e|``;
+    2. a recovery is the time from the event to the first entry into the band that was held
+       ``hold_s`` (a candidate still held at the end counts if it was held long enough).
+    """
+    m = np.asarray(m).reshape(-1)
+    out: dict[str, np.ndarray] = {}
     for wi, w in enumerate(spec.windows):
         for c, ch in enumerate(CHANNELS):
-            out.update({f"{w}.{ch}.{k}": v for k, v in _window_values(m.window[wi, c]).items()})
+            _window_columns(f"{w}.{ch}", m["window"][:, wi, c], out)
     for k, ev in enumerate(spec.events):
         t_ev = spec.events[ev]
         for c, ch in enumerate(CHANNELS):
-            r = m.recovery[k, c]
-            cand, found, last = float(r["candidate_s"]), float(r["found_s"]), float(r["last_s"])
-            if math.isnan(found) and not math.isnan(cand) and last - cand >= spec.hold_s:
-                found = cand
-            out[f"recovery.{ev}.{ch}_s"] = float(found - t_ev) if not math.isnan(found) else math.nan
+            r = m["recovery"][:, k, c]
+            cand, found, last = r["candidate_s"], r["found_s"], r["last_s"]
+            with np.errstate(invalid="ignore"):
+                held = np.isnan(found) & ~np.isnan(cand) & (last - cand >= spec.hold_s)
+            out[f"recovery.{ev}.{ch}_s"] = np.where(held, cand, found) - t_ev
     for k, name in enumerate(spec.signals):
-        out[name] = float(m.signal_value[k])
+        out[name] = m["signal_value"][:, k].astype(float)
     if spec.position:
         for wi, w in enumerate(spec.windows):
             for c, ch in enumerate(POSITION_CHANNELS):
-                out.update({f"{w}.{ch}.{k}": v for k, v in _window_values(m.pos_window[wi, c]).items()})
-        out["touchdowns"] = float(m.touchdowns)
-        out["touchdown_speed_mps"] = float(m.touchdown_speed_mps)
-        out["max_touchdown_speed_mps"] = float(m.max_touchdown_speed_mps)
+                _window_columns(f"{w}.{ch}", m["pos_window"][:, wi, c], out)
+        for name in ("touchdowns", "touchdown_speed_mps", "max_touchdown_speed_mps"):
+            out[name] = m[name].astype(float)
     return out
+
+
+def finalize(spec: MetricSpec, m: np.record) -> dict[str, float]:
+    """Flat ``{column: value}`` (NaN where there were no samples or no recovery) of one run
+    (:func:`finalize_columns` of a batch of one)."""
+    one = np.array(m, dtype=m.dtype) if isinstance(m, np.record) else m
+    return {k: float(v[0]) for k, v in finalize_columns(spec, one).items()}
 
 
 def metrics_from_result(result, spec: MetricSpec) -> dict[str, float]:
