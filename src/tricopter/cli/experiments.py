@@ -95,8 +95,8 @@ def _reproduce_jin(args: argparse.Namespace, out: Path) -> int:
         notify=lambda text: note(f"note: {text}"),
         controller_files=files,
     )
-    for kind in files:
-        note(f"{kind}: the gains of {args.controller[list(files).index(kind)]}, not the paper's")
+    for path, kind in zip(args.controller or (), files, strict=True):  # one file per kind, in order
+        note(f"{kind}: the gains of {path}, not the paper's")
     duration = scenarios[controllers[0]].sim.duration_s
     note(f"reproducing Jin & Xian (2017): {', '.join(controllers)} on the {duration:g} s test-bed experiment")
     t0 = time.perf_counter()

@@ -24,7 +24,7 @@ the trajectory (:mod:`tricopter.references.trajectory`: ``p_d, v_d, a_d, j_d``, 
    (the side force a yaw acceleration of the trajectory needs from a tail at ``x = -l1``), with the
    trajectory's yaw followed at its own rate, and a heading the vehicle is away from (at the start,
    or behind) caught up at most ``max_yaw_rate_degps`` faster; the lean's rate is fed forward
-   with the roll's (from the yaw acceleration a step either side);
+   with the roll's (``k j / (1 + s^2)``, ``j`` the yaw's jerk from the same three yaw rates);
 4. **the drag fed forward**: the nominal model's body drag against the air the trajectory moves
    through, per body axis as the model has it (at the estimated heading, the tilt neglected):
    ``a_drag,i = (lin_i + quad_i |u_i|) u_i / m`` with ``u = R_z(-yaw) (v_d - w_hat)``,
@@ -379,22 +379,18 @@ def position_control_into(pc, ps, tr, t, y, u_last, ref):
     yaw_rate_behind = s[13]
     # a turn's yaw acceleration needs the tail's side force F_y = -J_zz yaw'' / l1 (the tail sits at
     # x = -l1): fed forward as its ratio to the rotors' force m |f|, leaned for with the trim's;
-    # the lean's rate fed forward too (from the yaw's acceleration a step either side: the yaw rate
-    # two half-periods ahead and behind), so the roll follows it without lag; not its acceleration:
-    # a smoothstep turn's jerk jumps where it starts and ends, and the lean's rate with it
+    # the lean's rate fed forward too, from the yaw's jerk (the second difference of the same three
+    # yaw rates), so the roll follows it without lag; not its acceleration: a smoothstep turn's
+    # jerk jumps where it starts and ends, and the lean's rate with it
     lean, lean_rate = 0.0, 0.0
     if pc.side_force:
         f_norm = math.sqrt(ax * ax + ay * ay + az * az)
         k = -pc.yaw_lean_m / f_norm if f_norm > 0.0 else 0.0
         ps.lean_ff = k * (yaw_rate_ahead - yaw_rate_behind) / pc.period_s
-        lean = math.atan(ps.lean_trim + ps.lean_ff)
-        trajectory_into(t + 2.0 * h, tr, s)
-        rate_2ahead = s[13]
-        trajectory_into(t - 2.0 * h, tr, s)
-        rate_2behind = s[13]
-        lean_ahead = math.atan(ps.lean_trim + k * (rate_2ahead - traj[13]) / pc.period_s)
-        lean_behind = math.atan(ps.lean_trim + k * (traj[13] - rate_2behind) / pc.period_s)
-        lean_rate = (lean_ahead - lean_behind) / pc.period_s
+        x = ps.lean_trim + ps.lean_ff
+        lean = math.atan(x)
+        yaw_jerk = (yaw_rate_ahead - 2.0 * traj[13] + yaw_rate_behind) / (h * h)
+        lean_rate = k * yaw_jerk / (1.0 + x * x)  # d atan(x) / dt with the trim held
     ps.lean_rad = lean
     fx, fy, _ = _limit(traj[6], traj[7], az, pc.tan_max_tilt)
     rm, pm = _angles(fx, fy, az, yaw_now)
