@@ -27,6 +27,8 @@ def _objective(history: pd.DataFrame, best: int, held_out: float, path: Path) ->
     ax.plot([best], [j[t == best][0]], "*", ms=14, color="C1", label=f"best (trial {best})")
     ax.axhline(1.0, color="0.5", ls=":", lw=1.0)
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(ScalarFormatter())
     ax.set_xlabel("trial")
     ax.set_ylabel("objective (log; < 1: the quantile within its bound)")
     ax.set_title("tuning study: objective per trial")
