@@ -57,6 +57,53 @@ def test_runs_depend_only_on_seed_and_index():
     assert not sample_runs(UNCERTAIN, 10, range(6)).equals(whole)
 
 
+def _numpy_sample_runs(uncertain, seed, indices):
+    """The reference: each run's factors and seed drawn by NumPy's own Generator."""
+    rows = []
+    for i in indices:
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(i),)))
+        row = {"run": int(i), **{f"f_{u.name}": u.draw(rng) for u in uncertain}}
+        row["seed"] = int(rng.integers(0, 2**63 - 1))
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["run", *(f"f_{u.name}" for u in uncertain), "seed"])
+
+
+@pytest.mark.parametrize("seed", [0, 9, 2**40 + 7, 2**63 - 1])
+def test_compiled_sampling_equals_numpys_generators(seed):
+    """The compiled draw (uniform, loguniform, normal, then the seed) is NumPy's value for value,
+    for the first 2000 runs and the largest index."""
+    uncertain = (
+        Uncertain("mass", "uniform", 0.8, 1.2),
+        Uncertain("inertia", "loguniform", 0.5, 2.0),
+        Uncertain("motor_tau", "normal", mean=1.0, std=0.19),
+        Uncertain("thrust_coeff", "uniform", 0.9, 0.9),
+    )
+    indices = [*range(2000), 2**32 - 1]
+    pd.testing.assert_frame_equal(sample_runs(uncertain, seed, indices), _numpy_sample_runs(uncertain, seed, indices))
+
+
+def test_a_normal_factor_is_redrawn_until_positive():
+    """``mean - 5 std > 0`` makes a redraw rare; the compiled loop is checked on N(0, 1), half of
+    whose draws are redrawn, against NumPy's loop."""
+    from tricopter.sim.batch_loop import DIST_CODE, sample_runs_into
+    from tricopter.streams import entropy_words
+
+    idx = np.arange(500)
+    factors, seeds = np.zeros((500, 1)), np.zeros(500, dtype=np.int64)
+    sample_runs_into(entropy_words(4), np.array([DIST_CODE["normal"]]), np.zeros(1), np.ones(1), idx, factors, seeds)
+    for i in idx:
+        rng = np.random.default_rng(np.random.SeedSequence(4, spawn_key=(int(i),)))
+        f = rng.normal(0.0, 1.0)
+        while not f > 0.0:
+            f = rng.normal(0.0, 1.0)
+        assert factors[i, 0] == f and seeds[i] == rng.integers(0, 2**63 - 1)
+
+
+def test_run_indices_beyond_a_spawn_key_word_are_refused():
+    with pytest.raises(ValueError, match=r"run indices must be in \[0, 2\*\*32\)"):
+        sample_runs(UNCERTAIN, 1, [2**32])
+
+
 def test_apply_factors_scales_the_truth_only(scenario):
     f = {"thrust_coeff": 1.2, "inertia_y": 1.1, "arms": 0.9, "sensor_noise": 2.0, "torque_disturbance": 3.0}
     v = apply_factors(scenario, f)

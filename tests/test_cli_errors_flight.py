@@ -860,11 +860,32 @@ ESTIMATOR_CASES = [
     ("fuse_baro a number", {"estimator.fuse_baro": 1}, ["estimator.fuse_baro must be true or false, got 1 (number)"]),
     (
         "eskf horizon beyond its buffer",
-        {"sensors.position": {"source": "gnss", "latency_s": 0.3}},
+        {"sensors.position": {"source": "gnss", "latency_s": 0.3}, "estimator.filter_rate_hz": 500.0},
         [
             "estimator.kind the ESKF fuses on a horizon delayed by the largest latency",
             "sensors.position.latency_s = 0.3",
+            "127 filter periods = 0.254 s at filter_rate_hz = 500",
         ],
+    ),
+    (
+        "eskf filter rate not a whole fraction of the IMU's",
+        {"estimator.filter_rate_hz": 150.0},
+        ["estimator.filter_rate_hz must be sensors.imu.rate_hz = 500 divided by a whole number", "got 150"],
+    ),
+    (
+        "eskf filter rate above the IMU's",
+        {"estimator.filter_rate_hz": 1000.0},
+        ["estimator.filter_rate_hz must be in (0, 500], got 1000"],
+    ),
+    (
+        "eskf filter rate zero",
+        {"estimator.filter_rate_hz": 0.0},
+        ["estimator.filter_rate_hz must be in (0, 500], got 0"],
+    ),
+    (
+        "eskf filter rate a string",
+        {"estimator.filter_rate_hz": "100 Hz"},
+        ["estimator.filter_rate_hz must be a number in (0, 500], got '100 Hz'"],
     ),
     (
         "complementary loop too fast",

@@ -516,7 +516,7 @@ def test_updates_match_an_independent_batch_update():
 N_MC = 30
 
 
-def _mc_run(seed: int, model: dict, filter_model: dict):
+def _mc_run(seed: int, model: dict, filter_model: dict, filter_rate_hz: float | None = None):
     rng = np.random.default_rng(seed)
     truth = trajectory(10.0)
     sig = {"p": 0.3, "v": 0.1, "theta": math.radians(2.0), "b_g": math.radians(0.5), "b_a": 0.1}
@@ -533,12 +533,13 @@ def _mc_run(seed: int, model: dict, filter_model: dict):
         sensor(truth, BARO, 25.0, std["baro_std_m"], rng),
         sensor(truth, HEADING, 10.0, std["heading_std_rad"], rng),
     )
-    run = run_filter(params(model=filter_model, gate_sigma=math.inf, **std), truth, meas_imu, x0, P0, events)
+    ep = params(model=filter_model, gate_sigma=math.inf, filter_rate_hz=filter_rate_hz, **std)
+    run = run_filter(ep, truth, meas_imu, x0, P0, events)
     return errors(run, truth, meas_imu), run.P
 
 
-def _average_nees(model: dict, filter_model: dict):
-    runs = [_mc_run(seed, model, filter_model) for seed in range(N_MC)]
+def _average_nees(model: dict, filter_model: dict, filter_rate_hz: float | None = None):
+    runs = [_mc_run(seed, model, filter_model, filter_rate_hz) for seed in range(N_MC)]
     blocks = {"all": slice(0, ERR_SIZE), "p": ERR_P, "v": ERR_V, "theta": ERR_THETA}
     return {name: np.mean([nees(e, P, b) for e, P in runs], axis=0) for name, b in blocks.items()}
 
@@ -573,7 +574,9 @@ TRUE_B_A = np.array([0.15, -0.1, 0.2])  # m/s^2
 INITIAL_DP = np.array([3.0, -3.0, math.sqrt(7.0)])  # 5 m
 
 
-def _convergence_run(euler_error_deg, align_s: float, seed: int = 3, duration_s: float = 20.0):
+def _convergence_run(
+    euler_error_deg, align_s: float, seed: int = 3, duration_s: float = 20.0, filter_rate_hz: float | None = None
+):
     rng = np.random.default_rng(seed)
     truth = trajectory(duration_s)
     meas_imu = imu(truth, rng, ICM, TRUE_B_G, TRUE_B_A)
@@ -583,7 +586,7 @@ def _convergence_run(euler_error_deg, align_s: float, seed: int = 3, duration_s:
     events = Events.merge(
         sensor(truth, POSITION, 200.0, 0.001, rng), sensor(truth, HEADING, 50.0, math.radians(0.5), rng)
     )
-    run = run_filter(params(align_s=align_s), truth, meas_imu, x0, P0, events)
+    run = run_filter(params(align_s=align_s, filter_rate_hz=filter_rate_hz), truth, meas_imu, x0, P0, events)
     return truth, meas_imu, run, x0
 
 
@@ -622,7 +625,7 @@ def test_without_alignment_a_55_degree_start_is_lost():
 
 
 # -- 4. the delayed fusion horizon -------------------------------------------------------------------
-def _latency_runs(seed: int = 0, gate_sigma: float = math.inf):
+def _latency_runs(seed: int = 0, gate_sigma: float = math.inf, filter_rate_hz: float | None = None):
     """Three filters on one truth and the same noise draws, 10 Hz RTK-like position (2 cm) and
     velocity (5 cm/s) with 100 ms latency, 50 Hz heading without: ``reference`` gets the
     measurements without latency, ``delayed`` runs a 100 ms horizon, ``naive`` fuses them on
@@ -645,7 +648,7 @@ def _latency_runs(seed: int = 0, gate_sigma: float = math.inf):
             sensor(truth, VELOCITY, 10.0, std["velocity_std_mps"], r, latency, on_arrival),
             sensor(truth, HEADING, 50.0, math.radians(0.5), r),
         )
-        ep = params(delay_s=delay, gate_sigma=gate_sigma, **std)
+        ep = params(delay_s=delay, gate_sigma=gate_sigma, filter_rate_hz=filter_rate_hz, **std)
         out[name] = run_filter(ep, truth, meas_imu, truth_x0(truth), P0, events)
     return truth, out
 
@@ -749,7 +752,7 @@ GLITCH = (10.0, 12.0)
 OUTAGE = (20.0, 30.0)
 
 
-def _glitch_outage_run(seed: int = 0) -> tuple[Truth, Run]:
+def _glitch_outage_run(seed: int = 0, filter_rate_hz: float | None = None) -> tuple[Truth, Run]:
     """40 s with mocap (100 Hz, 1 mm; +20 m in x over ``GLITCH``, none over ``OUTAGE``), baro
     (25 Hz, 0.1 m) and heading (50 Hz, 0.5°)."""
     rng = np.random.default_rng(seed)
@@ -761,7 +764,9 @@ def _glitch_outage_run(seed: int = 0) -> tuple[Truth, Run]:
         sensor(truth, BARO, 25.0, 0.1, rng),
         sensor(truth, HEADING, 50.0, math.radians(0.5), rng),
     )
-    return truth, run_filter(params(), truth, meas_imu, truth_x0(truth, meas_imu), P0, events)
+    return truth, run_filter(
+        params(filter_rate_hz=filter_rate_hz), truth, meas_imu, truth_x0(truth, meas_imu), P0, events
+    )
 
 
 def _k(t_s: float) -> int:
@@ -890,3 +895,138 @@ def test_params_validation_names_the_key(key, value, message):
         params(**{key: value})
     assert message in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+# -- 7. the filter rate: down-sampled deltas, the output predictor at the IMU rate ------------------
+FILTER_HZ = 100.0  # the scenarios' default from a 500 Hz IMU
+
+
+def test_down_sampled_deltas_are_the_imu_rate_strapdown():
+    """Perfect IMU, 10 s at 500 Hz: the filter stepping with 100 Hz deltas (five intervals composed
+    by the down-sampler) has the IMU-rate filter's delayed state at every 100 Hz time to 1e-10
+    (measured: 9.7e-11 m, 2.3e-11 m/s, 1.7e-13 in the quaternion), and its IMU-rate output the
+    same; so the dead-reckoning bounds of the IMU-rate test hold. With biases the two differ by
+    the first-order bias application over 10 ms instead of 2 ms (measured 3.2e-5 m, 4.3e-6 m/s,
+    7.3e-8 in the quaternion after 10 s with 0.2 m/s^2 and 1.1 deg/s biases) and their covariances'
+    diagonals by the first-order transition over the longer step (measured 1.8 %)."""
+    truth = trajectory(10.0)
+    ideal = imu(truth)
+    P0 = np.full(ERR_SIZE, 1e-6)
+    a = run_filter(params(), truth, ideal, truth_x0(truth), P0, snap_every=5)
+    b = run_filter(params(filter_rate_hz=FILTER_HZ), truth, ideal, truth_x0(truth), P0, snap_every=5)
+    assert np.array_equal(a.snaps[:, 0], b.snaps[:, 0])  # every fifth IMU time: the filter's grid
+    np.testing.assert_allclose(b.snaps[:, 1:], a.snaps[:, 1:], rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(b.meas, a.meas, rtol=0.0, atol=1e-9)
+    err = output_errors(b, truth)
+    assert err["att"].max() < 1e-6 and err["v"].max() < 1e-5 and err["p"].max() < 5e-5
+
+    meas_imu = imu(truth, np.random.default_rng(1), ICM, TRUE_B_G, TRUE_B_A)
+    x0 = truth_x0(truth, meas_imu)
+    P0 = p0_diag(0.01, 0.01, 0.01, 0.001, 0.01)
+    a = run_filter(params(), truth, meas_imu, x0, P0, snap_every=5)
+    b = run_filter(params(filter_rate_hz=FILTER_HZ), truth, meas_imu, x0, P0, snap_every=5)
+    d = np.abs(a.snaps[:, 1:] - b.snaps[:, 1:]).max(axis=0)
+    assert d[0:3].max() < 1e-4 and d[3:6].max() < 2e-5 and d[6:10].max() < 5e-7
+    diag_a = np.diagonal(a.P, axis1=1, axis2=2)
+    diag_b = np.diagonal(b.P, axis1=1, axis2=2)
+    np.testing.assert_allclose(diag_b, diag_a, rtol=0.05)
+
+
+def test_monte_carlo_nees_is_consistent_at_the_filter_rate():
+    """The consistency test of section 2 with the filter at 100 Hz: the same bounds hold (measured:
+    89%, 99%, 95%, 99% inside; mean 0.92 of the dimension, as at the IMU rate)."""
+    avg = _average_nees(NOISY_IMU, NOISY_IMU, FILTER_HZ)
+    fractions = {name: _inside(a, ERR_SIZE if name == "all" else 3) for name, a in avg.items()}
+    assert min(fractions.values()) >= 0.8, fractions
+    assert 0.85 <= avg["all"].mean() / ERR_SIZE <= 1.15
+
+
+@pytest.mark.parametrize("euler_error_deg", [(30, -30, 30), (0, 0, 30)])
+def test_convergence_at_the_filter_rate(euler_error_deg):
+    """Section 3 at 100 Hz: within 1° and 0.1 m from 6 s on (measured from 4.8 and 3.9 s; 0.30° and
+    0.6 mm at most after 6 s), nothing rejected, the biases learned as closely (1.1e-4 rad/s,
+    1.3e-3 m/s^2). The heading's prediction is taken back by its rate over the up to 10 ms between
+    its sample and the filter's step."""
+    truth, meas_imu, run, _ = _convergence_run(euler_error_deg, align_s=3.0, filter_rate_hz=FILTER_HZ)
+    err = output_errors(run, truth)
+    after = truth.t >= 6.0
+    assert np.degrees(err["att"][after]).max() < 1.0
+    assert err["p"][after].max() < 0.1
+    assert run.es.rejected.sum() == 0
+    b_g = run.log[-1, [COL[f"est_b_g_{a}_radps"] for a in "xyz"]]
+    b_a = run.log[-1, [COL[f"est_b_a_{a}_mps2"] for a in "xyz"]]
+    assert np.abs(b_g - meas_imu.b_g[-1]).max() < 5e-4
+    assert np.abs(b_a - meas_imu.b_a[-1]).max() < 0.01
+
+
+def test_delayed_horizon_at_the_filter_rate():
+    """Section 4 at 100 Hz (a 100 ms horizon is 10 filter periods): within 25 % of the filter
+    without latency (measured 1.29 vs 1.20 cm, 1.12 vs 1.05 cm/s, 0.062 vs 0.061°), the naive
+    filter 10x worse, nothing late or dropped."""
+    truth, runs = _latency_runs(filter_rate_hz=FILTER_HZ)
+    rms = {name: {k: _rms_after(e, truth) for k, e in output_errors(r, truth).items()} for name, r in runs.items()}
+    for k in ("p", "v", "att"):
+        assert rms["delayed"][k] <= 1.25 * rms["reference"][k], (k, rms)
+        assert rms["naive"][k] >= 10.0 * rms["delayed"][k], (k, rms)
+    assert runs["delayed"].es.late.sum() == 0
+    assert runs["delayed"].es.dropped.sum() == 0
+
+
+def test_glitch_and_outage_at_the_filter_rate():
+    """Section 5 at 100 Hz: the 200 glitched samples rejected and no other, the estimate within
+    1 cm through the glitch (measured 5.0 mm), the outage's sigma grows past 5 cm (measured 14 cm)
+    and 0.1 s after the return the estimate is within 2 mm again (measured 0.8 mm)."""
+    truth, run = _glitch_outage_run(filter_rate_hz=FILTER_HZ)
+    err = output_errors(run, truth)
+    rejected = run.log[:, COL["est_rejected_position"]]
+    assert rejected[_k(GLITCH[0]) - 1] == 0
+    assert rejected[_k(GLITCH[1]) + 1] == rejected[-1] == 200
+    assert err["p"][_k(GLITCH[0]) : _k(GLITCH[1] + 0.5)].max() < 0.01
+    sx = run.log[:, COL["est_sigma_p_W_x_m"]]
+    end = _k(OUTAGE[1]) - 1
+    assert sx[_k(OUTAGE[0]) - 1] < 1e-3 < 0.05 < sx[end]
+    assert err["p"][_k(OUTAGE[1] + 0.1) :].max() < 2e-3
+
+
+def test_filter_rate_is_a_whole_fraction_of_the_imu_rate_and_sets_the_delay_grid():
+    assert params(filter_rate_hz=FILTER_HZ).imu_per_filter == 5
+    assert params().imu_per_filter == 1
+    assert params(delay_s=0.1, filter_rate_hz=FILTER_HZ).delay_steps == 10
+    ep = params(delay_s=0.0051, filter_rate_hz=FILTER_HZ)
+    assert ep.delay_steps == 1 and ep.delay_s == pytest.approx(0.01)
+    for bad, message in (
+        (150.0, "must be the IMU rate 500 Hz divided by a whole number (500, 250, 166.667, 125, 100, ...), got 150"),
+        (1000.0, "must be the IMU rate 500 Hz divided by a whole number"),
+        (0.0, "must be > 0"),
+        (math.nan, "must be > 0"),
+    ):
+        with pytest.raises(ParameterError, match=r"eskf\.filter_rate_hz") as info:
+            params(filter_rate_hz=bad)
+        assert message in str(info.value)
+    with pytest.raises(ParameterError, match=r"must be <= 1.27 s \(127 filter periods at 100 Hz\)"):
+        params(delay_s=1.3, filter_rate_hz=FILTER_HZ)
+
+
+def test_measurements_are_fused_at_the_grid_time_before_them():
+    """The filter's state exists every 10 ms at 100 Hz: a measurement is fused at the grid time at
+    or just before its sample time (its prediction moved forward to it) as soon as it and that
+    state are at hand; one taken after the filter's next step is queued until the filter reaches
+    the step before it; one a filter period or more behind the filter's time is fused late."""
+    ep = params(filter_rate_hz=FILTER_HZ)
+    es = new_record(ESKF_STATE)
+    eskf_reset_into(ep, es, 0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                    np.full(ERR_SIZE, 1e-4))  # fmt: skip
+    still = (np.zeros(3), -G_W)
+    for k in range(3):  # 0, 2, 4 ms: the filter is still at 0
+        eskf_imu_into(ep, es, k / RATE_HZ, *still)
+    eskf_measure_into(ep, es, POSITION, 0.003, np.zeros(3))
+    assert es.t_s == 0.0 and es.fused[POSITION] == 1 and es.late.sum() == 0
+    eskf_measure_into(ep, es, POSITION, 0.012, np.zeros(3))  # after the next step's end: waits
+    assert es.queue_count[POSITION] == 1 and es.fused[POSITION] == 1
+    for k in range(3, 6):  # the fifth interval ends at 10 ms: one filter step, then the fusion
+        eskf_imu_into(ep, es, k / RATE_HZ, *still)
+    assert es.t_s == pytest.approx(0.01) and es.fused[POSITION] == 2 and es.queue_count[POSITION] == 0
+    for k in range(6, 11):
+        eskf_imu_into(ep, es, k / RATE_HZ, *still)
+    eskf_measure_into(ep, es, POSITION, 0.009, np.zeros(3))  # the filter is at 20 ms
+    assert es.late[POSITION] == 1 and es.fused[POSITION] == 3

@@ -233,13 +233,35 @@ def test_the_jin2017_experiment_on_flight_sensors_and_the_eskf_meets_its_targets
                     "kind": "flight",
                     "position": {"source": "gnss", "latency_s": 0.2},
                     "imu": {"rate_hz": 1000.0},
-                }
+                },
+                "estimator": {"kind": "eskf", "filter_rate_hz": 1000.0},
             },
-            "sensors.position.latency_s = 0.2 s, which must be <= 127 IMU periods = 0.127 s",
+            "sensors.position.latency_s = 0.2 s, which must be <= 127 filter periods = 0.127 s at "
+            "filter_rate_hz = 1000",
+        ),
+        (
+            {
+                "sensors": {"kind": "flight", "position": {"source": "gnss", "latency_s": 0.6}},
+                "estimator": {"kind": "eskf", "filter_rate_hz": 250.0},
+            },
+            "sensors.position.latency_s = 0.6 s, which must be <= 127 filter periods = 0.508 s at filter_rate_hz = 250",
+        ),
+        (
+            {"estimator": {"kind": "eskf", "filter_rate_hz": 150.0}},
+            "estimator.filter_rate_hz must be sensors.imu.rate_hz = 500 divided by a whole number (500, 250, 166.667, "
+            "125, 100, ...)",
+        ),
+        (
+            {"estimator": {"kind": "eskf", "filter_rate_hz": 1000.0}},
+            "estimator.filter_rate_hz must be in (0, 500], got 1000",
+        ),
+        (
+            {"estimator": {"kind": "complementary", "filter_rate_hz": 100.0}},
+            "estimator.filter_rate_hz is not a known key of kind = 'complementary': it is a key of kind = 'eskf'",
         ),
         (
             {"sensors": {"kind": "flight", "position": {"rate_hz": 1000.0}, "baro": {"latency_s": 0.1}}},
-            "sensors.position.rate_hz = 1000 Hz holds 100 samples in the ESKF's 0.1 s horizon",
+            "sensors.position.rate_hz = 1000 Hz holds 110 samples in the ESKF's 0.1 s horizon",
         ),
         ({"estimator": {"kind": "eskf", "k_p": 1.0}}, "estimator.k_p is not a known key"),
         ({"estimator": {"kind": "complementary", "gate_sigma": 3.0}}, "estimator.gate_sigma is not a known key"),

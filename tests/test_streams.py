@@ -6,7 +6,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from tricopter.streams import STREAM_SIZE, next_double, next_uint64, standard_normal, stream_state
+from tricopter.streams import STREAM_SIZE, bounded_uint64, next_double, next_uint64, standard_normal, stream_state
 
 
 @nb.njit(cache=True)
@@ -61,3 +61,25 @@ def test_the_tail_of_the_ziggurat_is_exercised():
 def test_negative_seeds_are_refused():
     with pytest.raises(ValueError, match="seed must be >= 0"):
         stream_state(-1)
+
+
+@nb.njit(cache=True)
+def _bounded(s, rng, n):
+    out = np.empty(n, dtype=np.uint64)
+    for i in range(n):
+        out[i] = bounded_uint64(s, rng)
+    return out
+
+
+@pytest.mark.parametrize("high", [2, 7, 2**32 + 1, 2**62 + 12345, 2**63 - 1, 2**64 - 2])
+def test_bounded_integers_equal_numpy(high):
+    """``bounded_uint64(s, high - 1)`` is ``Generator.integers(0, high, dtype=uint64)`` above the
+    32-bit range (Lemire's 128-bit method; a range near 2**64 rejects about half the draws, so the
+    redraw path is taken); below it NumPy buffers 32-bit draws and the two differ, so only the
+    ranges the project uses (the runs' seeds, ``high = 2**63 - 1``) and the 64-bit ones are used."""
+    ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(3, spawn_key=(1,))))
+    got = _bounded(stream_state(3, (1,)), np.uint64(high - 1), 2000)
+    if high - 1 <= 0xFFFFFFFF:
+        assert got.max() < high  # within range; NumPy's 32-bit path draws differently
+        return
+    np.testing.assert_array_equal(got, ref.integers(0, high, size=2000, dtype=np.uint64))

@@ -6,8 +6,11 @@ and limits) integrated by RK4 over 2 ms in two 1 ms steps, plus the online metri
 
 Keys of ``--json``: ``single_steps_per_s`` (controller -> steps/s with the loop compiled),
 ``flight_sensors_steps_per_s`` (adaptive_st on the flight sensors through each estimator:
-``none``, ``complementary``, ``eskf``, and ``eskf_position_loop_circle``: cascaded_pid under the
-position loop flying ``scenarios/circle_eskf.toml``; 2 plant steps each) and ``eskf_share_of_a_step``,
+``none``, ``complementary``, ``eskf`` (at its default 100 Hz), ``eskf_at_imu_rate`` (500 Hz),
+and ``eskf_position_loop_circle``: cascaded_pid under the position loop flying
+``scenarios/circle_eskf.toml``; 2 plant steps each) and ``eskf_share_of_a_step`` (and
+``..._at_imu_rate``), ``setup_and_collection`` (microseconds per vehicle of a batch besides
+flying, and of sampling its factors), ``worker_scaling`` (one worker against every core),
 ``python_controller_steps_per_s`` (a Python object of the Controller protocol, called once per
 period: a constant command, which shows what the plant side costs, and the compiled kinds wrapped
 in plain Python), ``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of
@@ -22,6 +25,7 @@ from 40 runs, saying so).
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -56,9 +60,10 @@ def _experiment_scenario(controller: str, duration_s: float | None = None, estim
     table = experiment_table(controller)
     if duration_s is not None:
         shorten(table, duration_s)
-    if estimator is not None:  # the flight sensors (mocap) and this estimator
+    if estimator is not None:  # the flight sensors (mocap) and this estimator ("eskf@500": its filter rate)
+        kind, _, rate = estimator.partition("@")
         table["sensors"] = {"kind": "flight"}
-        table["estimator"] = {"kind": estimator}
+        table["estimator"] = {"kind": kind, **({"filter_rate_hz": float(rate)} if rate else {})}
     return scenario_from_table(table, base_dir=_default_scenario_path().parent)
 
 
@@ -188,6 +193,37 @@ def _batched(n: int, duration_s: float, workers: int | None = None) -> dict[str,
     wall = time.perf_counter() - t0
     steps = float(np.sum(np.round(out.rows["t_end_s"].to_numpy() * s.sim.control_rate_hz)))
     return {"vehicle_steps_per_s": steps / wall, "wall_s": wall, "steps": steps}
+
+
+def _setup_and_collection(n: int) -> dict[str, float]:
+    """Microseconds per vehicle of what a batch does besides flying: a batch of ``n`` vehicles
+    flying one control period (set-up: factors, checks, trim, streams, resets; the flight's one
+    step; the rows), and the sampling of their factors and seeds (:func:`sample_runs`)."""
+    from .sim.batch import sample_runs, simulate_batch
+
+    s = _experiment_scenario("adaptive_st", 1.0 / 500.0)
+    uncertain = _robustness_uncertain()
+    sample_runs(uncertain, 1, range(2))
+    t0 = time.perf_counter()
+    runs = sample_runs(uncertain, 1, range(n))
+    sampling = time.perf_counter() - t0
+    simulate_batch(s, runs.iloc[:2], workers=1)
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        simulate_batch(s, runs, workers=1)
+        best = min(best, time.perf_counter() - t0)
+    return {"batch_us_per_vehicle": 1e6 * best / n, "sampling_us_per_run": 1e6 * sampling / n}
+
+
+def _worker_scaling(n: int, duration_s: float) -> dict[str, float]:
+    """Vehicle-steps/s of one batch on one worker and on every usable core, and their ratio."""
+    from ._threads import usable_cores
+
+    cores = usable_cores()
+    one = _batched(n, duration_s, workers=1)["vehicle_steps_per_s"]
+    every = _batched(n, duration_s, workers=cores)["vehicle_steps_per_s"]
+    return {"workers": cores, "one_worker": one, "all_workers": every, "ratio": every / one}
 
 
 def _monte_carlo(n_runs: int) -> float:
@@ -338,7 +374,10 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     single_s = 20.0 if quick else 200.0
     single = {c: _single_compiled(c, single_s) for c in _CONTROLLERS}
     python = _python_controllers(2.0 if quick else 20.0)
-    flight = {e: _single_compiled("adaptive_st", single_s, estimator=e) for e in ("none", "complementary", "eskf")}
+    estimators = ("none", "complementary", "eskf", "eskf@500")
+    flight = {
+        e.replace("@500", "_at_imu_rate"): _single_compiled("adaptive_st", single_s, estimator=e) for e in estimators
+    }
     circle = Path(__file__).resolve().parents[2] / "scenarios" / "circle_eskf.toml"
     if circle.is_file():
         flight["eskf_position_loop_circle"] = _single_file(circle)
@@ -346,6 +385,8 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     if quick:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
     batched = {str(n): _batched(n, d) for n, d in sizes.items()}
+    setup = _setup_and_collection(500 if quick else 5000)
+    scaling = _worker_scaling(200 if quick else 1000, 0.2 if quick else 2.0)
     sitl = _sitl_frames_per_s(20_000 if quick else 100_000)
     rl = _rl_env_steps_per_s(0.5 if quick else 3.0)
     mc_runs = 40 if quick else 1000
@@ -363,6 +404,9 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "python_controller_steps_per_s": python,
         "flight_sensors_steps_per_s": flight,
         "eskf_share_of_a_step": 1.0 - flight["eskf"] / flight["none"],
+        "eskf_share_of_a_step_at_imu_rate": 1.0 - flight["eskf_at_imu_rate"] / flight["none"],
+        "setup_and_collection": setup,
+        "worker_scaling": scaling,
         "batched_vehicle_steps_per_s": {n: b["vehicle_steps_per_s"] for n, b in batched.items()},
         "batched_detail": batched,
         "sitl_bridge_frames_per_s": sitl,
@@ -378,13 +422,17 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "fraction_of_peak": best_batched * flop / (machine["peak_gflops"] * 1e9),
         "targets": {
             "single_adaptive_st_steps_per_s": 1_000_000,
-            "batched_vehicle_steps_per_s": 1_750_000,
+            "batched_vehicle_steps_per_s": 3_500_000,
             "monte_carlo_1000x200s_wall_s": 30.0,
-            "peak_memory_mb_n10000": 1024.0,
+            "peak_memory_mb_n10000": 400.0,
+            "batch_us_per_vehicle": 20.0,
+            "worker_scaling_ratio": 1.9,
+            "eskf_share_of_a_step": 0.2,
+            "flight_sensors_eskf_steps_per_s": 800_000,
             "cached_start_s": 2.0,
-            "flight_sensors_eskf_plant_steps_per_s": 300_000,
             "sitl_bridge_frames_per_s": 20_000,
-            "rl_env_steps_per_s_100hz": 200_000,
+            "rl_env_steps_per_s_100hz_eskf_n1024": 200_000,
+            "rl_env_steps_per_s_100hz_direct_n1024": 400_000,
         },
     }
 
@@ -401,10 +449,22 @@ def format_bench(result: dict[str, Any]) -> str:
     lines.append("adaptive_st on the flight sensors (mocap), by estimator (steps of 2 ms = 2 plant steps):")
     for e, v in result["flight_sensors_steps_per_s"].items():
         lines.append(f"  {e:<13} {v:12,.0f} steps/s ({2 * v:,.0f} plant steps/s)")
-    lines.append(f"  the ESKF's share of a step: {100 * result['eskf_share_of_a_step']:.0f} %")
+    lines.append(
+        f"  the ESKF's share of a step: {100 * result['eskf_share_of_a_step']:.0f} % at its default rate, "
+        f"{100 * result['eskf_share_of_a_step_at_imu_rate']:.0f} % at the IMU rate"
+    )
     lines.append("batched (adaptive_st, sampled vehicles, all cores, setup included):")
     for n, v in result["batched_vehicle_steps_per_s"].items():
         lines.append(f"  N = {n:>5}     {v:12,.0f} vehicle-steps/s")
+    sc = result["worker_scaling"]
+    lines.append(
+        f"  {sc['workers']} workers / 1: {sc['ratio']:.2f}x ({sc['all_workers']:,.0f} / {sc['one_worker']:,.0f})"
+    )
+    su = result["setup_and_collection"]
+    lines.append(
+        f"  per vehicle besides flying: {su['batch_us_per_vehicle']:.1f} us (set-up, one step, its row); "
+        f"sampling its factors {su['sampling_us_per_run']:.2f} us"
+    )
     for k, v in result.get("sitl_bridge_frames_per_s", {}).items():
         lines.append(f"ArduPilot bridge alone ({k}): {v:12,.0f} frames/s")
     for name, per in result.get("rl_env_steps_per_s_100hz", {}).items():

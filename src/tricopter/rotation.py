@@ -96,9 +96,9 @@ def quat_mul_core(aw, ax, ay, az, bw, bx, by, bz):
 def quat_exp_core(x, y, z):
     """The unit quaternion of the rotation vector ``(x, y, z)`` (rad), as 4 floats."""
     a2 = x * x + y * y + z * z
-    if a2 < 1e-16:  # sin(a/2)/a and cos(a/2) to rounding
-        s = 0.5 - a2 / 48.0
-        return 1.0 - a2 / 8.0, s * x, s * y, s * z
+    if a2 < 1e-3:  # sin(a/2)/a and cos(a/2) by their series to a^6: the next terms are below 1e-19
+        s = 0.5 - a2 * (1.0 / 48.0 - a2 * (1.0 / 3840.0 - a2 / 645120.0))
+        return 1.0 - a2 * (0.125 - a2 * (1.0 / 384.0 - a2 / 46080.0)), s * x, s * y, s * z
     a = math.sqrt(a2)
     s = math.sin(0.5 * a) / a
     return math.cos(0.5 * a), s * x, s * y, s * z

@@ -28,6 +28,7 @@ from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat
 __all__ = [
     "STREAM_SIZE",
     "SharedStreams",
+    "bounded_uint64",
     "entropy_words",
     "keyed_streams",
     "next_double",
@@ -244,6 +245,19 @@ def next_uint64(s):
 def next_double(s):
     """A uniform draw in [0, 1) with 53 random bits."""
     return float(next_uint64(s) >> _U64(11)) * _DOUBLE_UNIT
+
+
+@nb.njit(cache=True)
+def bounded_uint64(s, rng):
+    """``Generator.integers``' draw in ``[0, rng]`` (``0 < rng < 2**64 - 1``): Lemire's multiply
+    and reject on the 128-bit product, as NumPy's ``bounded_lemire_uint64``."""
+    excl = rng + _U64(1)
+    hi, lo = mul_wide(next_uint64(s), excl)
+    if lo < excl:
+        threshold = (_U64(0xFFFFFFFFFFFFFFFF) - rng) % excl
+        while lo < threshold:
+            hi, lo = mul_wide(next_uint64(s), excl)
+    return hi
 
 
 @nb.njit(cache=True)

@@ -127,7 +127,12 @@ def _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, out):
 @nb.njit(cache=True)
 def _newton(z, scale, free, altitude, p, mount):
     """Newton's method with a central-difference Jacobian, in place on ``z``; returns the 2-norm
-    of the whole state derivative at the result."""
+    of the whole state derivative at the result.
+
+    It stops when the largest residual is below 1e-15, when the step is, or when the residual
+    (below 1e-12) no longer decreases: converged to rounding (from the spec's trim that takes 3-4
+    iterations; without the last test it went on to the 60th, bouncing between neighbours a few
+    ulp apart, 15x the work)."""
     n = z.shape[0]
     x = np.zeros(STATE_SIZE)
     u = np.zeros(INPUT_SIZE)
@@ -138,10 +143,13 @@ def _newton(z, scale, free, altitude, p, mount):
     rm = np.zeros(n)
     jac = np.zeros((n, n))
     zt = np.zeros(n)
+    previous = math.inf
     for _ in range(_MAX_ITER):
         _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, r)
-        if np.max(np.abs(r)) < 1e-15:
+        worst = np.max(np.abs(r))
+        if worst < 1e-15 or (worst < 1e-12 and worst >= previous):
             break
+        previous = worst
         for j in range(n):
             h = 1e-6 * max(1.0, abs(z[j]))
             for i in range(n):

@@ -12,22 +12,32 @@ Nominal state
 Error state (15, :data:`ERR_SIZE`; slices ``ERR_*``)
     ``[dp, dv, dtheta, dbg, dba]``, with the attitude error local (in B): ``q_true = q_hat ⊗
     exp(dtheta)``. Its covariance ``P`` is 15 x 15.
-Propagation (each IMU sample)
-    Strapdown over the interval between two samples, second order in the step: the attitude turns
-    by the rotation vector ``(w0 + w1) dt / 2 + (w0 x w1) dt^2 / 12`` (trapezoid plus the coning
-    term, exact to third order for a linearly varying rate), ``a_W = R (f - b_a) + g_W`` is taken
-    at both ends of the step and integrated exactly for a linear ``a_W`` (``v += (a0 + a1) dt / 2``,
-    ``p += v dt + (a0 / 3 + a1 / 6) dt^2``). A sample stamped with the reset time starts the
-    integration (it is the first end point); otherwise the first interval uses its end sample
-    alone. The covariance follows ``P <- F P F^T + Q`` with Solà's first-order transition (local
-    error): ``Fpv = I dt``, ``Fvθ = -R [f]x dt``, ``Fvba = -R dt``, ``Fθθ = R(phi)^T`` (``phi`` the
-    step's rotation vector above), ``Fθbg = -I dt``, with ``R`` the attitude at the start of the
-    step and ``f`` the mean bias-corrected specific force; ``Q`` is the diagonal of ``density^2 dt``
-    (gyro and accelerometer white noise; isotropic, so ``R Q R^T = Q``) and ``walk^2 dt`` (bias
-    random walks). ``F P F^T`` is computed in place as 3 x 3 block row operations followed by the
-    same column operations, touching only the blocks of ``F`` that differ from the identity (about
+Propagation (at the filter rate, from down-sampled IMU deltas)
+    Each interval between two IMU samples gives raw (uncorrected) deltas, second order in the
+    step: the rotation vector ``phi = (w0 + w1) dt / 2 + (w0 x w1) dt^2 / 12`` (trapezoid plus the
+    coning term, exact to third order for a linearly varying rate), and the velocity and position
+    increments in the frame at the interval's start, ``dv = (f0 + R(phi) f1) dt / 2`` and
+    ``dp = (f0 / 3 + R(phi) f1 / 6) dt^2`` (exact for a linear specific force). A sample stamped
+    with the reset time starts the integration (it is the first end point); otherwise the first
+    interval uses its end sample alone. The down-sampler composes ``imu_per_filter`` intervals
+    into one delta of the filter period (PX4 EKF2's and ArduPilot EKF3's down-sampled delta angles
+    and velocities): ``dp += dv dt_k + R(Phi) dp_k``, ``dv += R(Phi) dv_k`` and the rotation vector
+    ``Phi <- Phi + phi + Phi x phi / 2 + (Phi x (Phi x phi) + phi x (phi x Phi)) / 12`` (the
+    Baker-Campbell-Hausdorff series to third order; exact for a fixed axis). A delta of length
+    ``T`` moves the state, with the bias estimates applied to first order: ``phi_c = Phi - b_g T``,
+    ``dv_c = dv - b_a T - (phi_c x b_a) T / 2 - (b_g x dv) T / 2``, ``dp_c = dp - b_a T^2 / 2``;
+    ``p += v T + R dp_c + g_W T^2 / 2``, ``v += R dv_c + g_W T``, ``q <- q ⊗ exp(phi_c)``. With
+    ``imu_per_filter = 1`` (the filter at the IMU rate) this is the IMU-rate strapdown. The
+    covariance follows ``P <- F P F^T + Q`` once per delta with Solà's first-order transition
+    (local error): ``Fpv = I T``, ``Fvθ = -R [f]x T``, ``Fvba = -R T``, ``Fθθ = R(phi_c)^T``,
+    ``Fθbg = -I T``, with ``R`` the attitude at the start of the step and ``f = dv_c / T`` the
+    mean bias-corrected specific force; ``Q`` is the diagonal of ``density^2 T`` (gyro and
+    accelerometer white noise; isotropic, so ``R Q R^T = Q``) and ``walk^2 T`` (bias random
+    walks). ``F P F^T`` is computed in place as 3 x 3 block row operations followed by the same
+    column operations, touching only the blocks of ``F`` that differ from the identity (about
     1,000 multiply-adds; measured 2.5x faster than a dense ``F @ P @ F.T`` in compiled code), then
-    ``P`` is symmetrized.
+    ``P`` is symmetrized. At the default 100 Hz filter rate (500 Hz IMU) the covariance is
+    propagated five times less often than the samples arrive.
 Measurements (sensor codes)
     :data:`POSITION` ``p_W`` (3), :data:`VELOCITY` ``v_W`` (3), :data:`BARO` altitude ``z`` (1),
     :data:`HEADING` the Z-Y-X yaw (1; innovation wrapped to ``(-pi, pi]``; its row of ``H`` is the
@@ -54,24 +64,27 @@ Alignment phase (``align_s`` after a reset; 0 by default)
     rows are zero, their own covariance block is left as it is, the cross-covariances are updated)
     and the gate is open. About 3 s brings such a start within 1° (``tests/test_eskf.py``).
 Delayed fusion horizon
-    The filter's state lives at ``t_s = t_now - delay_s`` (``delay_s`` rounded up to whole IMU
-    periods, :data:`IMU_BUFFER_CAPACITY` - 1 at most). Each IMU sample is pushed into a ring buffer;
-    the sample that falls out of the horizon propagates the filter. A measurement is handed over
-    with its *sample* time when it becomes available; it is queued (a ring of
-    :data:`MEAS_QUEUE_CAPACITY` per sensor; a full ring drops its oldest, counted in ``dropped``)
-    and fused after the first filter step at or past its sample time. One handed over at or behind
-    the filter's time is fused at once; if it is a full IMU period or more behind (its latency
-    exceeds ``delay_s``) it is counted in ``late``. Every measurement's prediction is taken back
-    from the filter's time to its own sample time to first order (position and altitude by
-    ``v dt``, velocity by ``a dt``; the heading is not, about 0.1 deg per 1 rad/s of yaw rate and
-    ms). With ``delay_s = 0`` everything is fused immediately.
-Output predictor
-    The current-time estimate is the filter's state propagated through the buffered IMU samples
-    with the same strapdown. It is recomputed from the filter's state after every correction
-    (``delay_steps`` strapdown steps) and otherwise stepped with each new sample; between
-    corrections the two are the same computation, so the output equals an exact re-propagation at
-    all times (PX4's complementary output observer would be cheaper and smoother; with at most 127
-    buffered samples the recomputation costs a few microseconds and has no tuning).
+    The filter's state lives at ``t_s = t_now - delay_s`` (``delay_s`` rounded up to whole filter
+    periods, :data:`IMU_BUFFER_CAPACITY` - 1 at most), on the filter's grid. Each completed delta
+    is pushed into a ring buffer; the delta that falls out of the horizon propagates the filter. A
+    measurement is handed over with its *sample* time when it becomes available and is fused at
+    the grid time at or just before that time: at once if the filter is there (or past it), else
+    queued (a ring of :data:`MEAS_QUEUE_CAPACITY` per sensor; a full ring drops its oldest,
+    counted in ``dropped``) until the filter reaches the step that contains it. One a full filter
+    period or more behind the filter's time (its latency exceeds ``delay_s``) is counted in
+    ``late``. Every measurement's prediction is moved from the filter's time to its own sample
+    time, ``dt = t_s - t_sample`` (negative before it): position and altitude by ``-v dt + a
+    dt^2 / 2``, velocity by ``-a dt``, the heading by ``-rate dt`` with the rate ``(sin(roll) w_y +
+    cos(roll) w_z) / cos(pitch)``, ``a`` and ``w`` the means of the last filter step. So a
+    correction reaches the output no later than ``delay_s`` after its sample was taken, whatever
+    the filter rate (with the filter at the IMU rate and the samples on the IMU's grid, ``dt = 0``).
+Output predictor (at the IMU rate)
+    The current-time estimate is the filter's state propagated through the buffered deltas and the
+    down-sampler's partial one with the same step. It is recomputed from the filter's state after
+    every correction (``delay_steps + 1`` steps at most) and otherwise stepped with each new
+    sample's own interval; between corrections the two propagate the same samples, so the output is
+    a re-propagation of the filter's state at all times (PX4's complementary output observer
+    would be smoother; the recomputation costs about a microsecond and has no tuning).
 
 Everything per sample is compiled (``numba``) and works on two records: :data:`ESKF_PARAMS` (built
 by :func:`eskf_params`) and :data:`ESKF_STATE` (``tricopter.params.new_record(ESKF_STATE)``, set by
@@ -148,6 +161,8 @@ _MIN_YAW_DEN = 1e-8  # cos(pitch)^2 below this: heading undefined (gimbal lock),
 ESKF_PARAMS = np.dtype(
     [
         ("imu_period_s", "f8"),  # nominal; the steps use the samples' own time stamps
+        ("filter_period_s", "f8"),  # imu_per_filter IMU periods
+        ("imu_per_filter", "i8"),  # IMU intervals composed into one delta of the filter
         ("gravity_mps2", "f8"),
         ("gyro_noise_density_radps_rthz", "f8"),
         ("accel_noise_density_mps2_rthz", "f8"),
@@ -159,7 +174,7 @@ ESKF_PARAMS = np.dtype(
         ("heading_std_rad", "f8"),
         ("gate_sigma", "f8"),
         ("align_s", "f8"),  # after a reset: no gate, biases not learned
-        ("delay_s", "f8"),  # delay_steps imu periods
+        ("delay_s", "f8"),  # delay_steps filter periods
         ("delay_steps", "i8"),
     ],
     align=True,
@@ -176,13 +191,23 @@ ESKF_STATE = np.dtype(
         ("b_g", "f8", (3,)),  # rad/s
         ("b_a", "f8", (3,)),  # m/s^2
         ("P", "f8", (ERR_SIZE, ERR_SIZE)),
-        ("prev_gyro_radps", "f8", (3,)),  # the sample that ended the last step
-        ("prev_accel_mps2", "f8", (3,)),
-        ("has_prev", "i8"),
-        # IMU samples inside the horizon (a ring, oldest at buf_head)
-        ("buf_t_s", "f8", (IMU_BUFFER_CAPACITY,)),
-        ("buf_gyro_radps", "f8", (IMU_BUFFER_CAPACITY, 3)),
-        ("buf_accel_mps2", "f8", (IMU_BUFFER_CAPACITY, 3)),
+        ("acc_W_last", "f8", (3,)),  # the mean a_W (m/s^2) of the last filter step (take-backs)
+        ("w_B_last", "f8", (3,)),  # its mean bias-corrected body rate (rad/s)
+        # the down-sampler: the last IMU sample and the delta being composed
+        ("last_gyro_radps", "f8", (3,)),
+        ("last_accel_mps2", "f8", (3,)),
+        ("has_last", "i8"),
+        ("part_dt_s", "f8"),
+        ("part_phi", "f8", (3,)),
+        ("part_dv", "f8", (3,)),
+        ("part_dp", "f8", (3,)),
+        ("part_count", "i8"),
+        # completed deltas inside the horizon (a ring, oldest at buf_head)
+        ("buf_t_s", "f8", (IMU_BUFFER_CAPACITY,)),  # the end of each delta
+        ("buf_dt_s", "f8", (IMU_BUFFER_CAPACITY,)),
+        ("buf_phi", "f8", (IMU_BUFFER_CAPACITY, 3)),
+        ("buf_dv", "f8", (IMU_BUFFER_CAPACITY, 3)),
+        ("buf_dp", "f8", (IMU_BUFFER_CAPACITY, 3)),
         ("buf_head", "i8"),
         ("buf_count", "i8"),
         # the output predictor: the current-time estimate
@@ -190,9 +215,6 @@ ESKF_STATE = np.dtype(
         ("out_p_W", "f8", (3,)),
         ("out_v_W", "f8", (3,)),
         ("out_q_WB", "f8", (4,)),
-        ("out_prev_gyro_radps", "f8", (3,)),
-        ("out_prev_accel_mps2", "f8", (3,)),
-        ("out_has_prev", "i8"),
         ("gyro_latest_radps", "f8", (3,)),
         # measurements waiting for the horizon (a ring per sensor)
         ("queue_t_s", "f8", (N_SENSORS, MEAS_QUEUE_CAPACITY)),
@@ -209,16 +231,18 @@ ESKF_STATE = np.dtype(
         ("test_ratio", "f8", (N_SENSORS, _MAX_MEAS)),  # nu^2 / (gate^2 S) of the last vector
         # scratch of the propagation and the updates (no allocation on the IMU's path)
         ("work_F", "f8", (3, 3, 3)),
+        ("work_delta", "f8", (10,)),  # one interval's [dt, phi, dv, dp]
         ("work_h", "f8", (_MAX_MEAS, ERR_SIZE)),
         ("work_nu", "f8", (_MAX_MEAS,)),
         ("work_r", "f8", (_MAX_MEAS,)),
         ("work_dx", "f8", (ERR_SIZE,)),
         ("work_u", "f8", (ERR_SIZE,)),
+        ("work_idx", "i8", (ERR_SIZE,)),
     ],
     align=True,
 )
-"""The filter's state: the delayed filter, the IMU buffer, the output predictor, the measurement
-queues and counters."""
+"""The filter's state: the delayed filter, the down-sampler, the buffer of deltas, the output
+predictor, the measurement queues and counters."""
 
 _AXES = ("x", "y", "z")
 ESKF_LOG_NAMES: tuple[str, ...] = (
@@ -299,13 +323,14 @@ def eskf_params(
     align_s: float = 0.0,
     delay_s: float = 0.0,
     gravity_mps2: float = 9.80665,
+    filter_rate_hz: float | None = None,
 ) -> np.record:
     """The :data:`ESKF_PARAMS` record of the filter's own model (SI units), validated.
 
     Parameters
     ----------
     imu_rate_hz : float
-        Nominal IMU rate (Hz): rounds ``delay_s`` to whole periods and sets what counts as late.
+        Nominal IMU rate (Hz).
     gyro_noise_density_radps_rthz, accel_noise_density_mps2_rthz : float
         White-noise densities the filter assumes (rad/s/sqrt(Hz), m/s^2/sqrt(Hz)); ``>= 0``.
     gyro_bias_walk_radps_rts, accel_bias_walk_mps2_rts : float
@@ -320,9 +345,13 @@ def eskf_params(
         Length of the alignment phase after a reset (s, ``>= 0``): no gate, biases not learned.
     delay_s : float
         The fusion horizon's delay (s): the largest latency of the sensors fused. Rounded up to
-        whole IMU periods; at most ``IMU_BUFFER_CAPACITY - 1`` periods.
+        whole filter periods; at most ``IMU_BUFFER_CAPACITY - 1`` periods.
     gravity_mps2 : float
         Magnitude of gravity (m/s^2).
+    filter_rate_hz : float, optional
+        The rate (Hz) of the delayed filter's steps (state and covariance), a whole fraction of the
+        IMU rate (``imu_rate_hz / filter_rate_hz`` an integer); the output predictor always runs at
+        the IMU rate. ``None``: the IMU rate.
 
     Returns
     -------
@@ -337,6 +366,18 @@ def eskf_params(
     rate = _positive("imu_rate_hz", imu_rate_hz)
     ep = new_record(ESKF_PARAMS)
     ep.imu_period_s = 1.0 / rate
+    f_rate = rate if filter_rate_hz is None else _positive("filter_rate_hz", filter_rate_hz)
+    ratio = rate / f_rate
+    per = round(ratio)
+    if per < 1 or abs(ratio - per) > 1e-9 * ratio:
+        whole = ", ".join(f"{rate / k:g}" for k in range(1, 6))
+        raise _issue(
+            "filter_rate_hz",
+            f"must be the IMU rate {rate:g} Hz divided by a whole number ({whole}, ...)",
+            filter_rate_hz,
+        )
+    ep.imu_per_filter = per
+    ep.filter_period_s = per / rate
     ep.gravity_mps2 = _positive("gravity_mps2", gravity_mps2)
     ep.gyro_noise_density_radps_rthz = _non_negative("gyro_noise_density_radps_rthz", gyro_noise_density_radps_rthz)
     ep.accel_noise_density_mps2_rthz = _non_negative("accel_noise_density_mps2_rthz", accel_noise_density_mps2_rthz)
@@ -349,16 +390,17 @@ def eskf_params(
     ep.gate_sigma = _positive("gate_sigma", gate_sigma, allow_inf=True)
     ep.align_s = _non_negative("align_s", align_s)
     delay = _non_negative("delay_s", delay_s)
-    steps = math.ceil(delay * rate - 1e-6)  # 0.1 s at 500 Hz is 50 periods, not 51
+    steps = math.ceil(delay * f_rate - 1e-6)  # 0.1 s at 500 Hz is 50 periods, not 51
     if steps > IMU_BUFFER_CAPACITY - 1:
-        limit = (IMU_BUFFER_CAPACITY - 1) / rate
-        raise _issue("delay_s", f"must be <= {limit:g} s ({IMU_BUFFER_CAPACITY - 1} IMU periods at {rate:g} Hz)", delay)
+        limit = (IMU_BUFFER_CAPACITY - 1) / f_rate
+        periods = "IMU periods" if per == 1 else "filter periods"
+        raise _issue("delay_s", f"must be <= {limit:g} s ({IMU_BUFFER_CAPACITY - 1} {periods} at {f_rate:g} Hz)", delay)
     ep.delay_steps = steps
-    ep.delay_s = steps / rate
+    ep.delay_s = steps / f_rate
     return ep
 
 
-# -- quaternion and strapdown kernels ---------------------------------------------------------------
+# -- quaternion and delta kernels -------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
 def _rotate_by_into(q, x, y, z):
     """``q <- normalize(q ⊗ exp([x, y, z]))`` in place."""
@@ -369,52 +411,122 @@ def _rotate_by_into(q, x, y, z):
 
 
 @nb.njit(cache=True, inline="always")
-def _rotation_increment(gyro0, gyro1, b_g, dt):
-    """The rotation vector of a step whose bias-corrected rate goes linearly from ``gyro0 - b_g`` to
-    ``gyro1 - b_g``: trapezoid plus coning, ``(w0 + w1) dt / 2 + (w0 x w1) dt^2 / 12``."""
-    ax, ay, az = gyro0[0] - b_g[0], gyro0[1] - b_g[1], gyro0[2] - b_g[2]
-    bx, by, bz = gyro1[0] - b_g[0], gyro1[1] - b_g[1], gyro1[2] - b_g[2]
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@nb.njit(cache=True, inline="always")
+def _rodrigues(px, py, pz):
+    """``(sin t / t, (1 - cos t) / t^2)`` of the rotation vector's angle ``t``; by their series to
+    ``t^6`` below ``t^2 = 1e-3`` (the next terms are below 1e-19)."""
+    t2 = px * px + py * py + pz * pz
+    if t2 < 1e-3:
+        a = 1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 / 5040.0))
+        b = 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0))
+        return a, b
+    t = math.sqrt(t2)
+    h = math.sin(0.5 * t) / t
+    return math.sin(t) / t, 2.0 * h * h
+
+
+@nb.njit(cache=True, inline="always")
+def _rotated(px, py, pz, x, y, z):
+    """``R(exp([px, py, pz])) [x, y, z] = v + a (phi x v) + b (phi x (phi x v))`` (Rodrigues)."""
+    a, b = _rodrigues(px, py, pz)
+    cx, cy, cz = _cross(px, py, pz, x, y, z)
+    dx, dy, dz = _cross(px, py, pz, cx, cy, cz)
+    return x + a * cx + b * dx, y + a * cy + b * dy, z + a * cz + b * dz
+
+
+@nb.njit(cache=True)
+def _interval_delta_into(gyro0, accel0, gyro1, accel1, dt, d):
+    """The raw deltas ``d = [dt, phi, dv, dp]`` of the interval from sample 0 to sample 1 (see the
+    module docstring): trapezoid plus coning for ``phi``, a linear specific force for ``dv`` and
+    ``dp`` in the frame at the interval's start."""
+    ax, ay, az = gyro0[0], gyro0[1], gyro0[2]
+    bx, by, bz = gyro1[0], gyro1[1], gyro1[2]
     c = dt * dt / 12.0
-    return (
-        0.5 * dt * (ax + bx) + c * (ay * bz - az * by),
-        0.5 * dt * (ay + by) + c * (az * bx - ax * bz),
-        0.5 * dt * (az + bz) + c * (ax * by - ay * bx),
-    )
-
-
-@nb.njit(cache=True, inline="always")
-def _world_accel(q, accel, b_a, gravity):
-    """``a_W = R(q) (accel - b_a) + g_W``."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(q[0], q[1], q[2], q[3])
-    fx, fy, fz = accel[0] - b_a[0], accel[1] - b_a[1], accel[2] - b_a[2]
-    return (
-        r00 * fx + r01 * fy + r02 * fz,
-        r10 * fx + r11 * fy + r12 * fz,
-        r20 * fx + r21 * fy + r22 * fz - gravity,
-    )
-
-
-@nb.njit(cache=True, inline="always")
-def _strapdown_into(p, v, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, gravity):
-    """One strapdown step of ``dt`` from the sample ``(gyro0, accel0)`` to ``(gyro1, accel1)``, in
-    place (see the module docstring)."""
-    a0x, a0y, a0z = _world_accel(q, accel0, b_a, gravity)
-    phx, phy, phz = _rotation_increment(gyro0, gyro1, b_g, dt)
-    _rotate_by_into(q, phx, phy, phz)
-    a1x, a1y, a1z = _world_accel(q, accel1, b_a, gravity)
+    cx, cy, cz = _cross(ax, ay, az, bx, by, bz)
+    phx, phy, phz = 0.5 * dt * (ax + bx) + c * cx, 0.5 * dt * (ay + by) + c * cy, 0.5 * dt * (az + bz) + c * cz
+    f1x, f1y, f1z = _rotated(phx, phy, phz, accel1[0], accel1[1], accel1[2])
     k0, k1 = dt * dt / 3.0, dt * dt / 6.0
-    p[0] += v[0] * dt + k0 * a0x + k1 * a1x
-    p[1] += v[1] * dt + k0 * a0y + k1 * a1y
-    p[2] += v[2] * dt + k0 * a0z + k1 * a1z
-    v[0] += 0.5 * dt * (a0x + a1x)
-    v[1] += 0.5 * dt * (a0y + a1y)
-    v[2] += 0.5 * dt * (a0z + a1z)
+    d[0] = dt
+    d[1], d[2], d[3] = phx, phy, phz
+    d[4], d[5], d[6] = 0.5 * dt * (accel0[0] + f1x), 0.5 * dt * (accel0[1] + f1y), 0.5 * dt * (accel0[2] + f1z)
+    d[7], d[8], d[9] = k0 * accel0[0] + k1 * f1x, k0 * accel0[1] + k1 * f1y, k0 * accel0[2] + k1 * f1z
+
+
+@nb.njit(cache=True)
+def _compose_into(es, d):
+    """Append the interval ``d`` to the down-sampler's partial delta (module docstring)."""
+    dt = d[0]
+    if es.part_count == 0:
+        es.part_dt_s = dt
+        for i in range(3):
+            es.part_phi[i] = d[1 + i]
+            es.part_dv[i] = d[4 + i]
+            es.part_dp[i] = d[7 + i]
+        es.part_count = 1
+        return
+    P, v, p = es.part_phi, es.part_dv, es.part_dp
+    vx, vy, vz = _rotated(P[0], P[1], P[2], d[4], d[5], d[6])
+    px, py, pz = _rotated(P[0], P[1], P[2], d[7], d[8], d[9])
+    p[0] += v[0] * dt + px
+    p[1] += v[1] * dt + py
+    p[2] += v[2] * dt + pz
+    v[0] += vx
+    v[1] += vy
+    v[2] += vz
+    # log(exp(P) exp(phi)) to third order
+    fx, fy, fz = d[1], d[2], d[3]
+    c1x, c1y, c1z = _cross(P[0], P[1], P[2], fx, fy, fz)  # P x phi
+    c2x, c2y, c2z = _cross(P[0], P[1], P[2], c1x, c1y, c1z)  # P x (P x phi)
+    c3x, c3y, c3z = _cross(fx, fy, fz, -c1x, -c1y, -c1z)  # phi x (phi x P)
+    P[0] += fx + 0.5 * c1x + (c2x + c3x) / 12.0
+    P[1] += fy + 0.5 * c1y + (c2y + c3y) / 12.0
+    P[2] += fz + 0.5 * c1z + (c2z + c3z) / 12.0
+    es.part_dt_s += dt
+    es.part_count += 1
+
+
+@nb.njit(cache=True, inline="always")
+def _corrected(T, phi, dv, dp, b_g, b_a):
+    """The deltas of a step of ``T`` with the bias estimates applied (module docstring), 9 floats:
+    ``phi_c``, ``dv_c``, ``dp_c``."""
+    cx, cy, cz = phi[0] - b_g[0] * T, phi[1] - b_g[1] * T, phi[2] - b_g[2] * T
+    ex, ey, ez = _cross(cx, cy, cz, b_a[0], b_a[1], b_a[2])  # phi_c x b_a
+    gx, gy, gz = _cross(b_g[0], b_g[1], b_g[2], dv[0], dv[1], dv[2])  # b_g x dv
+    h = 0.5 * T
+    k = 0.5 * T * T
+    return (
+        cx, cy, cz,
+        dv[0] - b_a[0] * T - h * (ex + gx), dv[1] - b_a[1] * T - h * (ey + gy), dv[2] - b_a[2] * T - h * (ez + gz),
+        dp[0] - b_a[0] * k, dp[1] - b_a[1] * k, dp[2] - b_a[2] * k,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def _move_into(p, v, q, T, c, gravity):
+    """Move ``(p, v, q)`` by the corrected deltas ``c`` (:func:`_corrected`) of a step of ``T``, in
+    place; the mean ``a_W`` of the step (3 floats)."""
+    r = rotmat_core(q[0], q[1], q[2], q[3])
+    dvx = r[0] * c[3] + r[1] * c[4] + r[2] * c[5]
+    dvy = r[3] * c[3] + r[4] * c[4] + r[5] * c[5]
+    dvz = r[6] * c[3] + r[7] * c[4] + r[8] * c[5] - gravity * T
+    p[0] += v[0] * T + r[0] * c[6] + r[1] * c[7] + r[2] * c[8]
+    p[1] += v[1] * T + r[3] * c[6] + r[4] * c[7] + r[5] * c[8]
+    p[2] += v[2] * T + r[6] * c[6] + r[7] * c[7] + r[8] * c[8] - 0.5 * gravity * T * T
+    v[0] += dvx
+    v[1] += dvy
+    v[2] += dvz
+    _rotate_by_into(q, c[0], c[1], c[2])
+    return dvx / T, dvy / T, dvz / T
 
 
 # -- covariance ------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
 def _symmetrize(P):
-    n = P.shape[0]
+    n = ERR_SIZE
     for i in range(n):
         for j in range(i + 1, n):
             s = 0.5 * (P[i, j] + P[j, i])
@@ -423,15 +535,15 @@ def _symmetrize(P):
 
 
 @nb.njit(cache=True)
-def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, work):
-    """``P <- F P F^T + Q`` for the step of :func:`_strapdown_into` from the attitude ``q`` (before
-    the step), in place. ``F`` is applied as block row operations, then the same column operations;
-    only the blocks of ``F`` that differ from the identity are touched; ``work`` is (3, 3, 3) scratch."""
+def _propagate_covariance(ep, P, q, T, c, work):
+    """``P <- F P F^T + Q`` for a step of ``T`` with the corrected deltas ``c`` (:func:`_corrected`)
+    from the attitude ``q`` (before the step), in place. ``F`` is applied as block row operations,
+    then the same column operations; only the blocks of ``F`` that differ from the identity are
+    touched; ``work`` is (3, 3, 3) scratch."""
+    dt = T
     r = rotmat_core(q[0], q[1], q[2], q[3])
-    fx = 0.5 * (accel0[0] + accel1[0]) - b_a[0]
-    fy = 0.5 * (accel0[1] + accel1[1]) - b_a[1]
-    fz = 0.5 * (accel0[2] + accel1[2]) - b_a[2]
-    # A = Fvθ = -R [f]x dt, B = Fvba = -R dt, C = Fθθ = R(phi)^T
+    fx, fy, fz = c[3] / T, c[4] / T, c[5] / T
+    # A = Fvθ = -R [f]x dt, B = Fvba = -R dt, C = Fθθ = R(phi_c)^T
     A, B, C = work[0], work[1], work[2]
     for i in range(3):
         ri0, ri1, ri2 = r[3 * i], r[3 * i + 1], r[3 * i + 2]
@@ -439,13 +551,12 @@ def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, 
         A[i, 1] = -dt * (ri2 * fx - ri0 * fz)
         A[i, 2] = -dt * (ri0 * fy - ri1 * fx)
         B[i, 0], B[i, 1], B[i, 2] = -dt * ri0, -dt * ri1, -dt * ri2
-    phx, phy, phz = _rotation_increment(gyro0, gyro1, b_g, dt)
-    dw, dx, dy, dz = quat_exp_core(phx, phy, phz)
-    c = rotmat_core(dw, dx, dy, dz)
+    dw, dx, dy, dz = quat_exp_core(c[0], c[1], c[2])
+    cr = rotmat_core(dw, dx, dy, dz)
     for i in range(3):
         for j in range(3):
-            C[i, j] = c[3 * j + i]
-    n = P.shape[0]
+            C[i, j] = cr[3 * j + i]
+    n = ERR_SIZE
     # rows: M = F P (the p rows use the old v rows, the v and theta rows the old theta rows)
     for j in range(n):
         t0, t1, t2 = P[_DT, j], P[_DT + 1, j], P[_DT + 2, j]
@@ -475,47 +586,71 @@ def _propagate_covariance(ep, P, q, gyro0, accel0, gyro1, accel1, b_g, b_a, dt, 
 
 
 @nb.njit(cache=True, inline="always")
-def _scalar_update(P, dx, h, nu, r, u, n_est):
+def _scalar_update(P, dx, h, nu, r, u, n_est, idx):
     """Fuse one scalar ``z = h x + n`` (``var n = r``) with innovation ``nu`` (about the nominal
     state, before ``dx``): ``dx += K (nu - h dx)``, ``P <- P - u u^T / S`` with ``u = P h^T``.
 
     Only the first ``n_est`` error states are estimated; the others are *considered* (Schmidt-Kalman:
     their gain rows are zero, and the Joseph form of that gain leaves their own block of ``P``
-    unchanged while every other entry takes the usual ``- u_i u_j / S``)."""
-    n = P.shape[0]
+    unchanged while every other entry takes the usual ``- u_i u_j / S``). ``h`` is sparse (one or
+    two entries): ``u`` is formed from its non-zero entries (their indices go to ``idx``). Only the
+    lower triangle of ``P`` is read and updated (:func:`_inject` mirrors it); ``u`` is left scaled
+    by ``1 / sqrt(S)``."""
+    n = ERR_SIZE
+    m = 0
+    for j in range(n):
+        if h[j] != 0.0:
+            idx[m] = j
+            m += 1
     for i in range(n):
         s = 0.0
-        for j in range(n):
-            s += P[i, j] * h[j]
+        for k in range(m):
+            j = idx[k]
+            s += (P[i, j] if i >= j else P[j, i]) * h[j]
         u[i] = s
     S = r
     hdx = 0.0
-    for i in range(n):
-        S += h[i] * u[i]
-        hdx += h[i] * dx[i]
+    for k in range(m):
+        S += h[idx[k]] * u[idx[k]]
+        hdx += h[idx[k]] * dx[idx[k]]
     k = (nu - hdx) / S
     for i in range(n_est):
         dx[i] += u[i] * k
+    c = 1.0 / math.sqrt(S)
     for i in range(n):
-        ui = u[i] / S
-        for j in range(n_est if i >= n_est else n):
-            P[i, j] -= ui * u[j]
+        u[i] *= c
+    for i in range(n):
+        wi = u[i]
+        for j in range(n_est if i >= n_est else i + 1):
+            P[i, j] -= wi * u[j]
 
 
 @nb.njit(cache=True, inline="always")
-def _innovation_variance(P, h, r):
-    n = P.shape[0]
+def _innovation_variance(P, h, r, idx):
+    """``h P h^T + r`` from the lower triangle of ``P`` and the non-zero entries of ``h`` (their
+    indices written to ``idx``)."""
+    m = 0
+    for j in range(ERR_SIZE):
+        if h[j] != 0.0:
+            idx[m] = j
+            m += 1
     S = r
-    for i in range(n):
-        if h[i] != 0.0:
-            for j in range(n):
-                S += h[i] * P[i, j] * h[j]
+    for a in range(m):
+        i = idx[a]
+        for b in range(m):
+            j = idx[b]
+            S += h[i] * (P[i, j] if i >= j else P[j, i]) * h[j]
     return S
 
 
 @nb.njit(cache=True)
 def _inject(es, dx):
-    """Move the error ``dx`` into the nominal state and reset it, with the reset Jacobian ``G``."""
+    """Move the error ``dx`` into the nominal state and reset it, with the reset Jacobian ``G``
+    (after the updates' lower triangle of ``P`` is mirrored)."""
+    P = es.P
+    for i in range(ERR_SIZE):
+        for j in range(i):
+            P[j, i] = P[i, j]
     for i in range(3):
         es.p_W[i] += dx[_DP + i]
         es.v_W[i] += dx[_DV + i]
@@ -524,8 +659,7 @@ def _inject(es, dx):
     hx, hy, hz = 0.5 * dx[_DT], 0.5 * dx[_DT + 1], 0.5 * dx[_DT + 2]
     _rotate_by_into(es.q_WB, dx[_DT], dx[_DT + 1], dx[_DT + 2])
     # G_θθ = I - [dtheta / 2]x, applied to the theta rows, then the theta columns
-    P = es.P
-    n = P.shape[0]
+    n = ERR_SIZE
     for j in range(n):
         t0, t1, t2 = P[_DT, j], P[_DT + 1, j], P[_DT + 2, j]
         P[_DT, j] = t0 + hz * t1 - hy * t2
@@ -536,7 +670,11 @@ def _inject(es, dx):
         P[j, _DT] = t0 + hz * t1 - hy * t2
         P[j, _DT + 1] = -hz * t0 + t1 + hx * t2
         P[j, _DT + 2] = hy * t0 - hx * t1 + t2
-    _symmetrize(P)
+    for i in range(_DT, _DT + 3):  # only the theta rows and columns lost their symmetry
+        for j in range(n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
 
 
 @nb.njit(cache=True)
@@ -544,12 +682,14 @@ def _fuse(ep, es, sensor, value, t_sample_s):
     """Gate, then fuse, one measurement vector taken at ``t_sample_s`` at the filter's time; True
     if fused.
 
-    The filter reaches a sample's time only on its IMU grid, up to ``dt = t - t_sample`` after
-    it (the sensors run on their own clocks); the prediction is taken back to the sample's time
-    to first order (position and altitude by ``v dt``, velocity by ``a dt``), so that a vehicle
-    moving at 3 m/s does not read a 500 Hz grid's 1 ms as 3 mm of error."""
+    The filter's state exists only on its own grid (the sensors run on their own clocks): a
+    measurement is fused at the grid time ``t`` at or just before its sample time (or, late, after
+    it), and the prediction is moved by ``dt = t - t_sample`` to the sample's time (position and
+    altitude by ``-v dt + a dt^2 / 2``, velocity by ``-a dt``, the heading by ``-rate dt``), so
+    that a vehicle moving at 3 m/s does not read a 100 Hz grid's 5 ms as 15 mm of error."""
     size = SENSOR_SIZES[sensor]
-    dt = max(es.t_s - t_sample_s, 0.0)
+    dt = es.t_s - t_sample_s
+    hdt2 = 0.5 * dt * dt
     h, nu, r = es.work_h, es.work_nu, es.work_r
     for a in range(_MAX_MEAS):
         nu[a] = r[a] = 0.0
@@ -558,28 +698,29 @@ def _fuse(ep, es, sensor, value, t_sample_s):
     if sensor == POSITION:
         for a in range(3):
             h[a, _DP + a] = 1.0
-            nu[a] = value[a] - (es.p_W[a] - es.v_W[a] * dt)
+            nu[a] = value[a] - (es.p_W[a] - es.v_W[a] * dt + es.acc_W_last[a] * hdt2)
             r[a] = ep.position_std_m[a] ** 2
     elif sensor == VELOCITY:
-        acc = _world_accel(es.q_WB, es.prev_accel_mps2, es.b_a, ep.gravity_mps2) if es.has_prev else (0.0, 0.0, 0.0)
         for a in range(3):
             h[a, _DV + a] = 1.0
-            nu[a] = value[a] - (es.v_W[a] - acc[a] * dt)
+            nu[a] = value[a] - (es.v_W[a] - es.acc_W_last[a] * dt)
             r[a] = ep.velocity_std_mps[a] ** 2
     elif sensor == BARO:
         h[0, _DP + 2] = 1.0
-        nu[0] = value[0] - (es.p_W[2] - es.v_W[2] * dt)
+        nu[0] = value[0] - (es.p_W[2] - es.v_W[2] * dt + es.acc_W_last[2] * hdt2)
         r[0] = ep.baro_std_m**2
     else:
         q = es.q_WB
         r00, r01, r02, r10, r11, r12, _, _, _ = rotmat_core(q[0], q[1], q[2], q[3])
         den = r00 * r00 + r10 * r10
-        _, _, yaw = euler_from_quat_core(q[0], q[1], q[2], q[3])
+        roll, pitch, yaw = euler_from_quat_core(q[0], q[1], q[2], q[3])
         # yaw = atan2(R10, R00) with R <- R (I + [dtheta]x): dR00 = R01 dθz - R02 dθy, dR10 = R11 dθz - R12 dθy
         if den > _MIN_YAW_DEN:
             h[0, _DT + 1] = (r10 * r02 - r00 * r12) / den
             h[0, _DT + 2] = (r00 * r11 - r10 * r01) / den
-            nu[0] = wrap_angle_core(value[0] - yaw)
+            w = es.w_B_last
+            yaw_rate = (math.sin(roll) * w[1] + math.cos(roll) * w[2]) / math.cos(pitch)
+            nu[0] = wrap_angle_core(value[0] - (yaw - yaw_rate * dt))
         else:
             nu[0] = math.nan
         r[0] = ep.heading_std_rad**2
@@ -588,7 +729,7 @@ def _fuse(ep, es, sensor, value, t_sample_s):
     accept = True
     for a in range(_MAX_MEAS):
         if a < size:
-            ratio = nu[a] * nu[a] / (gate2 * _innovation_variance(es.P, h[a], r[a]))
+            ratio = nu[a] * nu[a] / (gate2 * _innovation_variance(es.P, h[a], r[a], es.work_idx))
             if not (ratio <= 1.0 or (aligning and math.isfinite(nu[a]))):  # NaN fails too
                 accept = False
             es.test_ratio[sensor, a] = ratio if not math.isnan(ratio) else math.inf
@@ -602,70 +743,71 @@ def _fuse(ep, es, sensor, value, t_sample_s):
         dx[i] = 0.0
     n_est = _DBG if aligning else ERR_SIZE
     for a in range(size):
-        _scalar_update(es.P, dx, h[a], nu[a], r[a], u, n_est)
+        _scalar_update(es.P, dx, h[a], nu[a], r[a], u, n_est, es.work_idx)
     _inject(es, dx)
     es.fused[sensor] += 1
     return True
 
 
 # -- the horizon -----------------------------------------------------------------------------------
-@nb.njit(cache=True)
-def _output_step(ep, es, slot):
-    """Step the output predictor with the buffered sample ``slot``."""
-    gyro, accel = es.buf_gyro_radps[slot], es.buf_accel_mps2[slot]
-    dt = es.buf_t_s[slot] - es.out_t_s
-    g0, a0 = es.out_prev_gyro_radps, es.out_prev_accel_mps2
-    if not es.out_has_prev:  # the first interval: its end sample alone
-        g0[:] = gyro
-        a0[:] = accel
-    _strapdown_into(es.out_p_W, es.out_v_W, es.out_q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, ep.gravity_mps2)
-    g0[:] = gyro
-    a0[:] = accel
-    es.out_has_prev = 1
-    es.out_t_s = es.buf_t_s[slot]
+@nb.njit(cache=True, inline="always")
+def _output_move(ep, es, T, phi, dv, dp):
+    """Step the output predictor by the raw deltas of ``T`` with the current bias estimates."""
+    c = _corrected(T, phi, dv, dp, es.b_g, es.b_a)
+    _move_into(es.out_p_W, es.out_v_W, es.out_q_WB, T, c, ep.gravity_mps2)
 
 
 @nb.njit(cache=True)
 def _output_recompute(ep, es):
-    """The output predictor from the delayed filter's state through every buffered sample."""
-    es.out_t_s = es.t_s
+    """The output predictor from the delayed filter's state through every buffered delta and the
+    down-sampler's partial one."""
     for i in range(3):
         es.out_p_W[i] = es.p_W[i]
         es.out_v_W[i] = es.v_W[i]
-        es.out_prev_gyro_radps[i] = es.prev_gyro_radps[i]
-        es.out_prev_accel_mps2[i] = es.prev_accel_mps2[i]
     for i in range(4):
         es.out_q_WB[i] = es.q_WB[i]
-    es.out_has_prev = es.has_prev
     for k in range(es.buf_count):
-        _output_step(ep, es, (es.buf_head + k) % IMU_BUFFER_CAPACITY)
+        s = (es.buf_head + k) % IMU_BUFFER_CAPACITY
+        _output_move(ep, es, es.buf_dt_s[s], es.buf_phi[s], es.buf_dv[s], es.buf_dp[s])
+    if es.part_count > 0:
+        _output_move(ep, es, es.part_dt_s, es.part_phi, es.part_dv, es.part_dp)
 
 
 @nb.njit(cache=True)
 def _delayed_step(ep, es, slot):
-    """Propagate the delayed filter (nominal state and covariance) with the buffered sample ``slot``."""
-    gyro, accel = es.buf_gyro_radps[slot], es.buf_accel_mps2[slot]
-    dt = es.buf_t_s[slot] - es.t_s
-    g0, a0 = es.prev_gyro_radps, es.prev_accel_mps2
-    if not es.has_prev:  # the first interval: its end sample alone
-        g0[:] = gyro
-        a0[:] = accel
-    _propagate_covariance(ep, es.P, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, es.work_F)
-    _strapdown_into(es.p_W, es.v_W, es.q_WB, g0, a0, gyro, accel, es.b_g, es.b_a, dt, ep.gravity_mps2)
-    g0[:] = gyro
-    a0[:] = accel
-    es.has_prev = 1
+    """Propagate the delayed filter (nominal state and covariance) with the buffered delta ``slot``."""
+    T = es.buf_dt_s[slot]
+    c = _corrected(T, es.buf_phi[slot], es.buf_dv[slot], es.buf_dp[slot], es.b_g, es.b_a)
+    _propagate_covariance(ep, es.P, es.q_WB, T, c, es.work_F)
+    ax, ay, az = _move_into(es.p_W, es.v_W, es.q_WB, T, c, ep.gravity_mps2)
+    es.acc_W_last[0], es.acc_W_last[1], es.acc_W_last[2] = ax, ay, az
+    es.w_B_last[0], es.w_B_last[1], es.w_B_last[2] = c[0] / T, c[1] / T, c[2] / T
     es.t_s = es.buf_t_s[slot]
 
 
 @nb.njit(cache=True)
-def _fuse_queued(ep, es):
-    """Fuse every queued measurement the delayed filter has reached; the number fused."""
+def _push_part(es, t_s):
+    """Move the down-sampler's partial delta, ending at ``t_s``, into the buffer."""
+    slot = (es.buf_head + es.buf_count) % IMU_BUFFER_CAPACITY
+    es.buf_t_s[slot] = t_s
+    es.buf_dt_s[slot] = es.part_dt_s
+    for i in range(3):
+        es.buf_phi[slot, i] = es.part_phi[i]
+        es.buf_dv[slot, i] = es.part_dv[i]
+        es.buf_dp[slot, i] = es.part_dp[i]
+    es.buf_count += 1
+    es.part_count = 0
+
+
+@nb.njit(cache=True)
+def _fuse_queued(ep, es, t_next_s):
+    """Fuse, at the filter's time, every queued measurement taken before ``t_next_s`` (the end of
+    the filter's next step); the number fused."""
     fused = 0
     for s in range(N_SENSORS):
         while es.queue_count[s] > 0:
             head = es.queue_head[s]
-            if es.queue_t_s[s, head] > es.t_s + _EPS_S:
+            if es.queue_t_s[s, head] >= t_next_s - _EPS_S:
                 break
             es.queue_head[s] = (head + 1) % MEAS_QUEUE_CAPACITY
             es.queue_count[s] -= 1
@@ -708,15 +850,19 @@ def eskf_reset_into(ep, es, t_s, p_W, v_W, q_WB, b_g, b_a, P0_diag):
         es.v_W[i] = v_W[i]
         es.b_g[i] = b_g[i]
         es.b_a[i] = b_a[i]
-        es.prev_gyro_radps[i] = 0.0
-        es.prev_accel_mps2[i] = 0.0
+        es.last_gyro_radps[i] = 0.0
+        es.last_accel_mps2[i] = 0.0
         es.gyro_latest_radps[i] = b_g[i]
+        es.acc_W_last[i] = 0.0
+        es.w_B_last[i] = 0.0
     for i in range(ERR_SIZE):
         for j in range(ERR_SIZE):
             es.P[i, j] = P0_diag[i] if i == j else 0.0
-    es.has_prev = 0
+    es.has_last = 0
+    es.part_count = 0
     es.buf_head = 0
     es.buf_count = 0
+    es.out_t_s = t_s
     for s in range(N_SENSORS):
         es.queue_head[s] = 0
         es.queue_count[s] = 0
@@ -733,8 +879,9 @@ def eskf_reset_into(ep, es, t_s, p_W, v_W, q_WB, b_g, b_a, P0_diag):
 
 @nb.njit(cache=True)
 def eskf_imu_into(ep, es, t_s, gyro_B, accel_B):
-    """Hand over one IMU sample: buffer it, propagate the delayed filter with the sample leaving the
-    horizon (then fuse the measurements it has reached), and update the output predictor.
+    """Hand over one IMU sample: add its interval to the down-sampler's delta (buffered when it
+    spans a filter period), propagate the delayed filter with the delta leaving the horizon (then
+    fuse the measurements it has reached), and update the output predictor.
 
     A sample stamped with the reset time (before any other) only starts the integration; a sample
     not newer than the latest one, or not finite, is skipped (counted in ``imu_skipped``).
@@ -764,37 +911,45 @@ def eskf_imu_into(ep, es, t_s, gyro_B, accel_B):
     if not math.isfinite(t_s):
         es.imu_skipped += 1
         return 0
-    if es.buf_count == 0 and es.has_prev == 0 and abs(t_s - es.t_s) <= _EPS_S:
+    if es.has_last == 0 and es.buf_count == 0 and es.part_count == 0 and abs(t_s - es.t_s) <= _EPS_S:
         for i in range(3):
-            es.prev_gyro_radps[i] = gyro_B[i]
-            es.prev_accel_mps2[i] = accel_B[i]
-            es.out_prev_gyro_radps[i] = gyro_B[i]
-            es.out_prev_accel_mps2[i] = accel_B[i]
+            es.last_gyro_radps[i] = gyro_B[i]
+            es.last_accel_mps2[i] = accel_B[i]
             es.gyro_latest_radps[i] = gyro_B[i]
-        es.has_prev = 1
-        es.out_has_prev = 1
+        es.has_last = 1
         return 0
     if t_s <= es.out_t_s + _EPS_S:
         es.imu_skipped += 1
         return 0
-    slot = (es.buf_head + es.buf_count) % IMU_BUFFER_CAPACITY
-    es.buf_t_s[slot] = t_s
+    d = es.work_delta
+    g0, a0 = es.last_gyro_radps, es.last_accel_mps2
+    if not es.has_last:  # the first interval: its end sample alone
+        g0[:] = gyro_B
+        a0[:] = accel_B
+    _interval_delta_into(g0, a0, gyro_B, accel_B, t_s - es.out_t_s, d)
     for i in range(3):
-        es.buf_gyro_radps[slot, i] = gyro_B[i]
-        es.buf_accel_mps2[slot, i] = accel_B[i]
+        g0[i] = gyro_B[i]
+        a0[i] = accel_B[i]
         es.gyro_latest_radps[i] = gyro_B[i]
-    es.buf_count += 1
+    es.has_last = 1
+    es.out_t_s = t_s
+    _compose_into(es, d)
+    if es.part_count >= ep.imu_per_filter:
+        _push_part(es, t_s)
     fused = 0
+    consumed = 0
     while es.buf_count > ep.delay_steps or es.buf_count == IMU_BUFFER_CAPACITY:
         oldest = es.buf_head
+        fused += _fuse_queued(ep, es, es.buf_t_s[oldest])  # what was taken before the step's end
         es.buf_head = (oldest + 1) % IMU_BUFFER_CAPACITY
         es.buf_count -= 1
         _delayed_step(ep, es, oldest)
-        fused += _fuse_queued(ep, es)
-    if fused > 0 or es.buf_count == 0:
+        consumed += 1
+        fused += _fuse_queued(ep, es, es.t_s + ep.filter_period_s)  # what the new time can take
+    if fused > 0 or (consumed > 0 and es.buf_count == 0 and es.part_count == 0):
         _output_recompute(ep, es)
     else:
-        _output_step(ep, es, slot)
+        _output_move(ep, es, d[0], d[1:4], d[4:7], d[7:10])
     return fused
 
 
@@ -802,9 +957,9 @@ def eskf_imu_into(ep, es, t_s, gyro_B, accel_B):
 def eskf_measure_into(ep, es, sensor, t_sample_s, value):
     """Hand over a measurement when it becomes available, stamped with the time it was *taken*.
 
-    It is fused at once if the delayed filter has reached ``t_sample_s`` (always with ``delay_s =
-    0``; counted ``late`` if a full IMU period or more behind), otherwise queued until the filter
-    reaches it. After a fusion the output predictor is recomputed.
+    It is fused at once if ``t_sample_s`` is before the end of the delayed filter's next step
+    (counted ``late`` if a full filter period or more behind its time), otherwise queued until the
+    filter reaches the step that contains it. After a fusion the output predictor is recomputed.
 
     Parameters
     ----------
@@ -821,8 +976,8 @@ def eskf_measure_into(ep, es, sensor, t_sample_s, value):
     """
     if sensor < 0 or sensor >= N_SENSORS:
         raise ValueError("eskf_measure_into: unknown sensor code")
-    if t_sample_s <= es.t_s + _EPS_S:
-        if t_sample_s <= es.t_s - ep.imu_period_s + _EPS_S:
+    if t_sample_s < es.t_s + ep.filter_period_s - _EPS_S:  # before the filter's next step ends
+        if t_sample_s <= es.t_s - ep.filter_period_s + _EPS_S:
             es.late[sensor] += 1
         if _fuse(ep, es, sensor, value, t_sample_s):
             _output_recompute(ep, es)

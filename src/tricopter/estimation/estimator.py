@@ -63,6 +63,7 @@ from .eskf import VELOCITY as EST_VELOCITY
 
 __all__ = [
     "COMPLEMENTARY",
+    "DEFAULT_FILTER_RATE_HZ",
     "ESKF",
     "ESTIMATOR",
     "ESTIMATOR_KINDS",
@@ -70,6 +71,7 @@ __all__ = [
     "EST_LOG_SIZE",
     "NONE",
     "EstimatorConfig",
+    "default_filter_rate_hz",
     "estimate_output_into",
     "estimator_log_into",
     "estimator_record",
@@ -119,6 +121,8 @@ class EstimatorConfig:
         The ESKF's innovation gate.
     align_s : float
         The ESKF's alignment phase after the start: no gate, biases held.
+    filter_rate_hz : float or None
+        The ESKF's rate (Hz), a whole fraction of the IMU rate (None: :func:`default_filter_rate_hz`).
     fuse_baro : bool
     position_std_m, velocity_std_mps : tuple of 3 float or None
     baro_std_m, heading_std_rad : float or None
@@ -139,6 +143,7 @@ class EstimatorConfig:
     draw_initial_error: bool = True
     gate_sigma: float = 5.0
     align_s: float = 0.0
+    filter_rate_hz: float | None = None
     fuse_baro: bool = True
     position_std_m: tuple[float, float, float] | None = None
     velocity_std_mps: tuple[float, float, float] | None = None
@@ -162,6 +167,16 @@ FLOORS = {
 }
 """The least noise the filter assumes of each sensor (noiseless sensors still leave the truth's
 discretisation, which a filter too sure of itself would gate out)."""
+
+
+DEFAULT_FILTER_RATE_HZ = 100.0
+"""The ESKF's rate at most, by default (PX4 EKF2 and ArduPilot EKF3 predict at about 100 Hz)."""
+
+
+def default_filter_rate_hz(imu_rate_hz: float) -> float:
+    """The ESKF's default rate: the IMU rate divided by the smallest whole number that brings it to
+    :data:`DEFAULT_FILTER_RATE_HZ` or below (100 Hz from 500 Hz or 1 kHz, 83.3 Hz from 250 Hz)."""
+    return imu_rate_hz / math.ceil(imu_rate_hz / DEFAULT_FILTER_RATE_HZ - 1e-9)
 
 
 def _floored(key: str, value: float) -> float:
@@ -238,6 +253,7 @@ def estimator_record(config: EstimatorConfig, sensors: FlightSensorConfig | None
         )  # fmt: skip
         e.eskf_p = eskf_params(
             imu_rate_hz=sensors.imu.rate_hz,
+            filter_rate_hz=config.filter_rate_hz or default_filter_rate_hz(sensors.imu.rate_hz),
             gate_sigma=config.gate_sigma,
             align_s=config.align_s,
             delay_s=max(latencies),

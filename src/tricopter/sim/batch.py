@@ -40,7 +40,8 @@ from ..errors import ParameterError
 from ..params import new_record, new_records
 from ..sensors.flight import FlightSensorConfig
 from ..sensors.suite import SensorConfig
-from .batch_loop import FACTOR_CODE, SETUP_OK, UNCERTAIN
+from ..streams import entropy_words
+from .batch_loop import DIST_CODE, FACTOR_CODE, SETUP_OK, UNCERTAIN, sample_runs_into
 from .loop import GOING_ON, LOG_ROW, REASONS, RUN, rows_for
 from .online_metrics import METRICS, MetricSpec, finalize_columns
 from .results import SimResult
@@ -103,18 +104,32 @@ def sample_runs(uncertain: tuple[Uncertain, ...], seed: int, indices) -> pd.Data
     """Factors and simulation seed of runs ``indices`` (columns ``run``, ``seed``, ``f_<name>``).
 
     Run ``i`` draws from ``SeedSequence(seed, spawn_key=(i,))`` only: first the factors in the
-    order given, then its simulation seed.
+    order given (as :meth:`Uncertain.draw`), then its simulation seed
+    (``Generator.integers(0, 2**63 - 1)``). Compiled (:func:`~tricopter.sim.batch_loop.sample_runs_into`:
+    NumPy's generators value for value, ``tests/test_batch_sweep.py``), about a microsecond a run.
     """
-    rows = []
-    for i in np.asarray(indices, dtype=np.int64):
-        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(i),)))
-        row: dict[str, Any] = {"run": int(i)}
-        for u in uncertain:
-            row[f"f_{u.name}"] = u.draw(rng)
-        row["seed"] = int(rng.integers(0, 2**63 - 1))
-        rows.append(row)
-    cols = ["run", *(f"f_{u.name}" for u in uncertain), "seed"]
-    return pd.DataFrame(rows, columns=cols)
+    idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= 2**32):
+        raise ValueError(f"run indices must be in [0, 2**32), got {idx.min()}..{idx.max()}")
+    dists = np.array([DIST_CODE[u.dist] for u in uncertain], dtype=np.int64)
+    a = np.array([_first(u) for u in uncertain], dtype=float)
+    b = np.array([_second(u) for u in uncertain], dtype=float)
+    factors = np.zeros((idx.size, len(uncertain)))
+    seeds = np.zeros(idx.size, dtype=np.int64)
+    sample_runs_into(entropy_words(seed), dists, a, b, idx, factors, seeds)
+    cols: dict[str, Any] = {"run": idx}
+    for j, u in enumerate(uncertain):
+        cols[f"f_{u.name}"] = factors[:, j]
+    cols["seed"] = seeds
+    return pd.DataFrame(cols, columns=["run", *(f"f_{u.name}" for u in uncertain), "seed"])
+
+
+def _first(u: Uncertain) -> float:
+    return {"uniform": u.low, "loguniform": math.log(u.low), "normal": u.mean}[u.dist]
+
+
+def _second(u: Uncertain) -> float:
+    return {"uniform": u.high, "loguniform": math.log(u.high), "normal": u.std}[u.dist]
 
 
 # -- the factors, on validated objects (the reference) --------------------------------------------------------------
@@ -318,7 +333,9 @@ def simulate_batch(
         reasons = np.full(n, GOING_ON, dtype=np.int64)
         t_end = np.zeros(n)
         rows_written = np.zeros(n, dtype=np.int64)
-        metrics = new_records(METRICS, n)
+        # the metrics are finalised block by block: a run's record (METRICS, 8.5 kB) lives only as
+        # long as its block, so memory stays flat in n beyond the blocks in flight
+        metric_cols = {k: np.full(n, math.nan) for k in finalize_columns(spec, new_records(METRICS, 1))}
         trim_actuators = scenario.initial.actuators == "trim"
         altitude = 1.0  # of the trim state; the dynamics do not depend on it
         done = [0]
@@ -330,10 +347,15 @@ def simulate_batch(
             cs_copy[0] = controller.state
             cs = cs_copy[0]
             sig = np.zeros(n_sig)
+            metrics = new_records(METRICS, i1 - i0)
+            b = slice(i0, i1)  # the kernel sees the block's views, runs 0 .. i1 - i0
             kernel(
-                template, scratch, controller.params, cs, sig, codes, factors, seeds, i0, i1, trim_actuators,
-                altitude, stride, logs, sig_logs, status, reasons, t_end, rows_written, metrics,
+                template, scratch, controller.params, cs, sig, codes, factors[b], seeds[b], 0, i1 - i0,
+                trim_actuators, altitude, stride, logs[b], sig_logs[b], status[b], reasons[b], t_end[b],
+                rows_written[b], metrics,
             )  # fmt: skip
+            for name, values in finalize_columns(spec, metrics).items():
+                metric_cols[name][b] = values
             with lock:
                 done[0] += i1 - i0
                 if progress is not None:
@@ -353,15 +375,15 @@ def simulate_batch(
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise
             pool.shutdown()
-    outcome = (status, reasons, t_end, rows_written, metrics, logs, sig_logs)
+    outcome = (status, reasons, t_end, rows_written, metric_cols, logs, sig_logs)
     return _collect(scenario, runs, spec, controller, outcome, stride, extra_columns_of(template))
 
 
 def _collect(scenario, runs, spec, controller, outcome, stride, extra_columns):
     """The rows of a batch, built column by column: the runs' own columns, how each ended and its
-    metrics (:func:`~tricopter.sim.online_metrics.finalize_columns` over every run at once); only
+    metrics (finalised per block, :func:`~tricopter.sim.online_metrics.finalize_columns`); only
     the rare invalid runs and the trajectories asked for are worked through one by one."""
-    status, reasons, t_end, rows_written, metrics, logs, sig_logs = outcome
+    status, reasons, t_end, rows_written, metric_cols, logs, sig_logs = outcome
     if not len(runs):
         return BatchResult(rows=pd.DataFrame([]), trajectories={} if stride > 0 else None)
     ok = status == SETUP_OK
@@ -373,7 +395,7 @@ def _collect(scenario, runs, spec, controller, outcome, stride, extra_columns):
     for j in np.flatnonzero(~ok):
         error[j] = _why_invalid(scenario, {c: columns[c][j] for c in runs.columns}, factor_cols)
     columns.update(termination=termination, t_end_s=np.where(ok, t_end, 0.0), error=error)
-    for name, values in finalize_columns(spec, metrics).items():
+    for name, values in metric_cols.items():
         columns[name] = np.where(ok, values, math.nan)
     trajectories: dict[int, SimResult] = {}
     if stride > 0:

@@ -23,10 +23,11 @@ from ..params import ARM_RANGE_M, INERTIA_RANGE_KGM2, LAG_RANGE_S, MASS_RANGE_KG
 from ..sensors.flight import reset_flight_into, scale_flight_noise_into
 from ..sensors.suite import N_SENSOR_STREAMS, reset_sensors_into
 from ..state import OMEGA, TILT
-from ..streams import seed_stream
+from ..streams import bounded_uint64, next_double, seed_stream, standard_normal
 from .loop import ESTIMATOR_STREAM, FLIGHT, GOING_ON, advance_body
 
 __all__ = [
+    "DIST_CODE",
     "FACTOR_CODE",
     "SETUP_NOT_PHYSICAL",
     "SETUP_NO_HOVER",
@@ -37,6 +38,7 @@ __all__ = [
     "physical_vehicle",
     "refresh_derived",
     "rigid_body_inertia",
+    "sample_runs_into",
     "seed_run_streams",
     "setup_run",
 ]
@@ -79,6 +81,37 @@ FACTOR_CODE = {name: i for i, name in enumerate(UNCERTAIN)}
     F_TORQUE,
     F_WIND,
 ) = range(len(UNCERTAIN))
+
+DIST_CODE = {"uniform": 0, "loguniform": 1, "normal": 2}
+"""Codes of the factors' distributions in :func:`sample_runs_into`."""
+_UNIFORM, _LOGUNIFORM, _NORMAL = 0, 1, 2
+_SEED_MAX = np.uint64(2**63 - 2)  # integers(0, 2**63 - 1): [0, 2**63 - 2]
+
+
+@nb.njit(cache=True)
+def sample_runs_into(entropy, dists, a, b, indices, factors, seeds):
+    """Run ``indices[k]``'s factors and simulation seed into ``factors[k]`` and ``seeds[k]``:
+    drawn from ``default_rng(SeedSequence(seed, spawn_key=(i,)))`` (``entropy`` the seed's words)
+    as :meth:`tricopter.sim.batch.Uncertain.draw` and ``Generator.integers(0, 2**63 - 1)`` draw
+    them, value for value: factor ``j`` is ``a + (b - a) u`` (uniform), ``exp`` of that with ``a``,
+    ``b`` the logs of the bounds (loguniform), or ``a + b n`` redrawn until positive (normal)."""
+    key = np.zeros(1, dtype=np.uint64)
+    s = np.zeros(4, dtype=np.uint64)
+    for k in range(indices.shape[0]):
+        key[0] = np.uint64(indices[k])
+        seed_stream(entropy, key, s)
+        for j in range(dists.shape[0]):
+            if dists[j] == _NORMAL:
+                f = a[j] + b[j] * standard_normal(s)
+                while not f > 0.0:
+                    f = a[j] + b[j] * standard_normal(s)
+            else:
+                f = a[j] + (b[j] - a[j]) * next_double(s)
+                if dists[j] == _LOGUNIFORM:
+                    f = math.exp(f)
+            factors[k, j] = f
+        seeds[k] = np.int64(bounded_uint64(s, _SEED_MAX))
+
 
 # what the per-run setup reports
 SETUP_OK, SETUP_NOT_PHYSICAL, SETUP_NO_HOVER = 0, 1, 2

@@ -17,7 +17,7 @@ import math
 from .._schema import TableReader
 from ..estimation.complementary import ComplementaryConfig
 from ..estimation.eskf import IMU_BUFFER_CAPACITY, MEAS_QUEUE_CAPACITY
-from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig, filter_model
+from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig, default_filter_rate_hz, filter_model
 from ..sensors.flight import (
     FIFO_CAPACITY,
     POSITION_SOURCES,
@@ -350,6 +350,7 @@ _ESTIMATOR_KEYS = {
         *_COMMON_ESTIMATOR_KEYS,
         "gate_sigma",
         "align_s",
+        "filter_rate_hz",
         "position_std_m",
         "velocity_std_mps",
         "baro_std_m",
@@ -377,6 +378,26 @@ def _keys_of_the_kind(r: TableReader, kind: str) -> None:
             owner = " or ".join(map(repr, owners))
             r.add_issue(key, f"is not a known key of kind = {kind!r}: it is a key of kind = {owner}")
             r.skip(key)
+
+
+def _filter_rate(r: TableReader, imu_rate_hz: float | None) -> float | None:
+    """``filter_rate_hz``: the IMU rate divided by a whole number (the default near 100 Hz)."""
+    if imu_rate_hz is None:  # no flight sensors: refused with the kind
+        r.skip("filter_rate_hz")
+        return None
+    rate = r.number("filter_rate_hz", default_filter_rate_hz(imu_rate_hz), gt=0.0, le=imu_rate_hz)
+    if rate is None:
+        return None
+    ratio = imu_rate_hz / rate
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        whole = ", ".join(f"{imu_rate_hz / k:g}" for k in range(1, 6))
+        r.add_issue(
+            "filter_rate_hz",
+            f"must be sensors.imu.rate_hz = {imu_rate_hz:g} divided by a whole number ({whole}, ...): the filter "
+            f"steps once per whole number of IMU samples, got {rate:g}",
+        )
+        return None
+    return rate
 
 
 def read_estimator(r: TableReader, sensors, duration_s: float | None = None) -> EstimatorConfig | None:
@@ -407,6 +428,7 @@ def read_estimator(r: TableReader, sensors, duration_s: float | None = None) -> 
     if kind == "eskf":
         values["gate_sigma"] = r.number("gate_sigma", 5.0, ge=1.0, le=1e6)
         values["align_s"] = r.number("align_s", 0.0, ge=0.0, le=1e4)
+        values["filter_rate_hz"] = _filter_rate(r, sensors.imu.rate_hz if flight else None)
         for key in ("position_std_m", "velocity_std_mps"):
             values[key] = r.vector(key, 3, None, gt=0.0, le=1e4)
         values["baro_std_m"] = r.number("baro_std_m", None, gt=0.0, le=1e4)
@@ -433,22 +455,24 @@ def read_estimator(r: TableReader, sensors, duration_s: float | None = None) -> 
             rates = {"position": sensors.position.rate_hz, "mag": sensors.mag.rate_hz}
             if values["fuse_baro"]:
                 rates["baro"] = sensors.baro.rate_hz
+            wait = delay + (1.0 / values["filter_rate_hz"] if values["filter_rate_hz"] else 0.0)
             for name, rate in rates.items():
-                if rate * delay > MEAS_QUEUE_CAPACITY - 2:
+                if rate * wait > MEAS_QUEUE_CAPACITY - 2:
                     r.add_issue(
                         "kind",
-                        f"sensors.{name}.rate_hz = {rate:g} Hz holds {rate * delay:.0f} samples in the ESKF's "
-                        f"{delay:g} s horizon (sensors.{slowest}.latency_s), more than its queue of "
-                        f"{MEAS_QUEUE_CAPACITY - 2}: lower the rate or the latency",
+                        f"sensors.{name}.rate_hz = {rate:g} Hz holds {rate * wait:.0f} samples in the ESKF's "
+                        f"{delay:g} s horizon (sensors.{slowest}.latency_s) and its filter period, more than its "
+                        f"queue of {MEAS_QUEUE_CAPACITY - 2}: lower the rate or the latency",
                     )
                     kind = None
-            limit = (IMU_BUFFER_CAPACITY - 1) / sensors.imu.rate_hz
+            f_rate = values["filter_rate_hz"]
+            limit = math.inf if f_rate is None else (IMU_BUFFER_CAPACITY - 1) / f_rate
             if latencies[slowest] > limit + 1e-12:
                 r.add_issue(
                     "kind",
                     f"the ESKF fuses on a horizon delayed by the largest latency, here sensors.{slowest}.latency_s = "
-                    f"{latencies[slowest]:g} s, which must be <= {IMU_BUFFER_CAPACITY - 1} IMU periods = {limit:g} s "
-                    f"at sensors.imu.rate_hz = {sensors.imu.rate_hz:g}",
+                    f"{latencies[slowest]:g} s, which must be <= {IMU_BUFFER_CAPACITY - 1} filter periods = "
+                    f"{limit:g} s at filter_rate_hz = {f_rate:g}",
                 )
                 kind = None
     if kind == "complementary":
