@@ -125,14 +125,33 @@ def _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, out):
 
 
 @nb.njit(cache=True)
+def _jacobian_inverse(z, scale, free, altitude, p, mount, x, u, ext, xdot, rp, rm, zt, jac):
+    """The inverse of the residual's central-difference Jacobian at ``z``."""
+    n = z.shape[0]
+    for j in range(n):
+        h = 1e-6 * max(1.0, abs(z[j]))
+        for i in range(n):
+            zt[i] = z[i]
+        zt[j] = z[j] + h
+        _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rp)
+        zt[j] = z[j] - h
+        _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rm)
+        for i in range(n):
+            jac[i, j] = (rp[i] - rm[i]) / (2.0 * h)
+    return np.linalg.inv(jac)
+
+
+@nb.njit(cache=True)
 def _newton(z, scale, free, altitude, p, mount):
     """Newton's method with a central-difference Jacobian, in place on ``z``; returns the 2-norm
     of the whole state derivative at the result.
 
-    It stops when the largest residual is below 1e-15, when the step is, or when the residual
-    (below 1e-12) no longer decreases: converged to rounding (from the spec's trim that takes 3-4
-    iterations; without the last test it went on to the 60th, bouncing between neighbours a few
-    ulp apart, 15x the work)."""
+    The Jacobian is kept while each step shrinks the largest residual at least tenfold (the
+    chord method: from the spec's trim one Jacobian serves to rounding, about 17 evaluations of
+    the residual instead of Newton's 44) and evaluated again otherwise. It stops when the largest
+    residual is below 1e-15, when the step is, or when the residual (below 1e-12) no longer
+    decreases: converged to rounding (without that test it went on to the 60th iteration, bouncing
+    between neighbours a few ulp apart)."""
     n = z.shape[0]
     x = np.zeros(STATE_SIZE)
     u = np.zeros(INPUT_SIZE)
@@ -143,27 +162,28 @@ def _newton(z, scale, free, altitude, p, mount):
     rm = np.zeros(n)
     jac = np.zeros((n, n))
     zt = np.zeros(n)
-    previous = math.inf
+    inv = np.zeros((n, n))
+    previous = math.nan  # no Jacobian yet: the first comparison below fails
+    fresh = False
     for _ in range(_MAX_ITER):
         _residual(z, scale, free, altitude, p, mount, x, u, ext, xdot, r)
         worst = np.max(np.abs(r))
         if worst < 1e-15 or (worst < 1e-12 and worst >= previous):
             break
+        if not (worst <= 0.1 * previous) and not fresh:  # the first step, or too slow: a new Jacobian
+            inv = _jacobian_inverse(z, scale, free, altitude, p, mount, x, u, ext, xdot, rp, rm, zt, jac)
+            fresh = True
+        else:
+            fresh = False
         previous = worst
-        for j in range(n):
-            h = 1e-6 * max(1.0, abs(z[j]))
-            for i in range(n):
-                zt[i] = z[i]
-            zt[j] = z[j] + h
-            _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rp)
-            zt[j] = z[j] - h
-            _residual(zt, scale, free, altitude, p, mount, x, u, ext, xdot, rm)
-            for i in range(n):
-                jac[i, j] = (rp[i] - rm[i]) / (2.0 * h)
-        step = np.linalg.solve(jac, r)
+        biggest = 0.0
         for i in range(n):
-            z[i] -= step[i]
-        if np.max(np.abs(step)) < 1e-15:
+            step = 0.0
+            for j in range(n):
+                step += inv[i, j] * r[j]
+            z[i] -= step
+            biggest = max(biggest, abs(step))
+        if biggest < 1e-15:
             break
     _fill(z, scale, free, altitude, x, u)
     derivatives_into(x, u, p, ext, mount, xdot)

@@ -213,18 +213,24 @@ def physical_vehicle(p):
     for a in range(3):
         if not _within(p.J_kgm2[a, a], INERTIA_RANGE_KGM2):
             return False
-    if not rigid_body_inertia(p.J_kgm2):
-        return False
     eig = np.linalg.eigvalsh(p.J_kgm2)
+    if not _rigid_body_moments(eig):
+        return False
     return _within(eig[0], INERTIA_RANGE_KGM2) and _within(eig[2], INERTIA_RANGE_KGM2)
+
+
+@nb.njit(cache=True, inline="always")
+def _rigid_body_moments(eig):
+    """Principal moments (ascending) a rigid body can have: positive and obeying the triangle
+    inequality (as :mod:`tricopter.params` checks a vehicle file)."""
+    return eig[0] > 0.0 and eig[0] + eig[1] >= eig[2] * (1.0 - 1e-9)
 
 
 @nb.njit(cache=True)
 def rigid_body_inertia(J):
     """Whether ``J`` is an inertia a rigid body can have: positive definite and its principal
     moments obeying the triangle inequality (as :mod:`tricopter.params` checks a vehicle file)."""
-    eig = np.linalg.eigvalsh(J)
-    return eig[0] > 0.0 and eig[0] + eig[1] >= eig[2] * (1.0 - 1e-9)
+    return _rigid_body_moments(np.linalg.eigvalsh(J))
 
 
 @nb.njit(cache=True)
