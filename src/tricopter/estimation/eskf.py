@@ -131,6 +131,8 @@ __all__ = [
     "eskf_output_into",
     "eskf_params",
     "eskf_reset_into",
+    "imu_samples_per_filter_step",
+    "whole_fractions",
 ]
 
 POSITION, VELOCITY, BARO, HEADING = 0, 1, 2, 3
@@ -308,6 +310,18 @@ def _per_axis(key: str, value: float | Sequence[float]) -> tuple[float, float, f
     return tuple(_positive(f"{key}[{i}]", a[i]) for i in range(3))
 
 
+def imu_samples_per_filter_step(imu_rate_hz: float, filter_rate_hz: float) -> int | None:
+    """``imu_rate_hz / filter_rate_hz`` when it is a whole number >= 1 (to 1e-9), else None."""
+    ratio = imu_rate_hz / filter_rate_hz
+    per = round(ratio)
+    return per if per >= 1 and abs(ratio - per) <= 1e-9 * ratio else None
+
+
+def whole_fractions(imu_rate_hz: float, n: int = 5) -> str:
+    """The first ``n`` filter rates an IMU rate allows, for messages: ``"500, 250, 166.667, ..."``."""
+    return ", ".join(f"{imu_rate_hz / k:g}" for k in range(1, n + 1))
+
+
 def eskf_params(
     *,
     imu_rate_hz: float,
@@ -367,15 +381,10 @@ def eskf_params(
     ep = new_record(ESKF_PARAMS)
     ep.imu_period_s = 1.0 / rate
     f_rate = rate if filter_rate_hz is None else _positive("filter_rate_hz", filter_rate_hz)
-    ratio = rate / f_rate
-    per = round(ratio)
-    if per < 1 or abs(ratio - per) > 1e-9 * ratio:
-        whole = ", ".join(f"{rate / k:g}" for k in range(1, 6))
-        raise _issue(
-            "filter_rate_hz",
-            f"must be the IMU rate {rate:g} Hz divided by a whole number ({whole}, ...)",
-            filter_rate_hz,
-        )
+    per = imu_samples_per_filter_step(rate, f_rate)
+    if per is None:
+        message = f"must be the IMU rate {rate:g} Hz divided by a whole number ({whole_fractions(rate)}, ...)"
+        raise _issue("filter_rate_hz", message, filter_rate_hz)
     ep.imu_per_filter = per
     ep.filter_period_s = per / rate
     ep.gravity_mps2 = _positive("gravity_mps2", gravity_mps2)
@@ -431,8 +440,14 @@ def _rodrigues(px, py, pz):
 
 @nb.njit(cache=True, inline="always")
 def _rotated(px, py, pz, x, y, z):
-    """``R(exp([px, py, pz])) [x, y, z] = v + a (phi x v) + b (phi x (phi x v))`` (Rodrigues)."""
+    """``R(exp([px, py, pz])) [x, y, z]`` (Rodrigues)."""
     a, b = _rodrigues(px, py, pz)
+    return _rotated_ab(px, py, pz, a, b, x, y, z)
+
+
+@nb.njit(cache=True, inline="always")
+def _rotated_ab(px, py, pz, a, b, x, y, z):
+    """``v + a (phi x v) + b (phi x (phi x v))`` with :func:`_rodrigues`' ``a``, ``b`` of ``phi``."""
     cx, cy, cz = _cross(px, py, pz, x, y, z)
     dx, dy, dz = _cross(px, py, pz, cx, cy, cz)
     return x + a * cx + b * dx, y + a * cy + b * dy, z + a * cz + b * dz
@@ -469,8 +484,9 @@ def _compose_into(es, d):
         es.part_count = 1
         return
     P, v, p = es.part_phi, es.part_dv, es.part_dp
-    vx, vy, vz = _rotated(P[0], P[1], P[2], d[4], d[5], d[6])
-    px, py, pz = _rotated(P[0], P[1], P[2], d[7], d[8], d[9])
+    a, b = _rodrigues(P[0], P[1], P[2])
+    vx, vy, vz = _rotated_ab(P[0], P[1], P[2], a, b, d[4], d[5], d[6])
+    px, py, pz = _rotated_ab(P[0], P[1], P[2], a, b, d[7], d[8], d[9])
     p[0] += v[0] * dt + px
     p[1] += v[1] * dt + py
     p[2] += v[2] * dt + pz

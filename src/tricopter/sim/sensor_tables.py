@@ -16,7 +16,7 @@ import math
 
 from .._schema import TableReader
 from ..estimation.complementary import ComplementaryConfig
-from ..estimation.eskf import IMU_BUFFER_CAPACITY, MEAS_QUEUE_CAPACITY
+from ..estimation.eskf import IMU_BUFFER_CAPACITY, MEAS_QUEUE_CAPACITY, imu_samples_per_filter_step, whole_fractions
 from ..estimation.estimator import ESTIMATOR_KINDS, EstimatorConfig, default_filter_rate_hz, filter_model
 from ..sensors.flight import (
     FIFO_CAPACITY,
@@ -388,13 +388,11 @@ def _filter_rate(r: TableReader, imu_rate_hz: float | None) -> float | None:
     rate = r.number("filter_rate_hz", default_filter_rate_hz(imu_rate_hz), gt=0.0, le=imu_rate_hz)
     if rate is None:
         return None
-    ratio = imu_rate_hz / rate
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        whole = ", ".join(f"{imu_rate_hz / k:g}" for k in range(1, 6))
+    if imu_samples_per_filter_step(imu_rate_hz, rate) is None:
         r.add_issue(
             "filter_rate_hz",
-            f"must be sensors.imu.rate_hz = {imu_rate_hz:g} divided by a whole number ({whole}, ...): the filter "
-            f"steps once per whole number of IMU samples, got {rate:g}",
+            f"must be sensors.imu.rate_hz = {imu_rate_hz:g} divided by a whole number ({whole_fractions(imu_rate_hz)}, "
+            f"...): the filter steps once per whole number of IMU samples, got {rate:g}",
         )
         return None
     return rate
