@@ -260,20 +260,23 @@ def bounded_uint64(s, rng):
     return hi
 
 
+@nb.njit(cache=True, inline="always")
+def _candidate(r):
+    """The ziggurat's candidate from 64 random bits: ``(layer, |mantissa|, signed value)``."""
+    idx = r & _U64(0xFF)
+    r = r >> _U64(8)
+    rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
+    x = float(rabs) * _WI[idx]
+    if r & _U64(1):
+        x = -x
+    return idx, rabs, x
+
+
 @nb.njit(cache=True)
-def standard_normal(s):
-    """One ``Generator.standard_normal()`` draw from stream ``s`` (NumPy's ziggurat)."""
+def _ziggurat_tail(s, idx, rabs, x):
+    """The ziggurat's rare paths (about 1 % of draws): the wedge test of layer ``idx`` for the
+    candidate ``x``, the base strip's tail, and the redraws that follow a rejection."""
     while True:
-        r = next_uint64(s)
-        idx = r & _U64(0xFF)
-        r = r >> _U64(8)
-        sign = r & _U64(1)
-        rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
-        x = float(rabs) * _WI[idx]
-        if sign:
-            x = -x
-        if rabs < _KI[idx]:
-            return x
         if idx == 0:
             while True:
                 xx = -ziggurat_nor_inv_r * math.log1p(-next_double(s))
@@ -282,6 +285,22 @@ def standard_normal(s):
                     return -(ziggurat_nor_r + xx) if (rabs >> _U64(8)) & _U64(1) else ziggurat_nor_r + xx
         elif (_FI[idx - 1] - _FI[idx]) * next_double(s) + _FI[idx] < math.exp(-0.5 * x * x):
             return x
+        idx, rabs, x = _candidate(next_uint64(s))
+        if rabs < _KI[idx]:
+            return x
+
+
+@nb.njit(cache=True, inline="always")
+def standard_normal(s):
+    """One ``Generator.standard_normal()`` draw from stream ``s`` (NumPy's ziggurat).
+
+    The common case (a point inside its layer's rectangle, 99 % of draws) is inlined where it is
+    drawn; the rest is :func:`_ziggurat_tail`, a call.
+    """
+    idx, rabs, x = _candidate(next_uint64(s))
+    if rabs < _KI[idx]:
+        return x
+    return _ziggurat_tail(s, idx, rabs, x)
 
 
 def stream_state(seed: int, key: tuple[int, ...] = ()) -> np.ndarray:
