@@ -15,7 +15,7 @@ import tomli_w
 
 from helpers import BASE, short_table
 from tricopter.errors import ParameterError, ScenarioError
-from tricopter.sim.batch import Uncertain, apply_factors, sample_runs, simulate_batch
+from tricopter.sim.batch import BLOCK_PERIODS, BLOCK_RUNS, Uncertain, apply_factors, block_size, sample_runs, simulate_batch
 from tricopter.sim.online_metrics import MetricSpec, metrics_from_result
 from tricopter.sim.run import run_scenario
 from tricopter.sim.scenario import scenario_from_table
@@ -139,6 +139,24 @@ def test_batch_equals_single_runs(scenario):
         traj = batch.trajectories[rec["run"]]
         np.testing.assert_allclose(traj.state[:-1], single.state[:-1:10], rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(traj.state[-1], single.state[-1], rtol=1e-9, atol=1e-9)
+
+
+def test_blocks_hold_enough_periods_and_leave_every_worker_several():
+    lo, hi = BLOCK_RUNS
+    assert block_size(10_000, 1, 100_000) == lo  # 200 s runs: the fewest
+    assert block_size(10_000, 1, 1) == hi  # one period each: the most
+    assert block_size(10_000, 1, 1000) == math.ceil(BLOCK_PERIODS / 1000)
+    assert block_size(100, 2, 1) == math.ceil(100 / 8)  # four blocks per worker at least
+    assert block_size(1, 4, 1) == 1
+
+
+def test_record_dtypes_are_one_object_per_structure():
+    from tricopter.params import VEHICLE, record_dtype
+
+    a = record_dtype(VEHICLE)
+    assert record_dtype(VEHICLE) is a
+    assert record_dtype(np.dtype(VEHICLE.descr, align=True)) is record_dtype(np.dtype(VEHICLE.descr, align=True))
+    assert record_dtype(a) is a
 
 
 def test_batch_records_invalid_vehicles(scenario):

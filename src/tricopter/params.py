@@ -234,14 +234,27 @@ vehicles is an array of these records."""
 
 
 _RECORD_DTYPES: dict[np.dtype, np.dtype] = {}
+_RECORD_DTYPES_BY_ID: dict[int, tuple[np.dtype, np.dtype]] = {}
 
 
 def record_dtype(dtype: np.dtype) -> np.dtype:
     """The one ``numpy.record`` dtype object of a structure. Numba's dispatcher types an argument
     of a dtype object it has seen in a moment, but pays about 25 us on every call for a new, equal
-    one; ``view(np.recarray)`` makes a new one each time, so every record is made with this one."""
+    one; ``view(np.recarray)`` makes a new one each time, so every record is made with this one.
+
+    Hashing a large nested structure (a run's record) takes about 50 us, so a dtype object seen
+    before is looked up by identity (the entry keeps it alive, so its ``id`` is not reused).
+    """
+    hit = _RECORD_DTYPES_BY_ID.get(id(dtype))
+    if hit is not None and hit[0] is dtype:
+        return hit[1]
     d = np.dtype((np.record, np.dtype(dtype)))
-    return _RECORD_DTYPES.setdefault(d, d)
+    out = _RECORD_DTYPES.setdefault(d, d)
+    if isinstance(dtype, np.dtype):
+        if len(_RECORD_DTYPES_BY_ID) > 4096:  # dtype objects made on the fly: keep the memo bounded
+            _RECORD_DTYPES_BY_ID.clear()
+        _RECORD_DTYPES_BY_ID[id(dtype)] = (dtype, out)
+    return out
 
 
 def new_record(dtype: np.dtype) -> np.record:

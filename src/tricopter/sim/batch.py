@@ -49,17 +49,37 @@ from .scenario import Scenario
 from .simulator import extra_columns_of, pack_run
 
 __all__ = [
+    "BLOCK_PERIODS",
+    "BLOCK_RUNS",
     "DISTRIBUTIONS",
     "UNCERTAIN",
     "BatchResult",
     "Uncertain",
     "apply_factors",
+    "block_size",
     "sample_runs",
     "simulate_batch",
     "template_run",
 ]
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
+
+
+BLOCK_RUNS = (64, 1024)
+"""Fewest and most runs of one compiled call of :func:`simulate_batch` (the block)."""
+BLOCK_PERIODS = 65_536
+"""Control periods a block should hold at least (about 0.1 s of a core): short runs go in larger
+blocks, so that the Python around each call (its records, its rows) is a small part."""
+
+
+def block_size(n: int, workers: int, n_ctrl: int) -> int:
+    """Runs per block for ``n`` runs of ``n_ctrl`` control periods on ``workers`` threads.
+
+    1. ``ceil(BLOCK_PERIODS / n_ctrl)`` clamped to :data:`BLOCK_RUNS`;
+    2. at most ``ceil(n / (4 workers))``, so that every worker has several blocks to balance.
+    """
+    size = min(max(math.ceil(BLOCK_PERIODS / max(n_ctrl, 1)), BLOCK_RUNS[0]), BLOCK_RUNS[1])
+    return max(1, min(size, math.ceil(n / (4 * workers))))
 
 
 @dataclass(frozen=True)
@@ -361,7 +381,7 @@ def simulate_batch(
                 if progress is not None:
                     progress(done[0])
 
-        size = max(1, min(64, math.ceil(n / (4 * workers))))
+        size = block_size(n, workers, int(template.n_ctrl))
         blocks = [(i, min(n, i + size)) for i in range(0, n, size)]
         if workers == 1 or len(blocks) <= 1:
             for b in blocks:
