@@ -15,7 +15,16 @@ import tomli_w
 
 from helpers import BASE, short_table
 from tricopter.errors import ParameterError, ScenarioError
-from tricopter.sim.batch import BLOCK_PERIODS, BLOCK_RUNS, Uncertain, apply_factors, block_size, sample_runs, simulate_batch
+from tricopter.sim.batch import (
+    BLOCK_PERIODS,
+    BLOCK_RUNS,
+    BLOCKS_PER_WORKER,
+    Uncertain,
+    apply_factors,
+    block_size,
+    sample_runs,
+    simulate_batch,
+)
 from tricopter.sim.online_metrics import MetricSpec, metrics_from_result
 from tricopter.sim.run import run_scenario
 from tricopter.sim.scenario import scenario_from_table
@@ -146,7 +155,7 @@ def test_blocks_hold_enough_periods_and_leave_every_worker_several():
     assert block_size(10_000, 1, 100_000) == lo  # 200 s runs: the fewest
     assert block_size(10_000, 1, 1) == hi  # one period each: the most
     assert block_size(10_000, 1, 1000) == math.ceil(BLOCK_PERIODS / 1000)
-    assert block_size(100, 2, 1) == math.ceil(100 / 8)  # four blocks per worker at least
+    assert block_size(100, 2, 1) == math.ceil(100 / (2 * BLOCKS_PER_WORKER))  # the workers finish together
     assert block_size(1, 4, 1) == 1
 
 

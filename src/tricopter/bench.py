@@ -216,13 +216,18 @@ def _setup_and_collection(n: int) -> dict[str, float]:
     return {"batch_us_per_vehicle": 1e6 * best / n, "sampling_us_per_run": 1e6 * sampling / n}
 
 
-def _worker_scaling(n: int, duration_s: float) -> dict[str, float]:
-    """Vehicle-steps/s of one batch on one worker and on every usable core, and their ratio."""
+def _worker_scaling(n: int, duration_s: float, pairs: int = 3) -> dict[str, float]:
+    """Vehicle-steps/s of one batch on one worker and on every usable core, the best of ``pairs``
+    alternated runs each, and their ratio. On a shared machine a run on every core has no idle
+    core to absorb another process, while a one-worker run has: single pairs understate the
+    scaling (one to two tenths at 2 cores), the best of each does not."""
     from ._threads import usable_cores
 
     cores = usable_cores()
-    one = _batched(n, duration_s, workers=1)["vehicle_steps_per_s"]
-    every = _batched(n, duration_s, workers=cores)["vehicle_steps_per_s"]
+    one = every = 0.0
+    for _ in range(pairs):
+        one = max(one, _batched(n, duration_s, workers=1)["vehicle_steps_per_s"])
+        every = max(every, _batched(n, duration_s, workers=cores)["vehicle_steps_per_s"])
     return {"workers": cores, "one_worker": one, "all_workers": every, "ratio": every / one}
 
 

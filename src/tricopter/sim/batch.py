@@ -49,6 +49,7 @@ from .scenario import Scenario
 from .simulator import extra_columns_of, pack_run
 
 __all__ = [
+    "BLOCKS_PER_WORKER",
     "BLOCK_PERIODS",
     "BLOCK_RUNS",
     "DISTRIBUTIONS",
@@ -65,21 +66,24 @@ __all__ = [
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 
 
-BLOCK_RUNS = (64, 1024)
+BLOCK_RUNS = (16, 1024)
 """Fewest and most runs of one compiled call of :func:`simulate_batch` (the block)."""
-BLOCK_PERIODS = 65_536
-"""Control periods a block should hold at least (about 0.1 s of a core): short runs go in larger
+BLOCK_PERIODS = 16_384
+"""Control periods a block should hold at least (about 25 ms of a core): short runs go in larger
 blocks, so that the Python around each call (its records, its rows) is a small part."""
+BLOCKS_PER_WORKER = 8
+"""Blocks each worker gets at least: the last block to finish keeps the others idle at most for
+about 1/8 of a worker's share."""
 
 
 def block_size(n: int, workers: int, n_ctrl: int) -> int:
     """Runs per block for ``n`` runs of ``n_ctrl`` control periods on ``workers`` threads.
 
     1. ``ceil(BLOCK_PERIODS / n_ctrl)`` clamped to :data:`BLOCK_RUNS`;
-    2. at most ``ceil(n / (4 workers))``, so that every worker has several blocks to balance.
+    2. at most ``ceil(n / (BLOCKS_PER_WORKER workers))``, so that the workers finish together.
     """
     size = min(max(math.ceil(BLOCK_PERIODS / max(n_ctrl, 1)), BLOCK_RUNS[0]), BLOCK_RUNS[1])
-    return max(1, min(size, math.ceil(n / (4 * workers))))
+    return max(1, min(size, math.ceil(n / (BLOCKS_PER_WORKER * workers))))
 
 
 @dataclass(frozen=True)
