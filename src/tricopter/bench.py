@@ -10,7 +10,8 @@ Keys of ``--json``: ``single_steps_per_s`` (controller -> steps/s with the loop 
 and ``eskf_position_loop_circle``: cascaded_pid under the position loop flying
 ``scenarios/circle_eskf.toml``; 2 plant steps each) and ``eskf_share_of_a_step`` (and
 ``..._at_imu_rate``), ``setup_and_collection`` (microseconds per vehicle of a batch besides
-flying, and of sampling its factors), ``worker_scaling`` (one worker against every core),
+flying, and of sampling its factors), ``worker_scaling`` (one worker against every core, the
+best of three alternated runs each),
 ``python_controller_steps_per_s`` (a Python object of the Controller protocol, called once per
 period: a constant command, which shows what the plant side costs, and the compiled kinds wrapped
 in plain Python), ``batched_vehicle_steps_per_s`` (N -> vehicle-steps/s of
