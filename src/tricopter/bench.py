@@ -261,6 +261,10 @@ def _compile_and_cached_start() -> tuple[float, float]:
 
 
 def _peak_memory_mb(n: int, duration_s: float) -> float:
+    """Peak resident memory (MB) of a process flying a batch of ``n`` vehicles for ``duration_s``.
+    A child that compiles peaks at about a gigabyte for the compiler alone, so a first child flies
+    two vehicles (and fills the cache) before the measured one starts."""
+    _child("from tricopter.bench import _batched;_batched(2, 0.002);print(0)", dict(os.environ))
     code = (
         "import resource;from tricopter.bench import _batched;"
         f"_batched({n}, {duration_s});"
