@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,3 +36,18 @@ def test_a_benchmarks_smallest_case_runs(name, tmp_path):
     result = json.loads(done.stdout)
     numbers = [v for d in result.values() for v in (d.values() if isinstance(d, dict) else [d])]
     assert numbers and all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in numbers)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="VmHWM is Linux's")
+def test_a_child_reports_its_own_peak_memory_not_its_parents():
+    """``getrusage``'s ``ru_maxrss`` survives ``exec``: a child started from a large parent would
+    report the parent's size. ``peak_rss_mb`` reads the child's own high-water mark."""
+    from tricopter.bench import peak_rss_mb
+
+    ballast = np.ones(400 * 2**20 // 8)  # 400 MB, touched
+    parent = peak_rss_mb()
+    code = "from tricopter.bench import peak_rss_mb; print(peak_rss_mb())"
+    child = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+    assert parent > 400.0
+    assert child < parent - 300.0
+    assert ballast[-1] == 1.0

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FLOP_PER_STEP", "run_bench"]
+__all__ = ["FLOP_PER_STEP", "peak_rss_mb", "run_bench"]
 
 _CONTROLLERS = ("adaptive_st", "hinf", "pid", "lqg", "cascaded_pid")
 
@@ -260,16 +260,28 @@ def _compile_and_cached_start() -> tuple[float, float]:
     return cold, warm
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory (MB) since it started its program: Linux's ``VmHWM``.
+    ``getrusage``'s ``ru_maxrss`` survives ``exec``, so a child started from a large parent
+    reports the parent's size; elsewhere it is the fallback."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def _peak_memory_mb(n: int, duration_s: float) -> float:
     """Peak resident memory (MB) of a process flying a batch of ``n`` vehicles for ``duration_s``.
     A child that compiles peaks at about a gigabyte for the compiler alone, so a first child flies
     two vehicles (and fills the cache) before the measured one starts."""
     _child("from tricopter.bench import _batched;_batched(2, 0.002);print(0)", dict(os.environ))
-    code = (
-        "import resource;from tricopter.bench import _batched;"
-        f"_batched({n}, {duration_s});"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
-    )
+    code = f"from tricopter.bench import _batched, peak_rss_mb;_batched({n}, {duration_s});print(peak_rss_mb())"
     _, out = _child(code, dict(os.environ))
     return float(out.splitlines()[-1])
 
@@ -396,7 +408,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         sizes = {1: 20.0, 100: 2.0, 1000: 0.4, 10000: 0.1}
     batched = {str(n): _batched(n, d) for n, d in sizes.items()}
     setup = _setup_and_collection(500 if quick else 5000)
-    scaling = _worker_scaling(200 if quick else 1000, 0.2 if quick else 2.0)
+    scaling = _worker_scaling(500 if quick else 1000, 1.0 if quick else 2.0)
     sitl = _sitl_frames_per_s(20_000 if quick else 100_000)
     rl = _rl_env_steps_per_s(0.5 if quick else 3.0)
     mc_runs = 40 if quick else 1000
