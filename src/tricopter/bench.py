@@ -278,8 +278,8 @@ def peak_rss_mb() -> float:
 
 def _peak_memory_mb(n: int, duration_s: float) -> float:
     """Peak resident memory (MB) of a process flying a batch of ``n`` vehicles for ``duration_s``.
-    A child that compiles peaks at about a gigabyte for the compiler alone, so a first child flies
-    two vehicles (and fills the cache) before the measured one starts."""
+    A child that compiles peaks at about 660 MB for the compiler alone (270 MB with the cache), so
+    a first child flies two vehicles (and fills the cache) before the measured one starts."""
     _child("from tricopter.bench import _batched;_batched(2, 0.002);print(0)", dict(os.environ))
     code = f"from tricopter.bench import _batched, peak_rss_mb;_batched({n}, {duration_s});print(peak_rss_mb())"
     _, out = _child(code, dict(os.environ))
