@@ -590,6 +590,20 @@ def _convergence_run(
     return truth, meas_imu, run, x0
 
 
+def _assert_converged(truth, meas_imu, run):
+    """Within 1° and 0.1 m of the truth from 6 s on, nothing rejected, and the IMU biases learned
+    to 5e-4 rad/s and 0.01 m/s^2 at the end."""
+    err = output_errors(run, truth)
+    after = truth.t >= 6.0
+    assert np.degrees(err["att"][after]).max() < 1.0
+    assert err["p"][after].max() < 0.1
+    assert run.es.rejected.sum() == 0
+    b_g = run.log[-1, [COL[f"est_b_g_{a}_radps"] for a in "xyz"]]
+    b_a = run.log[-1, [COL[f"est_b_a_{a}_mps2"] for a in "xyz"]]
+    assert np.abs(b_g - meas_imu.b_g[-1]).max() < 5e-4
+    assert np.abs(b_a - meas_imu.b_a[-1]).max() < 0.01
+
+
 @pytest.mark.parametrize("euler_error_deg", [(30, -30, 30), (30, 0, 0), (0, 30, 0), (0, 0, 30)])
 def test_convergence_from_30_degrees_and_5_m(euler_error_deg):
     """Mocap (200 Hz, 1 mm) and heading (50 Hz, 0.5°), IMU biases 0.6-1.1°/s and 0.1-0.2 m/s^2 not
@@ -600,17 +614,9 @@ def test_convergence_from_30_degrees_and_5_m(euler_error_deg):
     (0.03°/s, <5% of the biases) and 0.01 m/s^2 (<10%; measured at most 1.2e-4 rad/s and 2.1e-3
     m/s^2)."""
     truth, meas_imu, run, x0 = _convergence_run(euler_error_deg, align_s=3.0)
-    err = output_errors(run, truth)
     assert np.degrees(np.linalg.norm(quat_log(quat_multiply(quat_conjugate(x0[2]), truth.q[0])))) > 29.0
     assert np.linalg.norm(x0[0] - truth.p[0]) == pytest.approx(5.0)
-    after = truth.t >= 6.0
-    assert np.degrees(err["att"][after]).max() < 1.0
-    assert err["p"][after].max() < 0.1
-    assert run.es.rejected.sum() == 0
-    b_g = run.log[-1, [COL[f"est_b_g_{a}_radps"] for a in "xyz"]]
-    b_a = run.log[-1, [COL[f"est_b_a_{a}_mps2"] for a in "xyz"]]
-    assert np.abs(b_g - meas_imu.b_g[-1]).max() < 5e-4
-    assert np.abs(b_a - meas_imu.b_a[-1]).max() < 0.01
+    _assert_converged(truth, meas_imu, run)
 
 
 def test_without_alignment_a_55_degree_start_is_lost():
@@ -948,15 +954,7 @@ def test_convergence_at_the_filter_rate(euler_error_deg):
     1.3e-3 m/s^2). The heading's prediction is taken back by its rate over the up to 10 ms between
     its sample and the filter's step."""
     truth, meas_imu, run, _ = _convergence_run(euler_error_deg, align_s=3.0, filter_rate_hz=FILTER_HZ)
-    err = output_errors(run, truth)
-    after = truth.t >= 6.0
-    assert np.degrees(err["att"][after]).max() < 1.0
-    assert err["p"][after].max() < 0.1
-    assert run.es.rejected.sum() == 0
-    b_g = run.log[-1, [COL[f"est_b_g_{a}_radps"] for a in "xyz"]]
-    b_a = run.log[-1, [COL[f"est_b_a_{a}_mps2"] for a in "xyz"]]
-    assert np.abs(b_g - meas_imu.b_g[-1]).max() < 5e-4
-    assert np.abs(b_a - meas_imu.b_a[-1]).max() < 0.01
+    _assert_converged(truth, meas_imu, run)
 
 
 def test_delayed_horizon_at_the_filter_rate():
