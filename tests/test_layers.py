@@ -20,7 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("analysis",),
     ("sim",),
     ("sweep", "sitl", "replay", "experiments"),
-    ("tune", "rl"),
+    ("tune", "rl", "identify"),
     ("bench",),
     ("cli",),
     ("_entry",),

@@ -34,6 +34,7 @@ __all__ = [
     "euler_rate_matrix_inv",
     "euler_rate_matrix_inv_core",
     "euler_rates_core",
+    "frd_to_flu",
     "ned_to_enu",
     "quat_conjugate",
     "quat_derivative",
@@ -354,6 +355,12 @@ def enu_to_ned(v_enu: np.ndarray) -> np.ndarray:
 def ned_to_enu(v_ned: np.ndarray) -> np.ndarray:
     """A world vector from NED to ENU (the map is its own inverse)."""
     return np.asarray(v_ned, dtype=float) @ _ENU_TO_NED.T
+
+
+def frd_to_flu(v_body: np.ndarray) -> np.ndarray:
+    """A body vector from FRD (autopilot convention) to FLU (this package's B), or back: ``y`` and
+    ``z`` change sign (the map is its own inverse)."""
+    return np.asarray(v_body, dtype=float) * np.array([1.0, -1.0, -1.0])
 
 
 def quat_flu_enu_to_frd_ned(q_WB: np.ndarray) -> np.ndarray:

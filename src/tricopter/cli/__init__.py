@@ -24,12 +24,12 @@ import numpy as np
 from .._stdio import reopen_closed_streams
 from .._version import __version__
 from ..errors import Interrupted, TricopterError
-from . import bench, experiments, models, replay, runs, sitl, sweeps, tune
+from . import bench, experiments, identify, models, replay, runs, sitl, sweeps, tune
 from .common import EXIT_BROKEN_PIPE, EXIT_ELSEWHERE, EXIT_INTERRUPTED, EXIT_USAGE, note
 
 __all__ = ["build_parser", "main"]
 
-_GROUPS = (runs, models, experiments, sweeps, tune, sitl, replay, bench)
+_GROUPS = (runs, models, experiments, sweeps, tune, identify, sitl, replay, bench)
 """The command groups, in the order of the help."""
 
 

@@ -42,6 +42,7 @@ __all__ = [
     "Mount",
     "derivatives",
     "derivatives_into",
+    "derivatives_work_into",
     "drag_wrench",
     "rk4_step",
     "rk4_step_into",
@@ -194,6 +195,13 @@ def derivatives_into(x, u, p, ext, mount, out):
     out : numpy.ndarray, shape (STATE_SIZE,)
     """
     _stages(x, u, p, ext, 0.0, mount, 1, np.empty((5, x.shape[0])), out)
+
+
+@nb.njit(cache=True, inline="always")
+def derivatives_work_into(x, u, p, ext, mount, out, work):
+    """:func:`derivatives_into` with the caller's ``(5, STATE_SIZE)`` scratch ``work``, for a
+    loop that evaluates the derivative at every step and should not allocate."""
+    _stages(x, u, p, ext, 0.0, mount, 1, work, out)
 
 
 @nb.njit(cache=True)

@@ -1,0 +1,308 @@
+"""An ArduPilot DataFlash log (``.BIN``, read with pymavlink's DFReader) as a :class:`FlightLog`.
+
+What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
+
+- ``IMU`` (instance 0): ``GyrX..Z`` (rad/s) and ``AccX..Z`` (m/s²), body FRD to FLU; its times
+  are the log's time grid;
+- ``RCOU``: the PWM of every output, held from each record to the next, turned into the plant's
+  command by ArduPilot's own output model and the log's parameters (the motors on the
+  ``SERVOn_FUNCTION`` 33, 34, 36 channels through ``MOT_PWM_MIN/MAX``, ``MOT_SPIN_MIN/MAX`` and
+  ``MOT_THST_EXPO``; the tail servo on function 39 through ``SERVOn_MIN/TRIM/MAX/REVERSED`` and
+  ``MOT_YAW_SV_ANGLE``: :func:`~tricopter.sitl.pwm.command_from_pwm_into`, the bridge's model);
+- ``ATT`` (roll, pitch, yaw in degrees, NED/FRD) and ``XKF1`` core 0 (``VN, VE, VD``) for the
+  segments' restarts, interpolated to the IMU's times;
+- ``MODE`` and ``SIDS``: when SystemID (mode 25) ran, on which axis, how hard and over which band;
+- ``PARM``: every parameter; ``INS_GYRO_FILTER`` and ``INS_ACCEL_FILTER`` are the low-pass cut-offs
+  the logged IMU went through.
+
+The vehicle is airborne while armed with the vertical specific force above half of gravity and
+the estimated height more than 0.3 m above the take-off point.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..params import VehicleParams
+from ..rotation import frd_to_flu, ned_to_enu, quat_frd_ned_to_flu_enu, quat_from_euler
+from ..sim.sitl_table import SitlConfig
+from ..sitl.pwm import command_from_pwm_into, pwm_record
+from ..state import INPUT_SIZE
+from .errors import LogError
+from .flight_log import FlightLog
+
+__all__ = ["DATAFLASH_MAGIC", "SYSTEMID_MODE", "is_dataflash", "read_dataflash"]
+
+DATAFLASH_MAGIC = b"\xa3\x95"
+"""The first two bytes of every DataFlash message."""
+SYSTEMID_MODE = 25
+_MOTOR_FUNCTIONS = (33, 34, 36)
+_TILT_FUNCTION = 39
+_NEEDED = ("IMU", "RCOU", "ATT", "XKF1", "PARM")
+_SID_AXES = {
+    1: "input roll", 2: "input pitch", 3: "input yaw", 4: "recovery roll", 5: "recovery pitch", 6: "recovery yaw",
+    7: "rate roll", 8: "rate pitch", 9: "rate yaw", 10: "mixer roll", 11: "mixer pitch", 12: "mixer yaw",
+    13: "mixer thrust",
+}  # fmt: skip
+
+
+def is_dataflash(path: Path) -> bool:
+    """Whether ``path`` is a file that starts like a DataFlash log."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(2) == DATAFLASH_MAGIC
+    except OSError:
+        return False
+
+
+def _collect(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, float]]:
+    from pymavlink import DFReader
+
+    fields = {
+        "IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"),
+        "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"),
+        "XKF1": ("TimeUS", "C", "VN", "VE", "VD", "PD"),
+        "MODE": ("TimeUS", "ModeNum"),
+        "SIDS": ("TimeUS", "Ax", "Mag", "FSt", "FSp", "TR"),
+        "EV": ("TimeUS", "Id"),
+    }
+    rows: dict[str, list] = {k: [] for k in (*fields, "RCOU")}
+    rcou_names: list[str] | None = None
+    try:
+        reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
+    except Exception as exc:
+        raise LogError(str(path), f"cannot be read as a DataFlash log ({type(exc).__name__}: {exc})") from None
+    try:
+        while True:
+            try:
+                m = reader.recv_match(type=[*fields, "RCOU"])
+            except Exception as exc:
+                raise LogError(str(path), f"is damaged: DFReader stopped with {type(exc).__name__}: {exc}") from None
+            if m is None:
+                break
+            kind = m.get_type()
+            if kind == "RCOU":
+                if rcou_names is None:
+                    rcou_names = [c for c in m.get_fieldnames() if c.startswith("C") and c[1:].isdigit()]
+                rows["RCOU"].append([m.TimeUS, *(getattr(m, c) for c in rcou_names)])
+            else:
+                rows[kind].append([getattr(m, f, math.nan) for f in fields[kind]])
+        params = {str(k): float(v) for k, v in reader.params.items()}
+    finally:
+        reader.close() if hasattr(reader, "close") else None
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for kind, data in rows.items():
+        names = fields.get(kind) or ("TimeUS", *(rcou_names or ()))
+        a = np.array(data, dtype=float).reshape(-1, len(names))
+        out[kind] = {n: a[:, i] for i, n in enumerate(names)}
+    if rcou_names:
+        out["RCOU"]["channels"] = np.array([int(c[1:]) for c in rcou_names])
+    return out, params
+
+
+def _param(params: dict[str, float], name: str, source: str, lo: float, hi: float) -> float:
+    if name not in params:
+        raise LogError(source, f"lacks the parameter {name} (the log's PARM messages)")
+    v = params[name]
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise LogError(source, f"has {name} = {v:g}, outside [{lo:g}, {hi:g}]")
+    return v
+
+
+def _channel_of(params: dict[str, float], function: int) -> int | None:
+    for name, value in params.items():
+        if name.startswith("SERVO") and name.endswith("_FUNCTION") and int(value) == function:
+            middle = name[5:-9]
+            if middle.isdigit():
+                return int(middle)
+    return None
+
+
+def output_model(params: dict[str, float], source: str) -> SitlConfig:
+    """The ``[sitl]`` output model of the log's parameters (motor and servo channels, PWM ranges,
+    thrust curve); the message names the parameter that is missing or out of range."""
+    motors = []
+    for f in _MOTOR_FUNCTIONS:
+        ch = _channel_of(params, f)
+        if ch is None:
+            raise LogError(source, f"has no output with SERVOn_FUNCTION = {f} (a tricopter's motors are 33, 34 and 36)")
+        motors.append(ch)
+    servo = _channel_of(params, _TILT_FUNCTION)
+    if servo is None:
+        raise LogError(source, f"has no output with SERVOn_FUNCTION = {_TILT_FUNCTION} (the tail's tilt servo)")
+    pwm_min = _param(params, "MOT_PWM_MIN", source, 0.0, 2200.0)
+    pwm_max = _param(params, "MOT_PWM_MAX", source, 0.0, 2200.0)
+    if pwm_min == 0.0 or pwm_max <= pwm_min:
+        raise LogError(
+            source,
+            f"has MOT_PWM_MIN = {pwm_min:g}, MOT_PWM_MAX = {pwm_max:g}: give the ESCs' range "
+            "(MOT_PWM_MIN < MOT_PWM_MAX, both set)",
+        )
+    spin_min = _param(params, "MOT_SPIN_MIN", source, 0.0, 0.5)
+    spin_max = _param(params, "MOT_SPIN_MAX", source, 0.6, 1.0)
+    s_min = _param(params, f"SERVO{servo}_MIN", source, 500.0, 2200.0)
+    s_trim = _param(params, f"SERVO{servo}_TRIM", source, 500.0, 2200.0)
+    s_max = _param(params, f"SERVO{servo}_MAX", source, 500.0, 2200.0)
+    if not s_min < s_trim < s_max:
+        raise LogError(
+            source, f"has SERVO{servo}_MIN/TRIM/MAX = {s_min:g}/{s_trim:g}/{s_max:g}: needs MIN < TRIM < MAX"
+        )
+    return SitlConfig(
+        motor_channels=(motors[0], motors[1], motors[2]),
+        servo_channel=servo,
+        pwm_min_us=pwm_min,
+        pwm_max_us=pwm_max,
+        thrust_expo=_param(params, "MOT_THST_EXPO", source, -1.0, 1.0),
+        spin_min=spin_min,
+        spin_max=spin_max,
+        servo_min_us=s_min,
+        servo_trim_us=s_trim,
+        servo_max_us=s_max,
+        servo_reversed=bool(_param(params, f"SERVO{servo}_REVERSED", source, 0.0, 1.0)),
+    )
+
+
+def _held(t_from: np.ndarray, values: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    """``values`` of the latest record at or before each ``t_to`` (the first before any)."""
+    i = np.clip(np.searchsorted(t_from, t_to, side="right") - 1, 0, t_from.size - 1)
+    return values[i]
+
+
+def _interp(t_from: np.ndarray, values: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.interp(t_to, t_from, values[:, j]) for j in range(values.shape[1])])
+
+
+def _unwrap_deg(a: np.ndarray) -> np.ndarray:
+    return np.degrees(np.unwrap(np.radians(a)))
+
+
+def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
+    """The :class:`FlightLog` of a DataFlash log of ``vehicle`` (its rotor speed limit scales the
+    motors' command; see the module docstring for what is read).
+
+    Raises
+    ------
+    LogError
+        Unreadable, a message or a parameter missing, the outputs not those of a tricopter, or no
+        flight in the log.
+    """
+    p = Path(path)
+    source = str(p)
+    if not p.is_file():
+        raise LogError(source, "does not exist or is not a file")
+    if not is_dataflash(p):
+        raise LogError(source, "is not a DataFlash log (a .BIN file starts with the bytes A3 95)")
+    data, params = _collect(p)
+    missing = [k for k in _NEEDED if k != "PARM" and data[k]["TimeUS"].size == 0]
+    if not params:
+        missing.append("PARM")
+    if missing:
+        hint = {
+            "IMU": "LOG_BITMASK bit 7 (IMU)",
+            "RCOU": "LOG_BITMASK bit 10 (RCOUT)",
+            "ATT": "LOG_BITMASK bit 0",
+            "XKF1": "EKF3",
+            "PARM": "a log from boot",
+        }
+        raise LogError(source, "lacks the messages " + ", ".join(f"{m} ({hint[m]})" for m in missing))
+    imu = data["IMU"]
+    keep = imu["I"] == 0 if np.any(np.isfinite(imu["I"])) else np.ones(imu["TimeUS"].size, bool)
+    t = imu["TimeUS"][keep] * 1e-6
+    order = np.argsort(t, kind="stable")
+    t = t[order]
+    unique = np.concatenate([[True], np.diff(t) > 0.0])
+    idx = np.flatnonzero(keep)[order][unique]
+    t = t[unique]
+    if t.size < 100:
+        raise LogError(source, f"has {t.size} IMU samples; needs at least 100")
+    gyro = frd_to_flu(np.column_stack([imu[c][idx] for c in ("GyrX", "GyrY", "GyrZ")]))
+    accel = frd_to_flu(np.column_stack([imu[c][idx] for c in ("AccX", "AccY", "AccZ")]))
+
+    model = output_model(params, source)
+    rc = data["RCOU"]
+    channels = rc["channels"]
+    needed = [*model.motor_channels, model.servo_channel]
+    absent = [c for c in needed if c not in channels]
+    if absent:
+        raise LogError(
+            source,
+            f"logs the outputs {channels.min()}-{channels.max()} in RCOU; the vehicle's are {needed} "
+            f"(channels {absent} missing)",
+        )
+    pwm = np.zeros((rc["TimeUS"].size, int(max(needed))))
+    for c in needed:
+        pwm[:, c - 1] = rc[f"C{c}"]
+    tilt_max = math.radians(_param(params, "MOT_YAW_SV_ANGLE", source, 5.0, 80.0))
+    sp = pwm_record(model, vehicle.rotor.speed_max_radps, tilt_max)
+    t_rc = rc["TimeUS"] * 1e-6
+    u_rc = np.empty((t_rc.size, INPUT_SIZE))
+    for k in range(t_rc.size):
+        command_from_pwm_into(sp, pwm[k], u_rc[k])
+    command = _held(t_rc, u_rc, t)
+
+    att = data["ATT"]
+    t_att = att["TimeUS"] * 1e-6
+    euler_ned = np.radians(np.column_stack([att["Roll"], att["Pitch"], _unwrap_deg(att["Yaw"])]))
+    q_ned = quat_from_euler(euler_ned)
+    q = _interp(t_att, q_ned, t)  # neighbouring records: a normalised blend is the slerp to first order
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q = quat_frd_ned_to_flu_enu(q)
+
+    ekf = data["XKF1"]
+    core0 = ekf["C"] == 0
+    t_ekf = ekf["TimeUS"][core0] * 1e-6
+    v = ned_to_enu(_interp(t_ekf, np.column_stack([ekf["VN"][core0], ekf["VE"][core0], ekf["VD"][core0]]), t))
+    height = -np.interp(t, t_ekf, ekf["PD"][core0])
+
+    armed = _armed(data, t)
+    ground = height[armed][0] if armed.any() else 0.0
+    airborne = armed & (accel[:, 2] > 0.5 * 9.80665) & (height - ground > 0.3)
+    if not airborne.any():
+        raise LogError(source, "holds no flight: never armed and more than 0.3 m above its take-off point with thrust")
+    cut = params.get("INS_GYRO_FILTER", 0.0)
+    return FlightLog(
+        source=source,
+        t_s=t,
+        gyro_B_radps=gyro,
+        accel_B_mps2=accel,
+        q_WB=q,
+        v_W_mps=v,
+        command=command,
+        airborne=airborne,
+        imu_window_s=0.0,
+        gyro_filter_hz=float(cut),
+        accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)),
+        params=params,
+        excitation=_excitation(data),
+    )
+
+
+def _armed(data, t: np.ndarray) -> np.ndarray:
+    """Armed at each time: from the ARMED (10) and DISARMED (11) events; armed throughout when the
+    log has no events."""
+    ev = data["EV"]
+    if ev["TimeUS"].size == 0:
+        return np.ones(t.size, bool)
+    state = np.zeros(t.size, bool)
+    te, ids = ev["TimeUS"] * 1e-6, ev["Id"]
+    marks = [(ti, i == 10) for ti, i in zip(te, ids, strict=True) if i in (10, 11)]
+    if not marks:
+        return np.ones(t.size, bool)
+    tm = np.array([m[0] for m in marks])
+    on = np.array([m[1] for m in marks])
+    i = np.searchsorted(tm, t, side="right") - 1
+    state[i >= 0] = on[i[i >= 0]]
+    return state
+
+
+def _excitation(data) -> tuple[str, ...]:
+    """What SystemID flew: one line per SIDS record (axis, magnitude, band, time)."""
+    s = data["SIDS"]
+    out = []
+    for k in range(s["TimeUS"].size):
+        axis = _SID_AXES.get(int(s["Ax"][k]), f"axis {int(s['Ax'][k])}")
+        out.append(f"SystemID {axis}, magnitude {s['Mag'][k]:g}, {s['FSt'][k]:g}-{s['FSp'][k]:g} Hz, {s['TR'][k]:g} s")
+    return tuple(out)

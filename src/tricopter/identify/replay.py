@@ -1,0 +1,162 @@
+"""The logged commands flown through the truth plant, segment by segment, compiled.
+
+Output error needs the model's body rates and specific force at every logged sample for a
+candidate vehicle. The plant (:func:`~tricopter.dynamics.integrate.plant_step_into`, the one
+implementation) is flown through the whole log with the logged command held from each sample to
+the next. The actuator states (rotor speeds, tilt) run on through the whole log: they depend on
+the commands only. The rigid body is restarted at the start of every segment from the log's own
+attitude, velocity and body rates, so the open-loop integration of the rates (a free vehicle's
+rates integrate the torque) never runs longer than one segment.
+
+The outputs are what an IMU at the centre of mass reads, as the project's flight sensors and the
+ArduPilot bridge compute it: over each plant step ``i`` of length ``dt`` (from ``x_{i-1}`` to
+``x_i``),
+
+1. ``w_i = x_i[W_B]`` (rad/s, B), the rates at its end;
+2. ``f_i = R(q_mid)^T ((v_i - v_{i-1}) / dt + g e_z)`` (m/s², B), the mean specific force in
+   the body axes at its middle (``q_mid`` the normalised mean of its end quaternions);
+3. a sample is the mean of 1-2 over the steps of its window (``window_s``, an IMU's period); at
+   the first sample flown, the values at it (``v_dot`` from the plant's derivative).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..dynamics.integrate import plant_step_into
+from ..dynamics.plant import Mount, derivatives_work_into
+from ..rotation import rotmat_core
+from ..state import Q_WB, STATE_SIZE, V_W, W_B
+
+__all__ = ["BODY_SIZE", "replay_outputs_into"]
+
+BODY_SIZE = 10
+"""A segment's restart values: ``[v_W (3), q_WB (4), w_B (3)]``."""
+_V, _Q, _W = V_W.start, Q_WB.start, W_B.start
+_FREE = int(Mount.FREE)
+_NO_GROUND = -1e300
+
+
+@nb.njit(cache=True, error_model="numpy", nogil=True)
+def replay_outputs_into(p, x_start, t_s, u, max_step_s, window_s, seg_start, seg_body, out_w, out_f):
+    """Fly the plant ``p`` (a VEHICLE record) through the log and write its outputs.
+
+    Parameters
+    ----------
+    p : numpy.record
+        The candidate vehicle.
+    x_start : numpy.ndarray, shape (STATE_SIZE,)
+        The state at sample 0 (its actuator part is used; the body is set by segment 0).
+    t_s : numpy.ndarray, shape (n,)
+        Sample times, increasing.
+    u : numpy.ndarray, shape (n, 4)
+        The command held from ``t_s[k]`` to ``t_s[k + 1]``.
+    max_step_s : float
+        Longest RK4 step: a sample interval is split into equal steps no longer than this.
+    window_s : float
+        The outputs are the means over the steps of the last ``window_s`` before each sample (an
+        IMU's sample is the mean over its period); 0 for the values at the sample.
+    seg_start : numpy.ndarray of int, shape (S,)
+        Increasing sample indices where the body restarts, ``seg_start[0]`` the first sample flown.
+    seg_body : numpy.ndarray, shape (S, BODY_SIZE)
+        The restart values (:data:`BODY_SIZE`).
+    out_w, out_f : numpy.ndarray, shape (n, 3)
+        Body rates and specific force at each sample from ``seg_start[0]`` on (earlier rows are
+        left alone).
+
+    Returns
+    -------
+    int
+        The number of samples written without a non-finite state (``n - seg_start[0]`` when all).
+    """
+    n = t_s.shape[0]
+    x = x_start.copy()
+    x_new = np.empty(STATE_SIZE)
+    work = np.empty((5, STATE_SIZE))
+    d = np.empty(STATE_SIZE)
+    ext = np.zeros(9)
+    s = 0
+    n_seg = seg_start.shape[0]
+    first = seg_start[0]
+    acc = np.empty(6)
+    v0 = np.empty(3)
+    q0 = np.empty(4)
+    for k in range(first, n):
+        for i in range(6):
+            acc[i] = 0.0
+        n_acc = 0
+        if k > first:
+            h = t_s[k] - t_s[k - 1]
+            m = max(1, math.ceil(h / max_step_s - 1e-9))
+            dt = h / m
+            n_avg = min(m, max(1, round(window_s / dt)))
+            for j in range(m):
+                for i in range(3):
+                    v0[i] = x[_V + i]
+                for i in range(4):
+                    q0[i] = x[_Q + i]
+                finite, _impact = plant_step_into(x, u[k - 1], p, ext, dt, _FREE, _NO_GROUND, x_new, work)
+                if not finite:
+                    return k - first
+                if j >= m - n_avg:
+                    _step_outputs_add(x, v0, q0, dt, p.gravity_mps2, acc)
+                    n_acc += 1
+        if s < n_seg and k == seg_start[s]:
+            b = seg_body[s]
+            for i in range(3):
+                x[_V + i] = b[i]
+                x[_W + i] = b[7 + i]
+            for i in range(4):
+                x[_Q + i] = b[3 + i]
+            s += 1
+        if n_acc == 0:  # the first sample: the values at it
+            derivatives_work_into(x, u[k], p, ext, _FREE, d, work)
+            _specific_force_add(
+                x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3], d[_V], d[_V + 1], d[_V + 2] + p.gravity_mps2, acc
+            )
+            for i in range(3):
+                acc[i] += x[_W + i]
+            n_acc = 1
+        inv = 1.0 / n_acc
+        for i in range(3):
+            out_w[k, i] = acc[i] * inv
+            out_f[k, i] = acc[3 + i] * inv
+    return n - first
+
+
+@nb.njit(cache=True, inline="always")
+def _specific_force_add(qw, qx, qy, qz, ax, ay, az, acc):
+    """Add ``R(q)^T a`` to ``acc[3:6]``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(qw, qx, qy, qz)
+    acc[3] += r00 * ax + r10 * ay + r20 * az
+    acc[4] += r01 * ax + r11 * ay + r21 * az
+    acc[5] += r02 * ax + r12 * ay + r22 * az
+
+
+@nb.njit(cache=True, inline="always")
+def _step_outputs_add(x, v0, q0, dt, g, acc):
+    """Add one plant step's IMU values (module docstring, 1-2) to ``acc``: the rates at its end,
+    the mean specific force over it in the body axes at its middle."""
+    inv_dt = 1.0 / dt
+    qw, qx, qy, qz = (
+        0.5 * (q0[0] + x[_Q]),
+        0.5 * (q0[1] + x[_Q + 1]),
+        0.5 * (q0[2] + x[_Q + 2]),
+        0.5 * (q0[3] + x[_Q + 3]),
+    )
+    inv_n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    _specific_force_add(
+        qw * inv_n,
+        qx * inv_n,
+        qy * inv_n,
+        qz * inv_n,
+        (x[_V] - v0[0]) * inv_dt,
+        (x[_V + 1] - v0[1]) * inv_dt,
+        (x[_V + 2] - v0[2]) * inv_dt + g,
+        acc,
+    )
+    for i in range(3):
+        acc[i] += x[_W + i]

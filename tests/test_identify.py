@@ -1,0 +1,237 @@
+"""Identification from a flight log: the replay's IMU is the flight sensors' own, a mis-labelled
+vehicle's parameters are found again from a noisy flight, the command writes what it says, and a
+log that cannot be used is refused with what is missing."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tricopter.identify import LogError, flight_log_from_run, identify, read_log
+from tricopter.identify.fit import UNKNOWNS, segments
+from tricopter.identify.replay import replay_outputs_into
+from tricopter.params import load_vehicle
+from tricopter.sim.results import SimResult
+from tricopter.sim.run import run_scenario
+from tricopter.sim.scenario import scenario_from_table
+from tricopter.state import Q_WB, V_W, W_B
+
+from corpus import assert_refused, cli, files
+
+TRUTH = load_vehicle("jin2017")
+
+
+def doublets(duration_s: float, per_axis: int) -> tuple[list[dict], float]:
+    """Doublets on roll, pitch, yaw and altitude (absolute set points), ``per_axis`` of each."""
+    steps, t = [], 1.5
+    for axis, amp, base in (("roll_deg", 8.0, 0.0), ("pitch_deg", 8.0, 0.0), ("yaw_deg", 10.0, 0.0), ("altitude_m", 0.2, 2.0)):
+        for k in range(per_axis):
+            w = 0.25 + 0.3 * k
+            steps += [
+                {"time_s": t, axis: base + amp},
+                {"time_s": t + w, axis: base - amp},
+                {"time_s": t + 2 * w, axis: base},
+            ]
+            t += 2 * w + 0.5
+    return [s for s in steps if s["time_s"] < duration_s], t
+
+
+def sysid_table(duration_s: float = 16.0, noiseless: bool = False, per_axis: int = 2) -> dict:
+    steps, _ = doublets(duration_s, per_axis)
+    sensors = {"kind": "flight", "position": {"source": "mocap"}}
+    if noiseless:
+        sensors["noiseless"] = True
+    return {
+        "description": "doublets for identification",
+        "duration_s": duration_s,
+        "dt_s": 0.001,
+        "control_rate_hz": 500,
+        "seed": 5,
+        "mount": "free",
+        "vehicle": {"preset": "jin2017"},
+        "controller": {"kind": "cascaded_pid"},
+        "reference": {"altitude_m": 2.0, "smoothing_s": 0.03, "steps": steps},
+        "initial": {"position_m": [0.0, 0.0, 2.0]},
+        "sensors": sensors,
+        "estimator": {"kind": "eskf"},
+    }
+
+
+def _fly(table: dict, out):
+    result = run_scenario(scenario_from_table(table))
+    assert result.completed, result.termination
+    result.save(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def noisy_run(tmp_path_factory):
+    return _fly(sysid_table(), tmp_path_factory.mktemp("sysid") / "run")
+
+
+@pytest.fixture(scope="module")
+def clean_run(tmp_path_factory):
+    return _fly(sysid_table(8.0, noiseless=True, per_axis=1), tmp_path_factory.mktemp("sysid_clean") / "run")
+
+
+def guessed() -> "object":
+    """The jin2017 vehicle mis-labelled: every unknown off by 20-50 % (mass and geometry kept)."""
+    J = TRUTH.inertia_kgm2
+    return TRUTH.replace(
+        **{
+            "rotor.thrust_coeff_Ns2prad2": TRUTH.rotor.thrust_coeff_Ns2prad2 * 0.8,
+            "rotor.reaction_coeff_m": TRUTH.rotor.reaction_coeff_m * 1.3,
+            "rotor.time_constant_s": TRUTH.rotor.time_constant_s * 0.6,
+            "servo.time_constant_s": TRUTH.servo.time_constant_s * 1.5,
+            "inertia_kgm2": [[J[0][0] * 1.4, 0, 0], [0, J[1][1] * 0.7, 0], [0, 0, J[2][2] * 1.3]],
+            "drag.quadratic_Ns2pm2": [0.01, 0.01, 0.05],
+        }
+    )
+
+
+def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
+    """Restarted from the TRUE state at each segment, the replay's body rates and specific force
+    are the flight sensors' own IMU samples (noiseless, biases removed): the IMU's mean over its
+    period, the specific force from the velocity change over each plant step."""
+    run = SimResult.load(clean_run)
+    log = flight_log_from_run(clean_run)
+    n = run.t_s.size
+    starts = np.arange(500, n - 10, 250)  # from 1 s on, as identification's lead-in
+    body = np.concatenate([run.state[starts][:, V_W], run.state[starts][:, Q_WB], run.state[starts][:, W_B]], axis=1)
+    w, f = np.zeros((n, 3)), np.zeros((n, 3))
+    done = replay_outputs_into(TRUTH.record, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f)
+    assert done == n - starts[0]
+    col = run.extra_names.index
+    gyro = run.extra[:, col("imu_gyro_B_x_radps") : col("imu_gyro_B_x_radps") + 3]
+    gyro = gyro - run.extra[:, col("imu_gyro_bias_B_x_radps") : col("imu_gyro_bias_B_x_radps") + 3]
+    accel = run.extra[:, col("imu_accel_B_x_mps2") : col("imu_accel_B_x_mps2") + 3]
+    accel = accel - run.extra[:, col("imu_accel_bias_B_x_mps2") : col("imu_accel_bias_B_x_mps2") + 3]
+    sel = slice(starts[0] + 1, None)
+    moving = np.std(gyro[sel], axis=0)
+    assert np.all(moving > 0.1)  # the doublets move every axis
+    assert np.sqrt(np.mean((gyro[sel] - w[sel]) ** 2, axis=0)).max() < 1e-4
+    assert np.sqrt(np.mean((accel[sel] - f[sel]) ** 2, axis=0)).max() < 2e-3
+    # a vehicle off by 20 % reads differently: the comparison can fail
+    v = guessed().record
+    replay_outputs_into(v, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f)
+    assert np.sqrt(np.mean((gyro[sel] - w[sel]) ** 2, axis=0)).max() > 1e-2
+
+
+def test_segments_leave_the_lead_in_and_hold_out_every_fourth(noisy_run):
+    log = flight_log_from_run(noisy_run)
+    segs, use = segments(log, 1.0)
+    assert use[0] == 0 and np.all(use[1:] != 0)
+    assert log.t_s[segs[0, 1]] - log.t_s[segs[0, 0]] == pytest.approx(1.0, abs=0.003)
+    assert np.all(segs[1:, 0] == segs[:-1, 1])  # consecutive, no sample twice
+    assert [int(u) for u in use[1:9]] == [1, 1, 1, 2, 1, 1, 1, 2]
+
+
+def test_a_mislabelled_vehicle_is_found_from_a_noisy_flight(noisy_run):
+    log = flight_log_from_run(noisy_run)
+    start = guessed()
+    said = []
+    ident = identify(log, start, progress=said.append)
+    assert any("flights of the log" in s for s in said)
+    tolerance = {"b": 0.01, "J_xx": 0.01, "J_yy": 0.01, "J_zz": 0.02, "tau_motor": 0.02, "tau_servo": 0.05, "c": 0.05}
+    for u in UNKNOWNS:
+        e = ident.estimate(u.name)
+        truth = u.get(TRUTH)
+        assert e.start == pytest.approx(u.get(start))
+        if u.name in tolerance:
+            assert e.determined, e
+            assert abs(e.value / truth - 1.0) < tolerance[u.name], (e, truth)
+            assert abs(e.value - truth) <= 2.0 * e.sigma, (e, truth)  # inside the stated 2-sigma interval
+            assert 0.0 < e.sigma < 0.05 * truth  # and the interval says something
+    for ch in ("gyro_x", "gyro_y", "gyro_z", "accel_z"):
+        assert ident.vaf_heldout_pct[ch] > 95.0, ident.vaf_heldout_pct
+    # the identified vehicle is the vehicle file's own type, validated, with the start's mass and arms
+    v = ident.vehicle
+    assert v.mass_kg == start.mass_kg and v.geometry == start.geometry
+    assert v.rotor.thrust_coeff_Ns2prad2 == pytest.approx(ident.estimate("b").value)
+    assert np.all(np.abs(ident.correlation) <= 1.0 + 1e-9) and np.allclose(np.diag(ident.correlation), 1.0)
+
+
+def test_the_command_writes_a_vehicle_that_flies(noisy_run, tmp_path, monkeypatch, capsys):
+    guess = tmp_path / "guess.toml"
+    import tomli_w
+
+    guess.write_text(tomli_w.dumps(guessed().to_table()))
+    code, out, err = cli(["identify", str(noisy_run), "--out", "ident", "--vehicle", str(guess)], tmp_path, monkeypatch, capsys)
+    assert code == 0, err
+    d = tmp_path / "ident"
+    assert {"vehicle.toml", "report.md", "identification.json", "heldout.parquet", "heldout.png", "residuals.png", "estimates.png"} <= files(d)
+    v = load_vehicle(d / "vehicle.toml")
+    assert v.rotor.thrust_coeff_Ns2prad2 == pytest.approx(TRUTH.rotor.thrust_coeff_Ns2prad2, rel=0.01)
+    summary = json.loads((d / "identification.json").read_text())
+    assert summary["estimates"]["J_xx"]["value"] == pytest.approx(v.inertia_kgm2[0][0])
+    assert summary["vaf_heldout_pct"]["gyro_x"] > 95.0
+    report = (d / "report.md").read_text()
+    assert "| J_xx |" in report and "±" in report
+    assert "J_xx" in out and "held-out VAF" in out
+    # a scenario flies the identified vehicle file
+    table = sysid_table(1.0)
+    table["reference"]["steps"] = []
+    table["vehicle"] = {"file": str(d / "vehicle.toml")}
+    assert run_scenario(scenario_from_table(table)).completed
+
+
+def test_a_log_without_excitation_names_the_axis(tmp_path):
+    table = sysid_table(6.0)
+    table["reference"]["steps"] = [s for s in table["reference"]["steps"] if "roll_deg" in s and s["time_s"] < 5.0]
+    table["sensors"]["noiseless"] = True
+    run = _fly(table, tmp_path / "roll_only")
+    with pytest.raises(LogError) as info:
+        identify(flight_log_from_run(run), TRUTH)
+    text = str(info.value)
+    assert "no excitation on" in text and "pitch" in text and "yaw" in text and "roll (" not in text
+
+
+def test_a_log_too_short_says_how_long_it_must_be(tmp_path):
+    run = _fly(sysid_table(4.4, per_axis=1), tmp_path / "short")
+    log = flight_log_from_run(run)
+    with pytest.raises(LogError, match=r"needs at least 4 \(5 s in the air\)"):
+        identify(log, TRUTH, segment_s=1.0)
+
+
+def test_bad_logs_are_refused(tmp_path, monkeypatch, capsys, clean_run):
+    (tmp_path / "text.BIN").write_text("not a log\n")
+    (tmp_path / "truncated.BIN").write_bytes(b"\xa3\x95\x80\x80\x00")
+    (tmp_path / "empty_dir").mkdir()
+    testbed = tmp_path / "testbed"
+    SimResult.load(clean_run).with_metadata(scenario={**SimResult.load(clean_run).scenario, "mount": "testbed"}).save(testbed)
+    before = files(tmp_path)
+    cases = [
+        (["identify", "missing.BIN", "--out", "o", "--vehicle", "jin2017"], ["missing.BIN", "does not exist"]),
+        (["identify", "text.BIN", "--out", "o", "--vehicle", "jin2017"], ["text.BIN", "neither a run directory nor a DataFlash log"]),
+        (["identify", "truncated.BIN", "--out", "o", "--vehicle", "jin2017"], ["truncated.BIN"]),
+        (["identify", "truncated.BIN", "--out", "o"], ["--vehicle is needed"]),
+        (["identify", "empty_dir", "--out", "o"], ["empty_dir", "not a run directory"]),
+        (["identify", "testbed", "--out", "o"], ["testbed", "free flight"]),
+        (["identify", str(clean_run), "--out", "o", "--segment-s", "0.1"], ["--segment-s", "0.1"]),
+        (["identify", str(clean_run), "--out", "o", "--mass-kg", "-1"], ["--mass-kg", "-1"]),
+        (["identify", str(clean_run), "--out", "o", "--vehicle", "nosuch"], ["nosuch"]),
+    ]
+    for argv, needles in cases:
+        code, _, err = cli(argv, tmp_path, monkeypatch, capsys)
+        assert_refused(code, err, needles, before, tmp_path)
+
+
+def test_a_run_without_flight_sensors_names_what_to_add(tmp_path):
+    table = sysid_table(2.0)
+    del table["sensors"], table["estimator"]
+    table["reference"]["steps"] = []
+    run = _fly(table, tmp_path / "testbed_sensors")
+    with pytest.raises(LogError, match=r"flight sensors"):
+        read_log(run)
+
+
+def test_frd_flu_conversion_is_its_own_inverse():
+    from tricopter.rotation import frd_to_flu
+
+    v = np.array([[1.0, 2.0, 3.0], [-0.5, 0.0, 9.81]])
+    assert np.allclose(frd_to_flu(frd_to_flu(v)), v)
+    assert np.allclose(frd_to_flu([0.0, 0.0, -9.81]), [0.0, 0.0, 9.81])  # an IMU at rest, FRD -> FLU
+    assert math.isclose(float(frd_to_flu([1.0, 1.0, 1.0])[0]), 1.0)
