@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALLEST = {
     "bench_parts.py": ["--calls", "1000"],
     "bench_rl.py": ["--seconds", "0.02", "--out", "{tmp}"],
+    "bench_identify.py": ["--seconds", "24"],
     "bench_tune.py": ["--kinds", "pid", "--trials", "2", "--runs", "2"],
 }
 

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from corpus import assert_refused, cli, files
 from tricopter.identify import LogError, flight_log_from_run, identify, read_log
 from tricopter.identify.fit import UNKNOWNS, segments
 from tricopter.identify.replay import replay_outputs_into
@@ -19,15 +20,18 @@ from tricopter.sim.run import run_scenario
 from tricopter.sim.scenario import scenario_from_table
 from tricopter.state import Q_WB, V_W, W_B
 
-from corpus import assert_refused, cli, files
-
 TRUTH = load_vehicle("jin2017")
 
 
 def doublets(duration_s: float, per_axis: int) -> tuple[list[dict], float]:
     """Doublets on roll, pitch, yaw and altitude (absolute set points), ``per_axis`` of each."""
     steps, t = [], 1.5
-    for axis, amp, base in (("roll_deg", 8.0, 0.0), ("pitch_deg", 8.0, 0.0), ("yaw_deg", 10.0, 0.0), ("altitude_m", 0.2, 2.0)):
+    for axis, amp, base in (
+        ("roll_deg", 8.0, 0.0),
+        ("pitch_deg", 8.0, 0.0),
+        ("yaw_deg", 10.0, 0.0),
+        ("altitude_m", 0.2, 2.0),
+    ):
         for k in range(per_axis):
             w = 0.25 + 0.3 * k
             steps += [
@@ -77,7 +81,7 @@ def clean_run(tmp_path_factory):
     return _fly(sysid_table(8.0, noiseless=True, per_axis=1), tmp_path_factory.mktemp("sysid_clean") / "run")
 
 
-def guessed() -> "object":
+def guessed() -> object:
     """The jin2017 vehicle mis-labelled: every unknown off by 20-50 % (mass and geometry kept)."""
     J = TRUTH.inertia_kgm2
     return TRUTH.replace(
@@ -102,7 +106,9 @@ def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
     starts = np.arange(500, n - 10, 250)  # from 1 s on, as identification's lead-in
     body = np.concatenate([run.state[starts][:, V_W], run.state[starts][:, Q_WB], run.state[starts][:, W_B]], axis=1)
     w, f = np.zeros((n, 3)), np.zeros((n, 3))
-    done = replay_outputs_into(TRUTH.record, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f)
+    done = replay_outputs_into(
+        TRUTH.record, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f
+    )
     assert done == n - starts[0]
     col = run.extra_names.index
     gyro = run.extra[:, col("imu_gyro_B_x_radps") : col("imu_gyro_B_x_radps") + 3]
@@ -159,10 +165,20 @@ def test_the_command_writes_a_vehicle_that_flies(noisy_run, tmp_path, monkeypatc
     import tomli_w
 
     guess.write_text(tomli_w.dumps(guessed().to_table()))
-    code, out, err = cli(["identify", str(noisy_run), "--out", "ident", "--vehicle", str(guess)], tmp_path, monkeypatch, capsys)
+    code, out, err = cli(
+        ["identify", str(noisy_run), "--out", "ident", "--vehicle", str(guess)], tmp_path, monkeypatch, capsys
+    )
     assert code == 0, err
     d = tmp_path / "ident"
-    assert {"vehicle.toml", "report.md", "identification.json", "heldout.parquet", "heldout.png", "residuals.png", "estimates.png"} <= files(d)
+    assert {
+        "vehicle.toml",
+        "report.md",
+        "identification.json",
+        "heldout.parquet",
+        "heldout.png",
+        "residuals.png",
+        "estimates.png",
+    } <= files(d)
     v = load_vehicle(d / "vehicle.toml")
     assert v.rotor.thrust_coeff_Ns2prad2 == pytest.approx(TRUTH.rotor.thrust_coeff_Ns2prad2, rel=0.01)
     summary = json.loads((d / "identification.json").read_text())
@@ -201,11 +217,16 @@ def test_bad_logs_are_refused(tmp_path, monkeypatch, capsys, clean_run):
     (tmp_path / "truncated.BIN").write_bytes(b"\xa3\x95\x80\x80\x00")
     (tmp_path / "empty_dir").mkdir()
     testbed = tmp_path / "testbed"
-    SimResult.load(clean_run).with_metadata(scenario={**SimResult.load(clean_run).scenario, "mount": "testbed"}).save(testbed)
+    SimResult.load(clean_run).with_metadata(scenario={**SimResult.load(clean_run).scenario, "mount": "testbed"}).save(
+        testbed
+    )
     before = files(tmp_path)
     cases = [
         (["identify", "missing.BIN", "--out", "o", "--vehicle", "jin2017"], ["missing.BIN", "does not exist"]),
-        (["identify", "text.BIN", "--out", "o", "--vehicle", "jin2017"], ["text.BIN", "neither a run directory nor a DataFlash log"]),
+        (
+            ["identify", "text.BIN", "--out", "o", "--vehicle", "jin2017"],
+            ["text.BIN", "neither a run directory nor a DataFlash log"],
+        ),
         (["identify", "truncated.BIN", "--out", "o", "--vehicle", "jin2017"], ["truncated.BIN"]),
         (["identify", "truncated.BIN", "--out", "o"], ["--vehicle is needed"]),
         (["identify", "empty_dir", "--out", "o"], ["empty_dir", "not a run directory"]),

@@ -389,6 +389,43 @@ def _rl_env_steps_per_s(seconds: float) -> dict[str, Any]:
     return out
 
 
+def _identify_log(duration_s: float) -> dict[str, float]:
+    """Wall seconds to identify the jin2017 vehicle from a ``duration_s`` flight of
+    ``scenarios/sysid_doublets.toml`` (its steps beyond the end left out), starting from
+    ``scenarios/vehicles/jin2017_guess.toml``: reading the run directory and the fit; and the
+    largest error of b, J_xx, J_yy, J_zz and the motor time constant (%)."""
+
+    from .identify import identify, read_log
+    from .identify.fit import UNKNOWNS
+    from .params import load_vehicle, read_toml
+    from .sim.run import run_scenario
+    from .sim.scenario import scenario_from_table
+
+    root = Path(__file__).resolve().parents[2] / "scenarios"
+    table = read_toml(root / "sysid_doublets.toml")
+    table["duration_s"] = duration_s
+    table["reference"]["steps"] = [st for st in table["reference"]["steps"] if st["time_s"] < duration_s]
+    result = run_scenario(scenario_from_table(table, base_dir=root))
+    start = load_vehicle(root / "vehicles" / "jin2017_guess.toml")
+    truth = load_vehicle("jin2017")
+    with tempfile.TemporaryDirectory() as tmp:
+        result.save(tmp)
+        t0 = time.perf_counter()
+        ident = identify(read_log(tmp), start)
+        wall = time.perf_counter() - t0
+    worst = max(
+        abs(ident.estimate(u.name).value / u.get(truth) - 1.0)
+        for u in UNKNOWNS
+        if u.name in ("b", "J_xx", "J_yy", "J_zz", "tau_motor")
+    )
+    return {
+        "log_s": duration_s,
+        "wall_s": wall,
+        "worst_error_pct": 100.0 * worst,
+        "flights_of_the_log": ident.evaluations,
+    }
+
+
 def run_bench(quick: bool = False) -> dict[str, Any]:
     """Measure and return the benchmark figures (see the module docstring)."""
     import numba
@@ -414,6 +451,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     mc_runs = 40 if quick else 1000
     mc = _monte_carlo(mc_runs) * (1000 / mc_runs)
     peak_mb = _peak_memory_mb(10000, 0.1 if quick else 1.0)
+    ident = _identify_log(20.0 if quick else 60.0)
     compile_s, cached_s = _compile_and_cached_start()
     machine = _machine_peak_gflops()
     flop = sum(FLOP_PER_STEP.values())
@@ -436,6 +474,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
         "monte_carlo_1000x200s_wall_s": mc,
         "monte_carlo_measured_runs": mc_runs,
         "peak_memory_mb_n10000": peak_mb,
+        "identify": ident,
         "compile_s": compile_s,
         "cached_start_s": cached_s,
         "flop_per_step_estimate": flop,
@@ -455,6 +494,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
             "sitl_bridge_frames_per_s": 20_000,
             "rl_env_steps_per_s_100hz_eskf_n1024": 200_000,
             "rl_env_steps_per_s_100hz_direct_n1024": 400_000,
+            "identify_60s_log_wall_s": 60.0,
         },
     }
 
@@ -495,6 +535,12 @@ def format_bench(result: dict[str, Any]) -> str:
     extra = "" if result["monte_carlo_measured_runs"] == 1000 else f" (from {result['monte_carlo_measured_runs']} runs)"
     lines.append(f"Monte Carlo 1000 x 200 s: {result['monte_carlo_1000x200s_wall_s']:.1f} s{extra}")
     lines.append(f"peak memory at N = 10000: {result['peak_memory_mb_n10000']:.0f} MB")
+    ident = result.get("identify")
+    if ident:
+        lines.append(
+            f"identify a {ident['log_s']:.0f} s log (sysid_doublets, from jin2017_guess): {ident['wall_s']:.1f} s, "
+            f"{ident['flights_of_the_log']} flights of the log, worst of b, J, tau_motor {ident['worst_error_pct']:.2f} %"
+        )
     lines.append(
         f"first run with empty cache {result['compile_s']:.1f} s; cached start {result['cached_start_s']:.2f} s"
     )

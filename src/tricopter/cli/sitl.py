@@ -35,6 +35,13 @@ def register(sub) -> None:
                    help="ArduPilot's -I instance: UDP port 9002 + 10 N (default 0)")  # fmt: skip
     p.add_argument("--out", help="serving, fly-check: output directory (default out/<scenario>)")
     p.add_argument("--arducopter", help="fly-check: the arducopter SITL program (default $ARDUPILOT_SITL)")
+    p.add_argument(
+        "--gains-for",
+        metavar="VEHICLE",
+        help="params, fly-check: add ArduCopter rate-loop gains (ATC_RAT_*) designed on this vehicle's model (a "
+        "preset or a vehicle file, e.g. what tricopter identify wrote); fly-check flies ArduPilot's own gains and "
+        "these, and compares them",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_sitl)
 
@@ -42,12 +49,13 @@ def register(sub) -> None:
 _NOT_USED = {
     "params": ("--address", "--instance", "--out"),
     "fly-check": ("--address",),
-    "serve": (),
+    "serve": ("--gains-for",),
 }
 """Options a command does not use (given, they are refused rather than ignored)."""
 _WHY = {
     "params": "it writes the parameters to stdout: redirect them to a file",
     "fly-check": "it runs the bridge and ArduCopter on 127.0.0.1; run it in `unshare -rn` to keep them off the network",
+    "serve": "ArduPilot's parameters are written by 'tricopter sitl params'",
 }
 
 
@@ -69,7 +77,7 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
             f"--arducopter is used only by 'tricopter sitl fly-check', got --arducopter {args.arducopter}"
         )
     for option in _NOT_USED[command]:
-        value = getattr(args, option[2:])
+        value = getattr(args, option[2:].replace("-", "_"))
         if value is not None:
             raise TricopterError(f"{option} is not used by 'tricopter sitl {command}' ({_WHY[command]}), got "
                                  f"{option} {value}")  # fmt: skip
@@ -113,8 +121,31 @@ def _sitl_params(args: argparse.Namespace, file: str) -> int:
         f"ArduPilot parameters for {file} (vehicle {scenario.vehicle.name}), from tricopter {__version__}\n"
         f"arducopter --model JSON:127.0.0.1 --defaults copter.parm,THIS_FILE (docs/sitl.md)"
     )
+    if args.gains_for is not None:
+        gains, lines = _designed_gains(args.gains_for, params)
+        params.update(gains)
+        header += "\n" + "\n".join(lines)
     sys.stdout.write(format_params(params, header))
     return EXIT_OK
+
+
+def _designed_gains(vehicle_arg: str, params: dict[str, float]) -> tuple[dict[str, float], list[str]]:
+    """The rate-loop gains designed on ``--gains-for``'s vehicle and the lines that say how."""
+    from ..sitl.rate_gains import default_margins, describe, design_rate_gains, rate_gain_params
+    from .common import load_vehicle_arg
+
+    vehicle = load_vehicle_arg(vehicle_arg)
+    settings = {"MOT_YAW_SV_ANGLE": params["MOT_YAW_SV_ANGLE"]}
+    try:
+        designs = design_rate_gains(vehicle, settings)
+    except ValueError as exc:
+        raise TricopterError(f"--gains-for {vehicle_arg}: {exc}") from None
+    lines = [f"rate-loop gains designed on {vehicle.name} ({vehicle_arg}): phase margin >= 45 deg, gain margin >= 6 dB"]
+    lines += [f"  {line}" for line in describe(designs)]
+    lines += ["ArduPilot's own gains on the same model:"] + [
+        f"  {line}" for line in describe(default_margins(vehicle, settings))
+    ]
+    return rate_gain_params(designs), lines
 
 
 def _sitl_serve(args: argparse.Namespace, file: str) -> int:
