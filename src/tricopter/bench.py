@@ -539,7 +539,8 @@ def format_bench(result: dict[str, Any]) -> str:
     if ident:
         lines.append(
             f"identify a {ident['log_s']:.0f} s log (sysid_doublets, from jin2017_guess): {ident['wall_s']:.1f} s, "
-            f"{ident['flights_of_the_log']} flights of the log, worst of b, J, tau_motor {ident['worst_error_pct']:.2f} %"
+            f"{ident['flights_of_the_log']} flights of the log, worst of b, J, tau_motor "
+            f"{ident['worst_error_pct']:.2f} %"
         )
     lines.append(
         f"first run with empty cache {result['compile_s']:.1f} s; cached start {result['cached_start_s']:.2f} s"

@@ -199,8 +199,8 @@ def design_rate_gains(vehicle: VehicleParams, settings: dict[str, float] | None 
         grid = np.logspace(-3, 1, 41)
         for ratio in ratios:
 
-            def margins(P, ratio=ratio):
-                return _margins(k, tau, P, P * _I_OVER_P[axis], P * ratio, flte, fltd, gyro_hz, loop_hz)
+            def margins(P, ratio=ratio, k=k, tau=tau, i_over_p=_I_OVER_P[axis], flte=flte, fltd=fltd):
+                return _margins(k, tau, P, P * i_over_p, P * ratio, flte, fltd, gyro_hz, loop_hz)
 
             ok = [_acceptable(margins(P), w_max) for P in grid]
             if not any(ok):
