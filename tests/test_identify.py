@@ -103,26 +103,27 @@ def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
     run = SimResult.load(clean_run)
     log = flight_log_from_run(clean_run)
     n = run.t_s.size
-    starts = np.arange(500, n - 10, 250)  # from 1 s on, as identification's lead-in
+    starts = np.arange(250, n - 10, 250)  # compared from 1 s on, after a lead-in (as identification's)
     body = np.concatenate([run.state[starts][:, V_W], run.state[starts][:, Q_WB], run.state[starts][:, W_B]], axis=1)
     w, f = np.zeros((n, 3)), np.zeros((n, 3))
-    done = replay_outputs_into(
-        TRUTH.record, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f
-    )
-    assert done == n - starts[0]
+    ends = np.append(starts[1:], n)
+    jump = np.zeros(starts.size, bool)
+    segs = (starts, ends, jump, body, w, f)
+    done = replay_outputs_into(TRUTH.record, run.t_s, run.command, 1e-3, log.imu_window_s, *segs)
+    assert done == n
     col = run.extra_names.index
     gyro = run.extra[:, col("imu_gyro_B_x_radps") : col("imu_gyro_B_x_radps") + 3]
     gyro = gyro - run.extra[:, col("imu_gyro_bias_B_x_radps") : col("imu_gyro_bias_B_x_radps") + 3]
     accel = run.extra[:, col("imu_accel_B_x_mps2") : col("imu_accel_B_x_mps2") + 3]
     accel = accel - run.extra[:, col("imu_accel_bias_B_x_mps2") : col("imu_accel_bias_B_x_mps2") + 3]
-    sel = slice(starts[0] + 1, None)
+    sel = slice(500, None)
     moving = np.std(gyro[sel], axis=0)
     assert np.all(moving > 0.1)  # the doublets move every axis
     assert np.sqrt(np.mean((gyro[sel] - w[sel]) ** 2, axis=0)).max() < 1e-4
     assert np.sqrt(np.mean((accel[sel] - f[sel]) ** 2, axis=0)).max() < 2e-3
     # a vehicle off by 20 % reads differently: the comparison can fail
     v = guessed().record
-    replay_outputs_into(v, run.state[0], run.t_s, run.command, 1e-3, log.imu_window_s, starts, body, w, f)
+    replay_outputs_into(v, run.t_s, run.command, 1e-3, log.imu_window_s, *segs)
     assert np.sqrt(np.mean((gyro[sel] - w[sel]) ** 2, axis=0)).max() > 1e-2
 
 

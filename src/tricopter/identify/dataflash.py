@@ -15,8 +15,9 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
 - ``PARM``: every parameter; ``INS_GYRO_FILTER`` and ``INS_ACCEL_FILTER`` are the low-pass cut-offs
   the logged IMU went through.
 
-The vehicle is airborne while armed with the vertical specific force above half of gravity and
-the estimated height more than 0.3 m above the take-off point.
+The vehicle is airborne from ArduPilot's NOT_LANDED event to its LAND_COMPLETE (or, in a log
+without them, while armed and 0.3 m above its lowest height), with the vertical specific force
+above half of gravity.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from ..rotation import frd_to_flu, ned_to_enu, quat_frd_ned_to_flu_enu, quat_fro
 from ..sim.sitl_table import SitlConfig
 from ..sitl.pwm import command_from_pwm_into, pwm_record
 from ..state import INPUT_SIZE
+from .ardupilot_mixer import compensation_gain_from_outputs, pwm_from_mixer_inputs
 from .errors import LogError
 from .flight_log import FlightLog
 
@@ -42,6 +44,13 @@ SYSTEMID_MODE = 25
 _MOTOR_FUNCTIONS = (33, 34, 36)
 _TILT_FUNCTION = 39
 _NEEDED = ("IMU", "RCOU", "ATT", "XKF1", "PARM")
+_HINTS = {
+    "IMU": "LOG_BITMASK bit 7, IMU; bit 18, IMU_FAST, for every loop",
+    "RCOU": "LOG_BITMASK bit 10, RCOUT",
+    "ATT": "LOG_BITMASK bit 0 or 1",
+    "XKF1": "EKF3",
+    "PARM": "a log from boot",
+}
 _SID_AXES = {
     1: "input roll", 2: "input pitch", 3: "input yaw", 4: "recovery roll", 5: "recovery pitch", 6: "recovery yaw",
     7: "rate roll", 8: "rate pitch", 9: "rate yaw", 10: "mixer roll", 11: "mixer pitch", 12: "mixer yaw",
@@ -64,6 +73,9 @@ def _collect(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, fl
     fields = {
         "IMU": ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"),
         "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"),
+        "ANG": ("TimeUS", "Roll", "Pitch", "Yaw"),
+        "RATE": ("TimeUS", "ROut", "POut", "YOut", "AOut"),
+        "MOTB": ("TimeUS", "LiftMax", "BatVolt", "ThrAvMx"),
         "XKF1": ("TimeUS", "C", "VN", "VE", "VD", "PD"),
         "MODE": ("TimeUS", "ModeNum"),
         "SIDS": ("TimeUS", "Ax", "Mag", "FSt", "FSp", "TR"),
@@ -200,14 +212,7 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     if not params:
         missing.append("PARM")
     if missing:
-        hint = {
-            "IMU": "LOG_BITMASK bit 7 (IMU)",
-            "RCOU": "LOG_BITMASK bit 10 (RCOUT)",
-            "ATT": "LOG_BITMASK bit 0",
-            "XKF1": "EKF3",
-            "PARM": "a log from boot",
-        }
-        raise LogError(source, "lacks the messages " + ", ".join(f"{m} ({hint[m]})" for m in missing))
+        raise LogError(source, "lacks the messages " + ", ".join(f"{m} ({_HINTS[m]})" for m in missing))
     imu = data["IMU"]
     keep = imu["I"] == 0 if np.any(np.isfinite(imu["I"])) else np.ones(imu["TimeUS"].size, bool)
     t = imu["TimeUS"][keep] * 1e-6
@@ -218,32 +223,25 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     t = t[unique]
     if t.size < 100:
         raise LogError(source, f"has {t.size} IMU samples; needs at least 100")
+    if _rate_hz(imu["TimeUS"][idx]) < _FAST_HZ:
+        raise LogError(
+            source,
+            f"logs IMU at {_rate_hz(imu['TimeUS'][idx]):.0f} Hz: identification needs it at the loop rate "
+            "(LOG_BITMASK bit 18, IMU_FAST)",
+        )
     gyro = frd_to_flu(np.column_stack([imu[c][idx] for c in ("GyrX", "GyrY", "GyrZ")]))
     accel = frd_to_flu(np.column_stack([imu[c][idx] for c in ("AccX", "AccY", "AccZ")]))
 
     model = output_model(params, source)
-    rc = data["RCOU"]
-    channels = rc["channels"]
-    needed = [*model.motor_channels, model.servo_channel]
-    absent = [c for c in needed if c not in channels]
-    if absent:
-        raise LogError(
-            source,
-            f"logs the outputs {channels.min()}-{channels.max()} in RCOU; the vehicle's are {needed} "
-            f"(channels {absent} missing)",
-        )
-    pwm = np.zeros((rc["TimeUS"].size, int(max(needed))))
-    for c in needed:
-        pwm[:, c - 1] = rc[f"C{c}"]
     tilt_max = math.radians(_param(params, "MOT_YAW_SV_ANGLE", source, 5.0, 80.0))
     sp = pwm_record(model, vehicle.rotor.speed_max_radps, tilt_max)
-    t_rc = rc["TimeUS"] * 1e-6
-    u_rc = np.empty((t_rc.size, INPUT_SIZE))
-    for k in range(t_rc.size):
-        command_from_pwm_into(sp, pwm[k], u_rc[k])
-    command = _held(t_rc, u_rc, t)
+    pwm, t_pwm, how = _outputs(data, params, model, t, source)
+    u_pwm = np.empty((t_pwm.size, INPUT_SIZE))
+    for k in range(t_pwm.size):
+        command_from_pwm_into(sp, pwm[k], u_pwm[k])
+    command = _held(t_pwm, u_pwm, t)
 
-    att = data["ATT"]
+    att = data["ANG"] if _rate_hz(data["ANG"]["TimeUS"]) >= _FAST_HZ else data["ATT"]
     t_att = att["TimeUS"] * 1e-6
     euler_ned = np.radians(np.column_stack([att["Roll"], att["Pitch"], _unwrap_deg(att["Yaw"])]))
     q_ned = quat_from_euler(euler_ned)
@@ -257,11 +255,9 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     v = ned_to_enu(_interp(t_ekf, np.column_stack([ekf["VN"][core0], ekf["VE"][core0], ekf["VD"][core0]]), t))
     height = -np.interp(t, t_ekf, ekf["PD"][core0])
 
-    armed = _armed(data, t)
-    ground = height[armed][0] if armed.any() else 0.0
-    airborne = armed & (accel[:, 2] > 0.5 * 9.80665) & (height - ground > 0.3)
+    airborne = _in_the_air(data, t, height) & (accel[:, 2] > 0.5 * 9.80665)
     if not airborne.any():
-        raise LogError(source, "holds no flight: never armed and more than 0.3 m above its take-off point with thrust")
+        raise LogError(source, "holds no flight: never in the air (ArduPilot's NOT_LANDED event) with thrust")
     cut = params.get("INS_GYRO_FILTER", 0.0)
     return FlightLog(
         source=source,
@@ -272,29 +268,122 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
         v_W_mps=v,
         command=command,
         airborne=airborne,
-        imu_window_s=0.0,
+        imu_window_s=1.0 / params["SIM_RATE_HZ"] if params.get("SIM_RATE_HZ", 0.0) > 0.0 else 0.0,
         gyro_filter_hz=float(cut),
         accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)),
         params=params,
-        excitation=_excitation(data),
+        excitation=(*_excitation(data), how),
     )
 
 
-def _armed(data, t: np.ndarray) -> np.ndarray:
-    """Armed at each time: from the ARMED (10) and DISARMED (11) events; armed throughout when the
-    log has no events."""
+_FAST_HZ = 100.0
+"""Below this rate a message cannot carry a chirp of a few hertz and a motor lag of tens of ms."""
+
+
+def _rate_hz(t_us: np.ndarray) -> float:
+    return 1e6 / float(np.median(np.diff(t_us))) if t_us.size > 2 else 0.0
+
+
+def _outputs(data, params, model: SitlConfig, t: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """The PWM of every output channel the vehicle uses ``(m, max channel)``, its times, and how
+    it was found: from ``RATE``'s mixer inputs through ArduPilot's mixer when ``RATE`` is at the
+    loop rate (:mod:`tricopter.identify.ardupilot_mixer`, its compensation gain from ``RCOU``,
+    checked against every ``RCOU`` record in flight), else ``RCOU`` itself when it is fast."""
+    rc, rate, motb = data["RCOU"], data["RATE"], data["MOTB"]
+    channels = rc.get("channels", np.zeros(0, int))
+    needed = [*model.motor_channels, model.servo_channel]
+    absent = [c for c in needed if c not in channels]
+    if absent:
+        shown = f"{channels.min()}-{channels.max()}" if channels.size else "none"
+        raise LogError(
+            source,
+            f"logs the outputs {shown} in RCOU; the vehicle's are {needed} (channels {absent} missing)",
+        )
+    width = int(max(needed))
+    t_rc = rc["TimeUS"] * 1e-6
+    logged = np.zeros((t_rc.size, width))
+    for c in needed:
+        logged[:, c - 1] = rc[f"C{c}"]
+    if _rate_hz(rc["TimeUS"]) >= _FAST_HZ:
+        return logged, t_rc, f"outputs from RCOU at {_rate_hz(rc['TimeUS']):.0f} Hz"
+    if _rate_hz(rate["TimeUS"]) < _FAST_HZ or motb["TimeUS"].size == 0:
+        raise LogError(
+            source,
+            f"logs RCOU at {_rate_hz(rc['TimeUS']):.0f} Hz and RATE at {_rate_hz(rate['TimeUS']):.0f} Hz"
+            f"{'' if motb['TimeUS'].size else ', no MOTB'}: the motors' commands need one of them at the loop rate "
+            "(LOG_BITMASK bit 0, ATTITUDE_FAST, logs RATE every loop)",
+        )
+    t_rate = rate["TimeUS"] * 1e-6
+    t_motb = motb["TimeUS"] * 1e-6
+    lift = np.interp(t_rate, t_motb, motb["LiftMax"])
+    battery = np.interp(t_rate, t_motb, motb["BatVolt"])
+    avg_max = np.interp(t_rate, t_motb, motb["ThrAvMx"])
+    inputs = (rate["ROut"], rate["POut"], rate["YOut"], rate["AOut"])
+    # the compensation gain at the RCOU records in flight (module docstring of ardupilot_mixer)
+    motors_rc = logged[:, [c - 1 for c in model.motor_channels]]
+    flying = np.all(motors_rc > model.pwm_min_us + (model.pwm_max_us - model.pwm_min_us) * model.spin_min, axis=1)
+    k = np.searchsorted(t_rate, t_rc, side="right") - 1
+    use = flying & (k >= 0)
+    if use.sum() < 2:
+        raise LogError(
+            source, "has fewer than two RCOU records with the motors spinning: ArduPilot's output gain is unknown"
+        )
+    k = k[use]
+    args = (avg_max[k], lift[k], battery[k], params, model.servo_channel)
+    gain_rc = compensation_gain_from_outputs(tuple(x[k] for x in inputs), *args, motors_rc[use])
+    gain = np.interp(t_rate, t_rc[use], gain_rc)
+    motors, _ = pwm_from_mixer_inputs(*inputs, avg_max, gain, lift, battery, params, model.servo_channel)
+    prev = np.maximum(np.arange(t_rate.size) - 1, 0)  # the tail servo follows the loop before (measured on RCOU)
+    _, servo = pwm_from_mixer_inputs(
+        *(x[prev] for x in inputs), avg_max, gain, lift, battery, params, model.servo_channel
+    )
+    error_motor = np.abs(motors[k] - motors_rc[use])
+    error_servo = np.abs(servo[k] - logged[use, model.servo_channel - 1])
+    if np.percentile(error_motor, 95) > 2.0 or np.percentile(error_servo, 95) > 3.0:
+        raise LogError(
+            source,
+            "RATE's mixer inputs through ArduPilot's tricopter mixer do not give the logged RCOU (95th percentile "
+            f"{np.percentile(error_motor, 95):.1f} us on the motors, {np.percentile(error_servo, 95):.1f} us on the "
+            "servo): this log's outputs cannot be read at the loop rate",
+        )
+    pwm = np.zeros((t_rate.size, width))
+    for i, c in enumerate(model.motor_channels):
+        pwm[:, c - 1] = motors[:, i]
+    pwm[:, model.servo_channel - 1] = servo
+    how = (
+        f"outputs from RATE at {_rate_hz(rate['TimeUS']):.0f} Hz through ArduPilot's mixer (compensation gain "
+        f"{gain_rc.min():.4f}-{gain_rc.max():.4f}; {use.sum()} RCOU records reproduced, 95 % within "
+        f"{np.percentile(error_motor, 95):.0f} us on the motors, {np.percentile(error_servo, 95):.0f} us on the servo)"
+    )
+    return pwm, t_rate, how
+
+
+_EV_ARMED, _EV_DISARMED, _EV_LANDED, _EV_NOT_LANDED = 10, 11, 18, 28
+
+
+def _in_the_air(data, t: np.ndarray, height_m: np.ndarray) -> np.ndarray:
+    """In the air at each time: from ArduPilot's events, NOT_LANDED (28) until LAND_COMPLETE (18)
+    or DISARMED (11); without such events, armed (10, 11; throughout when none) and 0.3 m above
+    the lowest height armed."""
     ev = data["EV"]
-    if ev["TimeUS"].size == 0:
-        return np.ones(t.size, bool)
-    state = np.zeros(t.size, bool)
-    te, ids = ev["TimeUS"] * 1e-6, ev["Id"]
-    marks = [(ti, i == 10) for ti, i in zip(te, ids, strict=True) if i in (10, 11)]
-    if not marks:
-        return np.ones(t.size, bool)
-    tm = np.array([m[0] for m in marks])
-    on = np.array([m[1] for m in marks])
-    i = np.searchsorted(tm, t, side="right") - 1
-    state[i >= 0] = on[i[i >= 0]]
+    te, ids = ev["TimeUS"] * 1e-6, ev["Id"].astype(int)
+    if np.any(ids == _EV_NOT_LANDED):
+        marks = [
+            (ti, i == _EV_NOT_LANDED)
+            for ti, i in zip(te, ids, strict=True)
+            if i in (_EV_NOT_LANDED, _EV_LANDED, _EV_DISARMED)
+        ]
+    else:
+        marks = [(ti, i == _EV_ARMED) for ti, i in zip(te, ids, strict=True) if i in (_EV_ARMED, _EV_DISARMED)]
+    if marks:
+        tm = np.array([m[0] for m in marks])
+        on = np.array([m[1] for m in marks])
+        i = np.searchsorted(tm, t, side="right") - 1
+        state = np.where(i >= 0, on[np.maximum(i, 0)], ~on[0])
+    else:
+        state = np.ones(t.size, bool)
+    if not np.any(ids == _EV_NOT_LANDED) and state.any():
+        state &= height_m > height_m[state].min() + 0.3
     return state
 
 

@@ -41,9 +41,7 @@ import scipy.optimize
 import scipy.signal
 import scipy.sparse
 
-from ..dynamics.plant import saturate_command
 from ..params import VehicleParams, vehicle_record
-from ..state import OMEGA, STATE_SIZE, TILT
 from .errors import LogError
 from .flight_log import FlightLog
 from .replay import BODY_SIZE, replay_outputs_into
@@ -219,19 +217,21 @@ def segments(log: FlightLog, segment_s: float, lead_in_s: float = 1.0) -> tuple[
     """The segments of a log: ``(S, 2)`` sample ranges ``[start, end)`` and what each is for
     (:data:`LEAD_IN`, :data:`FIT`, :data:`HELD_OUT`).
 
-    Each airborne stretch starts with a lead-in of ``lead_in_s``, then consecutive windows of
+    Each airborne stretch (a gap in the log's samples ends one) starts with a lead-in of
+    ``lead_in_s``, then consecutive windows of
     ``segment_s`` (a remainder shorter than a window is left out); of the windows, every fourth
     (over the whole log) is held out.
     """
     t, air = log.t_s, log.airborne
+    gap_s = 10.0 * float(np.median(np.diff(t)))  # a longer gap between samples ends a stretch
     out, use = [], []
     k, n, count = 0, t.shape[0], 0
     while k < n:
         if not air[k]:
             k += 1
             continue
-        end = k
-        while end < n and air[end]:
+        end = k + 1
+        while end < n and air[end] and t[end] - t[end - 1] <= gap_s:
             end += 1
         s = int(np.searchsorted(t, t[k] + lead_in_s, side="left"))
         if s > k and s < end:
@@ -296,9 +296,8 @@ class _Problem:
     The parameter vector is ``[theta (free), b_g (3), b_a (3), (dw, dv) (6 per fitted segment)]``.
     """
 
-    def __init__(
-        self, log: FlightLog, start: VehicleParams, free: list[Unknown], segs: np.ndarray, fit_mask: np.ndarray
-    ):
+    def __init__(self, log: FlightLog, start: VehicleParams, free: list[Unknown], segs: np.ndarray, use: np.ndarray):
+        fit_mask = use == FIT
         self.log, self.start, self.free = log, start, free
         self.seg_start = np.ascontiguousarray(segs[:, 0])
         self.segs, self.fit_mask = segs, fit_mask
@@ -308,12 +307,8 @@ class _Problem:
         for name in ("drag_xy", "drag_z"):
             if self.base[name] <= 0.0:
                 self.base[name] = _ZERO_DRAG_START
-        x0 = np.zeros(STATE_SIZE)
-        a = saturate_command(log.command[segs[0, 0]], start)
-        x0[OMEGA] = a[:3]
-        x0[TILT] = a[3]
-        x0[6] = 1.0
-        self.x_start = x0
+        self.seg_end = np.ascontiguousarray(segs[:, 1])
+        self.seg_jump = np.ascontiguousarray(use == LEAD_IN)
         body = np.empty((segs.shape[0], BODY_SIZE))
         body[:, 0:3] = log.v_W_mps[self.seg_start]
         body[:, 3:7] = log.q_WB[self.seg_start]
@@ -358,22 +353,11 @@ class _Problem:
         n = self.log.t_s.shape[0]
         w, f = np.zeros((n, 3)), np.zeros((n, 3))
         log = self.log
-        n_ok = replay_outputs_into(
-            vehicle_record(v),
-            self.x_start,
-            log.t_s,
-            log.command,
-            _MAX_STEP_S,
-            log.imu_window_s,
-            self.seg_start,
-            body,
-            w,
-            f,
-        )
+        args = (self.seg_start, self.seg_end, self.seg_jump, body, w, f)
+        k_bad = replay_outputs_into(vehicle_record(v), log.t_s, log.command, _MAX_STEP_S, log.imu_window_s, *args)
         self.evaluations += 1
         y = np.concatenate([w + b_g, f + b_a], axis=1)
-        if n_ok < n - self.seg_start[0]:
-            y[self.seg_start[0] + n_ok :] = np.nan
+        y[k_bad:] = np.nan
         for s, e in self.segs:
             for sos, cols in ((self.sos[0], slice(0, 3)), (self.sos[1], slice(3, 6))):
                 if sos is not None:
@@ -535,7 +519,7 @@ def identify(
     say = progress or (lambda _text: None)
     theta_by_name = {u.name: 0.0 for u in UNKNOWNS}
     for attempt in range(3):
-        problem = _Problem(log, start, free, segs, fit_mask)
+        problem = _Problem(log, start, free, segs, use)
         nf = len(free)
         theta = np.zeros(problem.n_params)
         theta[:nf] = [theta_by_name[u.name] for u in free]

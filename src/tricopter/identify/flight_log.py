@@ -98,9 +98,10 @@ class FlightLog:
 
     @property
     def airborne_s(self) -> float:
-        """Time in the air (s)."""
+        """Time in the air (s), gaps in the log's samples (over ten sample periods) left out."""
         dt = np.diff(self.t_s)
-        return float(np.sum(dt[self.airborne[:-1] & self.airborne[1:]]))
+        flown = self.airborne[:-1] & self.airborne[1:] & (dt <= 10.0 * np.median(dt))
+        return float(np.sum(dt[flown]))
 
 
 _RUN_COLUMNS = (

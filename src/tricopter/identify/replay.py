@@ -16,7 +16,8 @@ ArduPilot bridge compute it: over each plant step ``i`` of length ``dt`` (from `
 2. ``f_i = R(q_mid)^T ((v_i - v_{i-1}) / dt + g e_z)`` (m/s², B), the mean specific force in
    the body axes at its middle (``q_mid`` the normalised mean of its end quaternions);
 3. a sample is the mean of 1-2 over the steps of its window (``window_s``, an IMU's period); at
-   the first sample flown, the values at it (``v_dot`` from the plant's derivative).
+   the first sample after a jump (a new airborne stretch), the values at it (``v_dot`` from the
+   plant's derivative).
 """
 
 from __future__ import annotations
@@ -29,27 +30,25 @@ import numpy as np
 from ..dynamics.integrate import plant_step_into
 from ..dynamics.plant import Mount, derivatives_work_into
 from ..rotation import rotmat_core
-from ..state import Q_WB, STATE_SIZE, V_W, W_B
+from ..state import I_TILT, OMEGA, Q_WB, STATE_SIZE, V_W, W_B
 
 __all__ = ["BODY_SIZE", "replay_outputs_into"]
 
 BODY_SIZE = 10
 """A segment's restart values: ``[v_W (3), q_WB (4), w_B (3)]``."""
-_V, _Q, _W = V_W.start, Q_WB.start, W_B.start
+_V, _Q, _W, _OM, _TL = V_W.start, Q_WB.start, W_B.start, OMEGA.start, I_TILT
 _FREE = int(Mount.FREE)
 _NO_GROUND = -1e300
 
 
 @nb.njit(cache=True, error_model="numpy", nogil=True)
-def replay_outputs_into(p, x_start, t_s, u, max_step_s, window_s, seg_start, seg_body, out_w, out_f):
-    """Fly the plant ``p`` (a VEHICLE record) through the log and write its outputs.
+def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg_jump, seg_body, out_w, out_f):
+    """Fly the plant ``p`` (a VEHICLE record) through the log's segments and write its outputs.
 
     Parameters
     ----------
     p : numpy.record
         The candidate vehicle.
-    x_start : numpy.ndarray, shape (STATE_SIZE,)
-        The state at sample 0 (its actuator part is used; the body is set by segment 0).
     t_s : numpy.ndarray, shape (n,)
         Sample times, increasing.
     u : numpy.ndarray, shape (n, 4)
@@ -59,40 +58,57 @@ def replay_outputs_into(p, x_start, t_s, u, max_step_s, window_s, seg_start, seg
     window_s : float
         The outputs are the means over the steps of the last ``window_s`` before each sample (an
         IMU's sample is the mean over its period); 0 for the values at the sample.
-    seg_start : numpy.ndarray of int, shape (S,)
-        Increasing sample indices where the body restarts, ``seg_start[0]`` the first sample flown.
+    seg_start, seg_end : numpy.ndarray of int, shape (S,)
+        Increasing sample ranges ``[start, end)`` where the body restarts.
+    seg_jump : numpy.ndarray of bool, shape (S,)
+        Whether the plant jumps to the segment (its actuators set to the command there, nothing
+        flown since the segment before: a new airborne stretch); otherwise it is flown through
+        the samples between. The first segment always jumps.
     seg_body : numpy.ndarray, shape (S, BODY_SIZE)
         The restart values (:data:`BODY_SIZE`).
     out_w, out_f : numpy.ndarray, shape (n, 3)
-        Body rates and specific force at each sample from ``seg_start[0]`` on (earlier rows are
-        left alone).
+        Body rates and specific force at each segment sample (other rows are left alone).
 
     Returns
     -------
     int
-        The number of samples written without a non-finite state (``n - seg_start[0]`` when all).
+        ``n`` when every state was finite, else the sample where one was not (rows from there on
+        are not written).
     """
     n = t_s.shape[0]
-    x = x_start.copy()
+    x = np.zeros(STATE_SIZE)
     x_new = np.empty(STATE_SIZE)
     work = np.empty((5, STATE_SIZE))
     d = np.empty(STATE_SIZE)
     ext = np.zeros(9)
-    s = 0
-    n_seg = seg_start.shape[0]
-    first = seg_start[0]
     acc = np.empty(6)
     v0 = np.empty(3)
     q0 = np.empty(4)
-    for k in range(first, n):
-        for i in range(6):
-            acc[i] = 0.0
-        n_acc = 0
-        if k > first:
+    last = -1  # the sample the state is at
+    for s in range(seg_start.shape[0]):
+        a, b_end = seg_start[s], seg_end[s]
+        if s == 0 or seg_jump[s]:
+            for i in range(3):
+                x[_OM + i] = min(max(u[a, i], p.speed_min_radps), p.speed_max_radps)
+            x[_TL] = min(max(u[a, 3], -p.tilt_max_rad), p.tilt_max_rad)
+            _restart(x, seg_body[s])
+            derivatives_work_into(x, u[a], p, ext, _FREE, d, work)
+            for i in range(6):
+                acc[i] = 0.0
+            _specific_force_add(
+                x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3], d[_V], d[_V + 1], d[_V + 2] + p.gravity_mps2, acc
+            )
+            for i in range(3):
+                out_w[a, i] = x[_W + i]
+                out_f[a, i] = acc[3 + i]
+            last = a
+        for k in range(last + 1, b_end):
             h = t_s[k] - t_s[k - 1]
             m = max(1, math.ceil(h / max_step_s - 1e-9))
             dt = h / m
             n_avg = min(m, max(1, round(window_s / dt)))
+            for i in range(6):
+                acc[i] = 0.0
             for j in range(m):
                 for i in range(3):
                     v0[i] = x[_V + i]
@@ -100,31 +116,28 @@ def replay_outputs_into(p, x_start, t_s, u, max_step_s, window_s, seg_start, seg
                     q0[i] = x[_Q + i]
                 finite, _impact = plant_step_into(x, u[k - 1], p, ext, dt, _FREE, _NO_GROUND, x_new, work)
                 if not finite:
-                    return k - first
+                    return k
                 if j >= m - n_avg:
                     _step_outputs_add(x, v0, q0, dt, p.gravity_mps2, acc)
-                    n_acc += 1
-        if s < n_seg and k == seg_start[s]:
-            b = seg_body[s]
-            for i in range(3):
-                x[_V + i] = b[i]
-                x[_W + i] = b[7 + i]
-            for i in range(4):
-                x[_Q + i] = b[3 + i]
-            s += 1
-        if n_acc == 0:  # the first sample: the values at it
-            derivatives_work_into(x, u[k], p, ext, _FREE, d, work)
-            _specific_force_add(
-                x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3], d[_V], d[_V + 1], d[_V + 2] + p.gravity_mps2, acc
-            )
-            for i in range(3):
-                acc[i] += x[_W + i]
-            n_acc = 1
-        inv = 1.0 / n_acc
-        for i in range(3):
-            out_w[k, i] = acc[i] * inv
-            out_f[k, i] = acc[3 + i] * inv
-    return n - first
+            if k == a:  # a segment that follows on: its first value is the step into it, then the restart
+                _restart(x, seg_body[s])
+            if k >= a:
+                inv = 1.0 / n_avg
+                for i in range(3):
+                    out_w[k, i] = acc[i] * inv
+                    out_f[k, i] = acc[3 + i] * inv
+        last = max(last, b_end - 1)
+    return n
+
+
+@nb.njit(cache=True, inline="always")
+def _restart(x, body):
+    """The body part of ``x`` from a segment's restart values."""
+    for i in range(3):
+        x[_V + i] = body[i]
+        x[_W + i] = body[7 + i]
+    for i in range(4):
+        x[_Q + i] = body[3 + i]
 
 
 @nb.njit(cache=True, inline="always")
