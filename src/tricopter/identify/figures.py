@@ -24,30 +24,43 @@ _LABELS = (
 _SCALE = (math.degrees(1.0),) * 3 + (1.0,) * 3
 
 
-def _with_gaps(t: np.ndarray, seg: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``t, y`` with a NaN between segments, so that a line does not join them."""
-    cut = np.flatnonzero(np.diff(seg) != 0) + 1
-    return np.insert(t, cut, np.nan), np.insert(y, cut, np.nan)
-
-
 def plot_heldout(ident: Identification, path: Path) -> Path:
-    """The held-out segments: logged against the model flown from each segment's logged start."""
+    """The held-out segments that move each axis most: the log, the identified model and the
+    start vehicle's model, each flown from the segment's logged start."""
     h = ident.heldout
-    fig, axes = plt.subplots(6, 1, figsize=(11, 11), sharex=True)
-    for i, ax in enumerate(axes):
-        t, m = _with_gaps(h["t_s"], h["segment"], h["measured"][:, i] * _SCALE[i])
-        _, y = _with_gaps(h["t_s"], h["segment"], h["simulated"][:, i] * _SCALE[i])
-        ax.plot(t, m, color="0.55", lw=0.7, label="logged")
-        ax.plot(t, y, color="C0", lw=1.0, label="identified model")
-        ax.set_ylabel(_LABELS[i], fontsize=8)
-        ax.set_title(f"VAF {ident.vaf_heldout_pct[CHANNELS[i]]:.1f} %", fontsize=8, loc="right")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=8, ncol=2)
-    axes[-1].set_xlabel("time [s] (held-out segments only)")
+    rows = (0, 1, 2, 5)  # roll, pitch, yaw rate, vertical specific force
+    per_row = 3
+    fig, axes = plt.subplots(len(rows), per_row, figsize=(13, 10), squeeze=False)
+    seg = h["segment"]
+    for r, c in enumerate(rows):
+        spread = [np.std(h["measured"][seg == j, c]) for j in range(int(seg.max()) + 1)] if seg.size else []
+        chosen = sorted(np.argsort(spread)[::-1][:per_row]) if spread else []
+        for col in range(per_row):
+            ax = axes[r, col]
+            if col >= len(chosen):
+                ax.set_visible(False)
+                continue
+            sel = seg == chosen[col]
+            t = h["t_s"][sel]
+            ax.plot(t, h["measured"][sel, c] * _SCALE[c], color="0.55", lw=0.8, label="logged")
+            ax.plot(t, h["start"][sel, c] * _SCALE[c], color="C3", lw=0.9, ls="--", label=f"{ident.start.name} (start)")
+            ax.plot(t, h["simulated"][sel, c] * _SCALE[c], color="C0", lw=1.1, label="identified")
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            if col == 0:
+                ax.set_ylabel(_LABELS[c], fontsize=8)
+            if r == len(rows) - 1:
+                ax.set_xlabel("time [s]", fontsize=8)
+        name = CHANNELS[c]
+        axes[r, 0].set_title(
+            f"held-out VAF {ident.vaf_heldout_pct[name]:.1f} % (start {ident.vaf_heldout_start_pct[name]:.1f} %)",
+            fontsize=8,
+            loc="left",
+        )
+    axes[0, 0].legend(loc="lower left", fontsize=7)
     fig.suptitle(
-        f"Held-out segments ({ident.n_heldout_segments} × {ident.segment_s:g} s, never fitted): the log and the "
-        "identified "
-        "model, each segment flown from its logged start",
+        f"Held-out segments (never fitted) that move each axis most: the log, the identified model and "
+        f"{ident.start.name}'s, each flown from the segment's logged start",
         fontsize=10,
     )
     fig.tight_layout()

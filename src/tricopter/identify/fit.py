@@ -178,14 +178,16 @@ class Identification:
         Residual RMS per channel of :data:`CHANNELS` on the fitted segments, at the estimate.
     vaf_fit_pct, vaf_heldout_pct : dict
         VAF per channel on the fitted and the held-out segments.
+    vaf_heldout_start_pct : dict
+        The start vehicle's VAF on the held-out segments (with the biases found).
     segment_s : float
     n_fit_segments, n_heldout_segments : int
     evaluations : int
         Flights of the whole log during the fit.
     elapsed_s : float
     heldout : dict
-        ``t_s``, ``measured`` and ``simulated`` (n, 6) on the held-out segments, for figures, and
-        ``segment`` (n,) the segment of each sample.
+        ``t_s``, ``measured``, ``simulated`` and ``start`` (the start vehicle's model) (n, 6) on
+        the held-out segments, for figures, and ``segment`` (n,) the segment of each sample.
     """
 
     vehicle: VehicleParams
@@ -197,6 +199,7 @@ class Identification:
     channel_sigma: np.ndarray
     vaf_fit_pct: dict[str, float]
     vaf_heldout_pct: dict[str, float]
+    vaf_heldout_start_pct: dict[str, float]
     segment_s: float
     n_fit_segments: int
     n_heldout_segments: int
@@ -579,6 +582,9 @@ def identify(
     theta_out = sol.x.copy()
     theta_out[nf + 6 :] = 0.0
     y_out = problem.simulate(theta_out)
+    theta_start = np.zeros_like(sol.x)
+    theta_start[nf : nf + 6] = sol.x[nf : nf + 6]  # the start vehicle with the biases found
+    y_start = problem.simulate(theta_start)
     held_rows = np.concatenate([np.arange(s, e) for s, e in segs[use == HELD_OUT]])
     held_seg = np.concatenate([np.full(e - s, j) for j, (s, e) in enumerate(segs[use == HELD_OUT])])
     m = problem.measured
@@ -592,6 +598,7 @@ def identify(
         channel_sigma=final_rms,
         vaf_fit_pct=_vaf(m[problem.rows], y_fit[problem.rows]),
         vaf_heldout_pct=_vaf(m[held_rows], y_out[held_rows]),
+        vaf_heldout_start_pct=_vaf(m[held_rows], y_start[held_rows]),
         segment_s=segment_s,
         n_fit_segments=int(fit_mask.sum()),
         n_heldout_segments=int((use == HELD_OUT).sum()),
@@ -601,6 +608,7 @@ def identify(
             "t_s": log.t_s[held_rows],
             "measured": m[held_rows],
             "simulated": y_out[held_rows],
+            "start": y_start[held_rows],
             "segment": held_seg,
         },
     )

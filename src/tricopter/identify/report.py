@@ -50,6 +50,7 @@ def identification_summary(ident: Identification, log: FlightLog) -> dict[str, A
         "residual_rms": dict(zip(CHANNELS, ident.channel_sigma.tolist(), strict=True)),
         "vaf_fit_pct": ident.vaf_fit_pct,
         "vaf_heldout_pct": ident.vaf_heldout_pct,
+        "vaf_heldout_start_pct": ident.vaf_heldout_start_pct,
         "segment_s": ident.segment_s,
         "n_fit_segments": ident.n_fit_segments,
         "n_heldout_segments": ident.n_heldout_segments,
@@ -96,7 +97,7 @@ def _report(ident: Identification, log: FlightLog, figures: list[str], command: 
     ]
     vaf = "\n".join(
         f"| {c} | {_UNITS[c.split('_')[0]]} | {ident.channel_sigma[i]:.3g} | {ident.vaf_fit_pct[c]:.2f} "
-        f"| {ident.vaf_heldout_pct[c]:.2f} |"
+        f"| {ident.vaf_heldout_pct[c]:.2f} | {ident.vaf_heldout_start_pct[c]:.2f} |"
         for i, c in enumerate(CHANNELS)
     )
     undetermined = [e.name for e in ident.estimates if not e.determined]
@@ -132,8 +133,8 @@ IMU biases found: gyro {np.array2string(ident.gyro_bias_B_radps, precision=4)} r
 
 ## Fit per channel (VAF, %)
 
-| channel | unit | residual RMS | fitted segments | held-out segments |
-|---|---|---|---|---|
+| channel | unit | residual RMS | fitted segments | held-out segments | the start vehicle, held out |
+|---|---|---|---|---|---|
 {vaf}
 
 ## Figures
@@ -160,6 +161,7 @@ def write_outputs(ident: Identification, log: FlightLog, out: Path, command: str
     for i, c in enumerate(CHANNELS):
         frame[f"measured_{c}"] = h["measured"][:, i]
         frame[f"simulated_{c}"] = h["simulated"][:, i]
+        frame[f"start_{c}"] = h["start"][:, i]
     import io
 
     buffer = io.BytesIO()
