@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -257,3 +258,55 @@ def test_frd_flu_conversion_is_its_own_inverse():
     assert np.allclose(frd_to_flu(frd_to_flu(v)), v)
     assert np.allclose(frd_to_flu([0.0, 0.0, -9.81]), [0.0, 0.0, 9.81])  # an IMU at rest, FRD -> FLU
     assert math.isclose(float(frd_to_flu([1.0, 1.0, 1.0])[0]), 1.0)
+
+
+def _tricopter_params(**changes) -> dict:
+    """The parameters ``tricopter sitl params`` writes for generic_y3, as a log holds them."""
+    from tricopter.sim.sitl_table import SitlConfig
+    from tricopter.sitl.params import ardupilot_params
+
+    p = {k: float(v) for k, v in ardupilot_params(load_vehicle("generic_y3"), SitlConfig(servo_channel=7)).items()}
+    p.update(changes)
+    return {k: v for k, v in p.items() if v is not None}
+
+
+def test_a_logs_outputs_must_be_a_tricopters():
+    from tricopter.identify.dataflash import output_model
+
+    model = output_model(_tricopter_params(), "x.BIN")
+    assert model.motor_channels == (1, 2, 4) and model.servo_channel == 7
+    cases = [
+        ({"SERVO4_FUNCTION": 0.0}, "SERVOn_FUNCTION = 36"),
+        ({"SERVO7_FUNCTION": 0.0}, "SERVOn_FUNCTION = 39"),
+        ({"MOT_PWM_MIN": 0.0}, "MOT_PWM_MIN = 0"),
+        ({"MOT_SPIN_MAX": 0.3}, "MOT_SPIN_MAX = 0.3, outside [0.6, 1]"),
+        ({"SERVO7_TRIM": 2100.0}, "SERVO7_MIN/TRIM/MAX"),
+        ({"MOT_THST_EXPO": None}, "lacks the parameter MOT_THST_EXPO"),
+    ]
+    for change, needle in cases:
+        with pytest.raises(LogError, match=re.escape(needle)):
+            output_model(_tricopter_params(**change), "x.BIN")
+
+
+def test_the_mixer_reproduces_pwm_and_finds_the_compensation_gain():
+    """ArduPilot's output stage from synthetic mixer inputs: the gain that made a PWM is found
+    again from it, and a roll input raises the left motor and lowers the right one."""
+    from tricopter.identify.ardupilot_mixer import compensation_gain_from_outputs, pwm_from_mixer_inputs
+
+    params = _tricopter_params()
+    rng = np.random.default_rng(4)
+    n = 200
+    inputs = (
+        rng.uniform(-0.1, 0.1, n),
+        rng.uniform(-0.1, 0.1, n),
+        rng.uniform(-0.2, 0.2, n),
+        rng.uniform(0.35, 0.5, n),
+    )
+    avg_max, lift, battery = np.full(n, 0.6), np.full(n, 0.97), np.full(n, 0.98)
+    gain = rng.uniform(1.0, 1.1, n)
+    motors, servo = pwm_from_mixer_inputs(*inputs, avg_max, gain, lift, battery, params, 7)
+    found = compensation_gain_from_outputs(inputs, avg_max, lift, battery, params, 7, motors)
+    assert np.abs(found - gain).max() < 2e-3  # one microsecond of the motors' range
+    one = (np.array([0.1]), np.zeros(1), np.zeros(1), np.array([0.4]))
+    m, s = pwm_from_mixer_inputs(*one, np.full(1, 0.6), np.ones(1), np.ones(1), np.ones(1), params, 7)
+    assert m[0, 1] > m[0, 2] > m[0, 0] and s[0] == params["SERVO7_TRIM"]  # left up, right down; rear between
