@@ -304,7 +304,7 @@ def test_the_mixer_reproduces_pwm_and_finds_the_compensation_gain():
     )
     avg_max, lift, battery = np.full(n, 0.6), np.full(n, 0.97), np.full(n, 0.98)
     gain = rng.uniform(1.0, 1.1, n)
-    motors, servo = pwm_from_mixer_inputs(*inputs, avg_max, gain, lift, battery, params, 7)
+    motors, _ = pwm_from_mixer_inputs(*inputs, avg_max, gain, lift, battery, params, 7)
     found = compensation_gain_from_outputs(inputs, avg_max, lift, battery, params, 7, motors)
     assert np.abs(found - gain).max() < 2e-3  # one microsecond of the motors' range
     one = (np.array([0.1]), np.zeros(1), np.zeros(1), np.array([0.4]))
