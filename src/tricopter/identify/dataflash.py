@@ -43,11 +43,11 @@ DATAFLASH_MAGIC = b"\xa3\x95"
 SYSTEMID_MODE = 25
 _MOTOR_FUNCTIONS = (33, 34, 36)
 _TILT_FUNCTION = 39
-_NEEDED = ("IMU", "RCOU", "ATT", "XKF1", "PARM")
+_NEEDED = ("IMU", "RCOU", "XKF1", "PARM")
 _HINTS = {
     "IMU": "LOG_BITMASK bit 7, IMU; bit 18, IMU_FAST, for every loop",
     "RCOU": "LOG_BITMASK bit 10, RCOUT",
-    "ATT": "LOG_BITMASK bit 0 or 1",
+    "ATT": "or ANG: LOG_BITMASK bit 0 or 1",
     "XKF1": "EKF3",
     "PARM": "a log from boot",
 }
@@ -209,6 +209,8 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
         raise LogError(source, "is not a DataFlash log (a .BIN file starts with the bytes A3 95)")
     data, params = _collect(p)
     missing = [k for k in _NEEDED if k != "PARM" and data[k]["TimeUS"].size == 0]
+    if data["ATT"]["TimeUS"].size == 0 and data["ANG"]["TimeUS"].size == 0:
+        missing.append("ATT")
     if not params:
         missing.append("PARM")
     if missing:
@@ -241,7 +243,7 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
         command_from_pwm_into(sp, pwm[k], u_pwm[k])
     command = _held(t_pwm, u_pwm, t)
 
-    att = data["ANG"] if _rate_hz(data["ANG"]["TimeUS"]) >= _FAST_HZ else data["ATT"]
+    att = data["ANG"] if _rate_hz(data["ANG"]["TimeUS"]) >= _FAST_HZ or data["ATT"]["TimeUS"].size == 0 else data["ATT"]
     t_att = att["TimeUS"] * 1e-6
     euler_ned = np.radians(np.column_stack([att["Roll"], att["Pitch"], _unwrap_deg(att["Yaw"])]))
     q_ned = quat_from_euler(euler_ned)
@@ -268,7 +270,8 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
         v_W_mps=v,
         command=command,
         airborne=airborne,
-        imu_window_s=1.0 / params["SIM_RATE_HZ"] if params.get("SIM_RATE_HZ", 0.0) > 0.0 else 0.0,
+        plant_step_s=min(_PLANT_STEP_S, float(np.median(np.diff(t)))),
+        imu_window_s=0.0,
         gyro_filter_hz=float(cut),
         accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)),
         params=params,
@@ -276,6 +279,9 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     )
 
 
+_PLANT_STEP_S = 2.5e-3
+"""The replay's longest step for a DataFlash log: its loop period at 400 Hz (RK4 at a twelfth of
+the fastest lag, 30 ms)."""
 _FAST_HZ = 100.0
 """Below this rate a message cannot carry a chirp of a few hertz and a motor lag of tens of ms."""
 

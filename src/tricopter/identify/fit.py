@@ -3,8 +3,9 @@
 The unknowns (:data:`UNKNOWNS`) are fitted in logarithmic ratios to the starting vehicle,
 ``theta_i = ln(value_i / start_i)``, so every one is positive and its standard deviation reads as
 a relative one. With the log cut into segments (:func:`segments`; every fourth one held out), the
-fit minimises over ``theta``, the gyro and accelerometer biases ``b_g, b_a`` and each fitted
-segment's start rates and velocity ``dw_s, dv_s``:
+fit minimises over ``theta``, the gyro and accelerometer biases ``b_g, b_a``, the delay ``d``
+between the logged commands and the plant, and each fitted segment's start rates and velocity
+``dw_s, dv_s``:
 
 1. ``J(theta) = sum_k sum_c ((y_c(t_k; theta) + b_c - m_c(t_k)) / sigma_c)^2`` over the fitted
    samples, ``y`` the plant's body rates and specific force
@@ -13,7 +14,10 @@ segment's start rates and velocity ``dw_s, dv_s``:
 2. segment ``s`` restarts from the logged attitude, the velocity ``v(t_s) + dv_s`` and the rates
    ``m_w(t_s) - b_g + dw_s`` (the log's estimates and filtered gyro are not the state; a held-out
    segment restarts with no offsets); each ``dv_s`` has the prior ``N(0, (5 cm/s)^2)``
-   (:data:`_VELOCITY_PRIOR_MPS`), an estimator's velocity error, as residual rows of its own;
+   (:data:`_VELOCITY_PRIOR_MPS`), an estimator's velocity error, as residual rows of its own; the
+   commands are flown delayed by ``d`` in [0, 0.1] s (ESC and servo latency, a log's timing):
+   ``u_d(t_k) = (1 - a) u(t_{k-n}) + a u(t_{k-n-1})``, ``d = (n + a) T`` with ``T`` the median
+   sample period;
 3. ``sigma_c`` is each channel's residual RMS of a first pass (weighted by the channel's spread);
 4. the covariance of the estimate is the larger of ``M^-1`` and the segment-clustered sandwich
    ``M^-1 (sum_s g_s g_s^T) M^-1 S / (S - 1)``, ``M = J^T J`` with the weighted Jacobian and
@@ -134,11 +138,12 @@ CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 UNDETERMINED_2SIGMA = 0.5
 """An unknown whose 2-sigma interval is wider than this fraction of its value is not determined."""
 _BOUND = math.log(10.0)  # each unknown within a factor of 10 of its start
-_MAX_STEP_S = 1e-3
 _HELD_OUT_EVERY = 4
 _ZERO_DRAG_START = 1e-3
 _DIFF_STEP = 1e-6
 _PER_SEGMENT = 6  # a fitted segment's start rates (3) and velocity (3) offsets
+_GLOBAL = 7  # the gyro and accelerometer biases (3 each) and the input delay
+_MAX_DELAY_S = 0.1
 _VELOCITY_PRIOR_MPS = 0.05
 """The spread of a velocity estimate's error: the prior of the segments' velocity offsets."""
 
@@ -174,6 +179,9 @@ class Identification:
         Correlations between the determined unknowns' estimates, in the order of ``estimates``'
         determined entries.
     gyro_bias_B_radps, accel_bias_B_mps2 : numpy.ndarray, shape (3,)
+    input_delay_s, input_delay_sigma_s : float
+        The delay between the logged commands and the plant (ESC and servo latency, the log's
+        timing) and its standard deviation.
     channel_sigma : numpy.ndarray, shape (6,)
         Residual RMS per channel of :data:`CHANNELS` on the fitted segments, at the estimate.
     vaf_fit_pct, vaf_heldout_pct : dict
@@ -196,6 +204,8 @@ class Identification:
     correlation: np.ndarray
     gyro_bias_B_radps: np.ndarray
     accel_bias_B_mps2: np.ndarray
+    input_delay_s: float
+    input_delay_sigma_s: float
     channel_sigma: np.ndarray
     vaf_fit_pct: dict[str, float]
     vaf_heldout_pct: dict[str, float]
@@ -296,7 +306,7 @@ def check_excitation(log: FlightLog) -> dict[str, float]:
 class _Problem:
     """The residuals of one log for the unknowns in ``free`` (the rest held), and their Jacobian.
 
-    The parameter vector is ``[theta (free), b_g (3), b_a (3), (dw, dv) (6 per fitted segment)]``.
+    The parameter vector is ``[theta (free), b_g (3), b_a (3), delay, (dw, dv) (6 per fitted segment)]``.
     """
 
     def __init__(self, log: FlightLog, start: VehicleParams, free: list[Unknown], segs: np.ndarray, use: np.ndarray):
@@ -324,7 +334,8 @@ class _Problem:
         self.sigma = np.ones(6)
         self.evaluations = 0
         self.nf = len(free)
-        self.n_params = self.nf + 6 + _PER_SEGMENT * self.n_fit
+        self.n_params = self.nf + _GLOBAL + _PER_SEGMENT * self.n_fit
+        self.period_s = float(np.median(np.diff(log.t_s)))
         self._cache: tuple[bytes, np.ndarray] | None = None
         self._pool = ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 4)))
 
@@ -350,14 +361,15 @@ class _Problem:
         b_g, b_a = theta[nf : nf + 3], theta[nf + 3 : nf + 6]
         body = self.body_measured.copy()
         body[:, 7:10] -= b_g
-        offsets = theta[nf + 6 :].reshape(-1, _PER_SEGMENT)
+        offsets = theta[nf + _GLOBAL :].reshape(-1, _PER_SEGMENT)
         body[self.fit_mask, 7:10] += offsets[:, 0:3]
         body[self.fit_mask, 0:3] += offsets[:, 3:6]
         n = self.log.t_s.shape[0]
         w, f = np.zeros((n, 3)), np.zeros((n, 3))
         log = self.log
         args = (self.seg_start, self.seg_end, self.seg_jump, body, w, f)
-        k_bad = replay_outputs_into(vehicle_record(v), log.t_s, log.command, _MAX_STEP_S, log.imu_window_s, *args)
+        u = self.delayed(theta[nf + 6])
+        k_bad = replay_outputs_into(vehicle_record(v), log.t_s, u, log.plant_step_s, log.imu_window_s, *args)
         self.evaluations += 1
         y = np.concatenate([w + b_g, f + b_a], axis=1)
         y[k_bad:] = np.nan
@@ -368,6 +380,19 @@ class _Problem:
                     zi = scipy.signal.sosfilt_zi(sos)[:, :, None] * seg[0][None, None, :]
                     y[s:e, cols] = scipy.signal.sosfilt(sos, seg, axis=0, zi=zi)[0]
         return y
+
+    def delayed(self, delay_s: float) -> np.ndarray:
+        """The commands delayed by ``delay_s``: a whole number of sample periods and a blend of the
+        two commands around the fraction (module docstring, 2)."""
+        u = self.log.command
+        if delay_s <= 0.0:
+            return u
+        n = int(delay_s // self.period_s)
+        a = delay_s / self.period_s - n
+        idx = np.arange(u.shape[0])
+        u0 = u[np.maximum(idx - n, 0)]
+        u1 = u[np.maximum(idx - n - 1, 0)]
+        return np.ascontiguousarray((1.0 - a) * u0 + a * u1)
 
     def _fitted(self, theta: np.ndarray) -> np.ndarray:
         """The weighted model outputs on the fitted rows, (rows, 6); the last one is kept."""
@@ -380,7 +405,7 @@ class _Problem:
         """The weighted output errors, then the velocity offsets over their prior (module
         docstring, 2)."""
         r = (self._fitted(theta) - self.measured[self.rows] / self.sigma).ravel()
-        prior = theta[self.nf + 6 :].reshape(-1, _PER_SEGMENT)[:, 3:6].ravel() / _VELOCITY_PRIOR_MPS
+        prior = theta[self.nf + _GLOBAL :].reshape(-1, _PER_SEGMENT)[:, 3:6].ravel() / _VELOCITY_PRIOR_MPS
         return np.concatenate([np.where(np.isfinite(r), r, 1e6), prior])
 
     def jacobian(self, theta: np.ndarray) -> scipy.sparse.csr_matrix:
@@ -392,26 +417,27 @@ class _Problem:
         nf, n_rows = self.nf, self.rows.size
         h = _DIFF_STEP
         steps = []
-        for j in range(nf + 3):
+        columns = [*range(nf + 3), nf + 6]  # the unknowns, the gyro bias, the delay
+        for j in columns:
             t = theta.copy()
             t[j] += h
             steps.append(t)
         for j in range(_PER_SEGMENT):
             t = theta.copy()
-            t[nf + 6 + j :: _PER_SEGMENT] += h
+            t[nf + _GLOBAL + j :: _PER_SEGMENT] += h
             steps.append(t)
         outs = list(self._pool.map(lambda t: self.simulate(t)[self.rows] / self.sigma, steps))
-        dense = np.empty((n_rows * 6, nf + 6))
-        for j in range(nf + 3):
-            dense[:, j] = ((outs[j] - y0) / h).ravel()
-        dense[:, nf + 3 :] = 0.0
+        dense = np.zeros((n_rows * 6, nf + _GLOBAL))
+        for i, j in enumerate(columns):
+            dense[:, j] = ((outs[i] - y0) / h).ravel()
         for j in range(3):
             dense[3 + j :: 6, nf + 3 + j] = 1.0 / self.sigma[3 + j]
-        block = np.stack([((outs[nf + 3 + j] - y0) / h).ravel() for j in range(_PER_SEGMENT)], axis=1)
+        n_global = len(columns)
+        block = np.stack([((outs[n_global + j] - y0) / h).ravel() for j in range(_PER_SEGMENT)], axis=1)
         # each row belongs to one segment, whose columns only it sees
         row_ids = np.repeat(np.arange(n_rows * 6), _PER_SEGMENT)
         seg = np.repeat(self.row_segment, 6)
-        col_ids = (nf + 6 + _PER_SEGMENT * seg[:, None] + np.arange(_PER_SEGMENT)[None, :]).ravel()
+        col_ids = (nf + _GLOBAL + _PER_SEGMENT * seg[:, None] + np.arange(_PER_SEGMENT)[None, :]).ravel()
         seg_part = scipy.sparse.csr_matrix(
             (np.nan_to_num(block.ravel()), (row_ids, col_ids)), shape=(n_rows * 6, self.n_params)
         )
@@ -420,7 +446,7 @@ class _Problem:
             format="csr",
         )
         n_prior = 3 * self.n_fit
-        cols = (nf + 6 + _PER_SEGMENT * np.arange(self.n_fit)[:, None] + 3 + np.arange(3)[None, :]).ravel()
+        cols = (nf + _GLOBAL + _PER_SEGMENT * np.arange(self.n_fit)[:, None] + 3 + np.arange(3)[None, :]).ravel()
         prior = scipy.sparse.csr_matrix(
             (np.full(n_prior, 1.0 / _VELOCITY_PRIOR_MPS), (np.arange(n_prior), cols)), shape=(n_prior, self.n_params)
         )
@@ -440,11 +466,14 @@ def _vaf(measured: np.ndarray, simulated: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _solve(problem: _Problem, theta0: np.ndarray, progress) -> scipy.optimize.OptimizeResult:
+def _solve(
+    problem: _Problem, theta0: np.ndarray, progress, tolerance: float = 1e-6, max_steps: int = 40
+) -> scipy.optimize.OptimizeResult:
     nf = len(problem.free)
     lo = np.full(problem.n_params, -np.inf)
     hi = np.full(problem.n_params, np.inf)
     lo[:nf], hi[:nf] = -_BOUND, _BOUND
+    lo[nf + 6], hi[nf + 6] = 0.0, _MAX_DELAY_S
     theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
 
     def fun(theta):
@@ -460,9 +489,9 @@ def _solve(problem: _Problem, theta0: np.ndarray, progress) -> scipy.optimize.Op
         bounds=(lo, hi),
         method="trf",
         x_scale="jac",
-        xtol=1e-6,
-        ftol=1e-6,
-        max_nfev=40,
+        xtol=tolerance,
+        ftol=tolerance,
+        max_nfev=max_steps,
     )
 
 
@@ -521,21 +550,30 @@ def identify(
     evaluations = 0
     say = progress or (lambda _text: None)
     theta_by_name = {u.name: 0.0 for u in UNKNOWNS}
+    sigma = None
+    rest = None  # the biases, delay and segment offsets of the attempt before
     for attempt in range(3):
         problem = _Problem(log, start, free, segs, use)
         nf = len(free)
         theta = np.zeros(problem.n_params)
         theta[:nf] = [theta_by_name[u.name] for u in free]
-        problem.sigma = np.std(problem.measured[problem.rows], axis=0) + 1e-12
+        theta[nf + 6] = 0.002
+        if rest is not None:
+            theta[nf:] = rest
 
         def tick(n, cost, attempt=attempt):
             if n % 25 == 0:
                 say(f"fit {attempt + 1}: {n} flights of the log, cost {cost:.6g}")
 
+        if sigma is None:  # a first, rough pass weighted by the channels' spread gives the weights
+            problem.sigma = np.std(problem.measured[problem.rows], axis=0) + 1e-12
+            rough = _solve(problem, theta, tick, tolerance=1e-3, max_steps=15)
+            resid = (rough.fun[: 6 * problem.rows.size] * np.tile(problem.sigma, problem.rows.size)).reshape(-1, 6)
+            sigma = np.sqrt(np.mean(resid**2, axis=0)) + 1e-12
+            theta = rough.x
+        problem.sigma = sigma
         sol = _solve(problem, theta, tick)
-        resid = (sol.fun[: 6 * problem.rows.size] * np.tile(problem.sigma, problem.rows.size)).reshape(-1, 6)
-        problem.sigma = np.sqrt(np.mean(resid**2, axis=0)) + 1e-12
-        sol = _solve(problem, sol.x, tick)
+        rest = sol.x[nf:].copy()
         final_rms = np.sqrt(
             np.mean(
                 (sol.fun[: 6 * problem.rows.size] * np.tile(problem.sigma, problem.rows.size)).reshape(-1, 6) ** 2,
@@ -577,13 +615,14 @@ def identify(
     sd = np.sqrt(np.diag(cov)[:nf])
     corr = cov[:nf, :nf] / np.outer(sd, sd)
     b_g, b_a = sol.x[nf : nf + 3].copy(), sol.x[nf + 3 : nf + 6].copy()
+    delay, delay_sigma = float(sol.x[nf + 6]), float(np.sqrt(cov[nf + 6, nf + 6]))
 
     y_fit = problem.simulate(sol.x)
     theta_out = sol.x.copy()
-    theta_out[nf + 6 :] = 0.0
+    theta_out[nf + _GLOBAL :] = 0.0
     y_out = problem.simulate(theta_out)
     theta_start = np.zeros_like(sol.x)
-    theta_start[nf : nf + 6] = sol.x[nf : nf + 6]  # the start vehicle with the biases found
+    theta_start[nf : nf + _GLOBAL] = sol.x[nf : nf + _GLOBAL]  # the start vehicle, the biases and delay found
     y_start = problem.simulate(theta_start)
     held_rows = np.concatenate([np.arange(s, e) for s, e in segs[use == HELD_OUT]])
     held_seg = np.concatenate([np.full(e - s, j) for j, (s, e) in enumerate(segs[use == HELD_OUT])])
@@ -595,6 +634,8 @@ def identify(
         correlation=corr,
         gyro_bias_B_radps=b_g,
         accel_bias_B_mps2=b_a,
+        input_delay_s=delay,
+        input_delay_sigma_s=delay_sigma,
         channel_sigma=final_rms,
         vaf_fit_pct=_vaf(m[problem.rows], y_fit[problem.rows]),
         vaf_heldout_pct=_vaf(m[held_rows], y_out[held_rows]),

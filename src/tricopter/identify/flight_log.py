@@ -45,6 +45,9 @@ class FlightLog:
         The plant's command held from ``t_s[k]`` to ``t_s[k + 1]``.
     airborne : numpy.ndarray of bool, shape (n,)
         Samples in flight (usable for the fit).
+    plant_step_s : float
+        The longest step the replay takes (the run's own plant step; a DataFlash log's sample period,
+        at most 2.5 ms).
     imu_window_s : float
         Each IMU sample is the mean over this window before it (an IMU's period; 0: the value at
         the sample).
@@ -66,6 +69,7 @@ class FlightLog:
     v_W_mps: np.ndarray
     command: np.ndarray
     airborne: np.ndarray
+    plant_step_s: float = 1e-3
     imu_window_s: float = 0.0
     gyro_filter_hz: float = 0.0
     accel_filter_hz: float = 0.0
@@ -170,7 +174,8 @@ def flight_log_from_run(directory: str | Path) -> FlightLog:
     if not run.completed:  # the last samples of a crash are not flight
         airborne = airborne & (run.t_s < run.t_end_s - 0.5)
     try:
-        imu_window = 1.0 / scenario_from_table(run.scenario, base_dir=path, source=str(path)).sensors.imu.rate_hz
+        scenario = scenario_from_table(run.scenario, base_dir=path, source=str(path))
+        imu_window, plant_step = 1.0 / scenario.sensors.imu.rate_hz, scenario.sim.dt_s
     except (TricopterError, AttributeError):
         raise LogError(str(path), "holds a scenario that does not load any more: its IMU rate is unknown") from None
     vehicle = run.scenario.get("vehicle", {})
@@ -184,6 +189,7 @@ def flight_log_from_run(directory: str | Path) -> FlightLog:
         v_W_mps=v,
         command=run.command.copy(),
         airborne=airborne,
+        plant_step_s=plant_step,
         imu_window_s=imu_window,
         vehicle_preset=preset if isinstance(preset, str) else None,
         excitation=(f"run {run.scenario.get('description', '')!s}".strip(),),
