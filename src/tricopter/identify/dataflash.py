@@ -16,7 +16,7 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
   the logged IMU went through.
 
 The vehicle is airborne from ArduPilot's NOT_LANDED event to its LAND_COMPLETE (or, in a log
-without them, while armed and 0.3 m above its lowest height), with the vertical specific force
+without them, while armed), 0.3 m above its lowest height then, with the vertical specific force
 above half of gravity.
 """
 
@@ -369,8 +369,8 @@ _EV_ARMED, _EV_DISARMED, _EV_LANDED, _EV_NOT_LANDED = 10, 11, 18, 28
 
 def _in_the_air(data, t: np.ndarray, height_m: np.ndarray) -> np.ndarray:
     """In the air at each time: from ArduPilot's events, NOT_LANDED (28) until LAND_COMPLETE (18)
-    or DISARMED (11); without such events, armed (10, 11; throughout when none) and 0.3 m above
-    the lowest height armed."""
+    or DISARMED (11) (without them, armed: 10, 11; throughout when none), and 0.3 m above the
+    lowest height of that time."""
     ev = data["EV"]
     te, ids = ev["TimeUS"] * 1e-6, ev["Id"].astype(int)
     if np.any(ids == _EV_NOT_LANDED):
@@ -388,7 +388,7 @@ def _in_the_air(data, t: np.ndarray, height_m: np.ndarray) -> np.ndarray:
         state = np.where(i >= 0, on[np.maximum(i, 0)], ~on[0])
     else:
         state = np.ones(t.size, bool)
-    if not np.any(ids == _EV_NOT_LANDED) and state.any():
+    if state.any():  # ArduPilot says landed only a while after touching down
         state &= height_m > height_m[state].min() + 0.3
     return state
 

@@ -135,7 +135,7 @@ time constants, and the quadratic drag (horizontal, vertical). A drag coefficien
 starting vehicle is fitted from a small positive start."""
 
 CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
-UNDETERMINED_2SIGMA = 0.5
+UNDETERMINED_2SIGMA = 0.3
 """An unknown whose 2-sigma interval is wider than this fraction of its value is not determined."""
 _BOUND = math.log(10.0)  # each unknown within a factor of 10 of its start
 _HELD_OUT_EVERY = 4

@@ -1,0 +1,78 @@
+"""A real ArduCopter's SystemID log, recorded against the bridge and committed: read through
+ArduPilot's own mixer and identified.
+
+``tests/data/sitl_sysid_mislabelled.BIN``: ArduCopter (SITL, 4.7.0-dev) flew SystemID chirps on the
+mixer's roll, pitch, yaw and thrust axes (10-13; 1-12 Hz, 12 s each) with the nominal generic_y3's
+parameters, while the bridge served generic_y3 mis-labelled: mass 1.2 kg (+20 %), inertias x 1.3,
+thrust coefficient 4.95e-6 (-10 %), motor time constant 45 ms (x 1.5), calm air. The log is cut to
+the chirps (each from 1.5 s before SystemID starts), the records byte for byte as ArduPilot wrote
+them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tricopter.identify import LogError, identify, read_log
+from tricopter.identify.fit import UNKNOWNS
+from tricopter.params import load_vehicle
+
+LOG = Path(__file__).resolve().parent / "data" / "sitl_sysid_mislabelled.BIN"
+START = load_vehicle("generic_y3").replace(mass_kg=1.2)  # the mass is weighed; the rest is the preset's
+SERVED = load_vehicle(
+    "generic_y3",
+    {
+        "mass_kg": 1.2,
+        "inertia_kgm2": [[0.01625, 0.0, 0.0], [0.0, 0.01625, 0.0], [0.0, 0.0, 0.0299]],
+        "rotor": {"thrust_coeff_Ns2prad2": 4.95e-6, "time_constant_s": 0.045},
+    },
+)
+
+
+@pytest.fixture(scope="module")
+def log():
+    return read_log(LOG, START)
+
+
+def test_the_log_is_read_through_arducopters_mixer(log):
+    assert 390.0 < 1.0 / np.median(np.diff(log.t_s)) < 410.0  # the loop rate
+    said = "; ".join(log.excitation)
+    for axis in ("mixer roll", "mixer pitch", "mixer yaw", "mixer thrust"):
+        assert f"SystemID {axis}" in said
+    assert "RCOU records reproduced" in said  # every 10 Hz RCOU record in flight, by the reader's own check
+    assert log.airborne_s > 50.0
+    assert log.gyro_filter_hz == 20.0 and log.params["MOT_YAW_SV_ANGLE"] == 30.0
+    # hovering, the motors' commands are the served vehicle's hover speeds (ArduPilot's thrust linearisation)
+    hover = np.median(log.command[log.airborne, :3], axis=0)
+    b, m, g = SERVED.rotor.thrust_coeff_Ns2prad2, SERVED.mass_kg, SERVED.gravity_mps2
+    assert np.sum(b * hover**2) == pytest.approx(m * g, rel=0.05)
+
+
+def test_the_mislabelled_vehicle_is_found(log):
+    """The issue's accuracy on the served truth, and the held-out fit. The 2-sigma intervals are
+    not asserted here: on this log some are narrower than the error (J_yy 1.4 % off with 0.65 %,
+    the reaction ratio 1.6 % with 0.1 %; docs/identify.md), where the project's own runs keep the
+    truth inside every interval (tests/test_identify.py)."""
+    ident = identify(log, START)
+    goal = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.10, "J_zz": 0.10, "tau_motor": 0.10, "tau_servo": 0.15}
+    for u in UNKNOWNS:
+        if u.name not in goal:
+            continue
+        e, truth = ident.estimate(u.name), u.get(SERVED)
+        assert e.determined
+        assert abs(e.value / truth - 1.0) < goal[u.name], (e, truth)
+        assert 0.0 < e.sigma < 0.1 * truth
+    assert ident.estimate("drag_xy").determined is False  # a hover in calm air says little of it: held
+    assert ident.vaf_heldout_pct["gyro_x"] > 90.0 and ident.vaf_heldout_pct["gyro_y"] > 90.0
+    assert ident.vaf_heldout_start_pct["gyro_x"] < ident.vaf_heldout_pct["gyro_x"] - 20.0  # the preset is wrong
+    assert 0.0 <= ident.input_delay_s < 0.05
+
+
+def test_a_damaged_log_is_refused(tmp_path):
+    cut = tmp_path / "cut.BIN"
+    cut.write_bytes(LOG.read_bytes()[:200_000])  # the parameters and a few seconds: no flight to fit
+    with pytest.raises(LogError) as info:
+        identify(read_log(cut, START), START)
+    assert "cut.BIN" in str(info.value)
