@@ -208,10 +208,34 @@ def _sitl_serve(args: argparse.Namespace, file: str) -> int:
 
 def _sitl_fly_check(args: argparse.Namespace, file: str) -> int:
     from ..outputs import check_output_dir
-    from ..sitl.fly_check import fly_check
+    from ..sitl.fly_check import comparison_lines, find_arducopter, fly_check, fly_compare
 
     out = check_output_dir(args.out) if args.out is not None else None
     instance = args.instance if args.instance is not None else 0
-    report = fly_check(file, arducopter=args.arducopter, out=out, notify=note, instance=instance)
+    if args.gains_for is None:
+        report = fly_check(file, arducopter=args.arducopter, out=out, notify=note, instance=instance)
+        print(json.dumps(report, indent=2))
+        return EXIT_OK if report["passed"] else EXIT_ELSEWHERE
+    from ..sitl.params import ardupilot_params
+    from ..sitl.serve import load_sitl_scenario
+
+    find_arducopter(args.arducopter)  # no program: refused before the design
+    scenario = load_sitl_scenario(file)
+    if not args.gains_for.strip():
+        raise TricopterError(f"--gains-for must name a preset or a vehicle file, got {args.gains_for!r}")
+    try:
+        gains, lines = _designed_gains(args.gains_for, ardupilot_params(scenario.vehicle, scenario.sitl))
+    except TricopterError as exc:
+        text = str(exc)
+        raise TricopterError(
+            text if text.startswith("--gains-for") else f"--gains-for {args.gains_for}: {text}"
+        ) from None
+    if not args.quiet:
+        for line in lines:
+            note(line)
+    report = fly_compare(file, gains, args.gains_for, lines, arducopter=args.arducopter, out=out,
+                         notify=None if args.quiet else note, instance=instance)  # fmt: skip
+    for line in comparison_lines(report):
+        note(line)
     print(json.dumps(report, indent=2))
     return EXIT_OK if report["passed"] else EXIT_ELSEWHERE
