@@ -527,10 +527,21 @@ def identify(
 ) -> Identification:
     """Fit :data:`UNKNOWNS` of ``start`` (its mass, geometry and limits held) to ``log``.
 
+    Parameters
+    ----------
+    log : FlightLog
+    start : VehicleParams
+        The vehicle the fit starts from and whose other parameters it keeps.
+    segment_s : float
+        Length of a segment (s, 0.2-10).
+    progress : callable, optional
+        Called with a line of text as the fit goes on.
+
     Raises
     ------
     LogError
-        When the log is too short for two segments, or an axis was never excited.
+        When the log is too short for four segments after its lead-ins, or an axis was never
+        excited.
     """
     t0 = time.perf_counter()
     if not 0.2 <= segment_s <= 10.0:
@@ -552,7 +563,10 @@ def identify(
     theta_by_name = {u.name: 0.0 for u in UNKNOWNS}
     sigma = None
     rest = None  # the biases, delay and segment offsets of the attempt before
+    problem = None
     for attempt in range(3):
+        if problem is not None:
+            problem.close()
         problem = _Problem(log, start, free, segs, use)
         nf = len(free)
         theta = np.zeros(problem.n_params)
@@ -627,6 +641,7 @@ def identify(
     held_rows = np.concatenate([np.arange(s, e) for s, e in segs[use == HELD_OUT]])
     held_seg = np.concatenate([np.full(e - s, j) for j, (s, e) in enumerate(segs[use == HELD_OUT])])
     m = problem.measured
+    problem.close()
     return Identification(
         vehicle=_validated(vehicle, start),
         start=start,
