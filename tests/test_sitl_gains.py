@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from tricopter.sitl.fly_check import (
-    _euler_zyx,
     _Recorder,
     compare_flights,
     comparison_lines,
@@ -92,14 +91,6 @@ def test_the_recorder_reads_mavlink_messages_on_ardupilots_clock():
     rec.mark("yaw_command")
     assert rec.attitude == [(1.5, 0.1, -0.2, 1.0)] and rec.position == [(1.52, 4.8, 90.0)]
     assert rec.target[0][:2] == pytest.approx((1.49, 0.1)) and rec.marks == {"yaw_command": 1.52}
-
-
-def test_euler_of_a_quaternion():
-    from scipy.spatial.transform import Rotation
-
-    for roll, pitch, yaw in [(0.1, -0.2, 2.5), (-0.5, 0.4, -3.0), (0.0, 0.0, 0.0)]:
-        x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
-        assert _euler_zyx((w, x, y, z)) == pytest.approx((roll, pitch, yaw), abs=1e-12)
 
 
 def _flight(steps, **metrics):

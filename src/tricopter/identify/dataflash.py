@@ -104,7 +104,7 @@ def _collect(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, fl
                 rows[kind].append([getattr(m, f, math.nan) for f in fields[kind]])
         params = {str(k): float(v) for k, v in reader.params.items()}
     finally:
-        reader.close() if hasattr(reader, "close") else None
+        reader.close()
     out: dict[str, dict[str, np.ndarray]] = {}
     for kind, data in rows.items():
         names = fields.get(kind) or ("TimeUS", *(rcou_names or ()))

@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ResultsError, TricopterError
+from ..estimation.eskf import ESKF_LOG_NAMES
 from ..rotation import quat_from_euler
+from ..sensors.flight import FLIGHT_LOG_NAMES
 from ..sim.results import SimResult
 from ..sim.scenario import scenario_from_table
 from ..state import INPUT_SIZE
@@ -109,18 +111,9 @@ class FlightLog:
 
 
 _RUN_COLUMNS = (
-    "imu_gyro_B_x_radps",
-    "imu_gyro_B_y_radps",
-    "imu_gyro_B_z_radps",
-    "imu_accel_B_x_mps2",
-    "imu_accel_B_y_mps2",
-    "imu_accel_B_z_mps2",
-    "est_roll_rad",
-    "est_pitch_rad",
-    "est_yaw_rad",
-    "est_v_W_x_mps",
-    "est_v_W_y_mps",
-    "est_v_W_z_mps",
+    *FLIGHT_LOG_NAMES[0:6],  # the IMU's gyro and accelerometer
+    *ESKF_LOG_NAMES[6:9],  # the estimate's roll, pitch, yaw
+    *ESKF_LOG_NAMES[3:6],  # and velocity
 )
 _LIFT_OFF_M = 0.05
 

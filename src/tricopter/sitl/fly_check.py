@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import TricopterError
+from ..rotation import euler_from_quat
 
 __all__ = ["find_arducopter", "flight_metrics", "fly_check", "fly_compare", "truth_hold"]
 
@@ -508,22 +509,13 @@ class _Recorder:
         if kind == "ATTITUDE":
             self.attitude.append((t, msg.roll, msg.pitch, msg.yaw))
         elif kind == "ATTITUDE_TARGET":
-            self.target.append((t, *_euler_zyx(msg.q)))
+            self.target.append((t, *(float(a) for a in euler_from_quat(list(msg.q)))))
         elif kind == "GLOBAL_POSITION_INT":
             self.position.append((t, msg.relative_alt / 1000.0, msg.hdg / 100.0))
 
     def mark(self, name: str, t: float | None = None) -> None:
         """Note that ``name`` began at ``t`` (default: the latest time read)."""
         self.marks[name] = self.now_s if t is None else t
-
-
-def _euler_zyx(q) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (rad, ZYX) of a MAVLink quaternion ``(w, x, y, z)``."""
-    w, x, y, z = q
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 def _num(x) -> float | None:
