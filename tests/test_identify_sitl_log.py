@@ -6,7 +6,11 @@ mixer's roll, pitch, yaw and thrust axes (10-13; 1-12 Hz, 12 s each) with the no
 parameters, while the bridge served generic_y3 mis-labelled: mass 1.2 kg (+20 %), inertias x 1.3,
 thrust coefficient 4.95e-6 (-10 %), motor time constant 45 ms (x 1.5), calm air. The log is cut to
 the chirps (each from 1.5 s before SystemID starts), the records byte for byte as ArduPilot wrote
-them."""
+them.
+
+``tests/data/sitl_sysid_sidd_3s.BIN``: 3 s of the same flight's pitch chirp (88-91 s after boot)
+with SystemID's ``SIDD`` beside ``IMU``, and the EKF's ``XKF1`` of the whole flight (where the
+ground was), cut the same way."""
 
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from tricopter.identify.fit import UNKNOWNS
 from tricopter.params import load_vehicle
 
 LOG = Path(__file__).resolve().parent / "data" / "sitl_sysid_mislabelled.BIN"
+SIDD_LOG = LOG.with_name("sitl_sysid_sidd_3s.BIN")
 START = load_vehicle("generic_y3").replace(mass_kg=1.2)  # the mass is weighed; the rest is the preset's
 SERVED = load_vehicle(
     "generic_y3",
@@ -52,9 +57,11 @@ def test_the_log_is_read_through_arducopters_mixer(log):
 
 def test_the_mislabelled_vehicle_is_found(log):
     """The issue's accuracy on the served truth, and the held-out fit. The 2-sigma intervals are
-    not asserted here: on this log some are narrower than the error (J_yy 1.4 % off with 0.65 %,
-    the reaction ratio 1.6 % with 0.1 %; docs/identify.md), where the project's own runs keep the
-    truth inside every interval (tests/test_identify.py)."""
+    not asserted here: on this log some are narrower than the error (J_yy 1.5 % off with 0.7 %,
+    the servo lag 1.8 % with 1.2 %; docs/identify.md), where the project's own runs keep the truth
+    inside every interval (tests/test_identify.py). The reaction ratio, set by the hover's tail
+    trim, is within 0.1 % once the servo's PWM is quantised as ArduPilot does it (1.6 % off
+    before: a microsecond on the tail's trim)."""
     ident = identify(log, START)
     goal = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.10, "J_zz": 0.10, "tau_motor": 0.10, "tau_servo": 0.15}
     for u in UNKNOWNS:
@@ -64,6 +71,7 @@ def test_the_mislabelled_vehicle_is_found(log):
         assert e.determined
         assert abs(e.value / truth - 1.0) < goal[u.name], (e, truth)
         assert 0.0 < e.sigma < 0.1 * truth
+    assert abs(ident.estimate("c").value / SERVED.rotor.reaction_coeff_m - 1.0) < 0.005
     assert ident.estimate("drag_xy").determined is False  # a hover in calm air says little of it: held
     assert ident.vaf_heldout_pct["gyro_x"] > 90.0 and ident.vaf_heldout_pct["gyro_y"] > 90.0
     assert ident.vaf_heldout_start_pct["gyro_x"] < ident.vaf_heldout_pct["gyro_x"] - 20.0  # the preset is wrong
@@ -76,3 +84,33 @@ def test_a_damaged_log_is_refused(tmp_path):
     with pytest.raises(LogError) as info:
         identify(read_log(cut, START), START)
     assert "cut.BIN" in str(info.value)
+
+
+def test_systemids_own_imu_record_is_read_in_the_right_units_and_frames():
+    """SIDD holds the IMU's delta angle and velocity per loop (deg/s, m/s², FRD) before the
+    20 Hz low-pass that IMU went through: SIDD through that low-pass is IMU, to 2-3 % of the
+    pitch chirp's rate (the rest is the low-pass run at the sensor's 1 kHz, not the loop's 400 Hz).
+    Degrees read as radians, or one axis not turned to FLU, would be off by 100 % and more."""
+    import scipy.signal
+
+    auto, imu = read_log(SIDD_LOG, START), read_log(SIDD_LOG, START, "IMU")
+    assert "SIDD" in auto.excitation[-2] and "IMU at 400 Hz" in imu.excitation[-2]
+    assert auto.gyro_filter_hz == 0.0 and imu.gyro_filter_hz == 20.0
+    assert np.array_equal(auto.t_s, imu.t_s)  # written in the same loop
+    sos = scipy.signal.butter(2, 20.0, fs=400.0, output="sos")
+    for name in ("gyro_B_radps", "accel_B_mps2"):
+        x = getattr(auto, name)
+        filtered = scipy.signal.sosfilt(sos, x, axis=0, zi=scipy.signal.sosfilt_zi(sos)[:, :, None] * x[0])[0]
+        error = (filtered - getattr(imu, name))[200:]  # past the filter's start
+        spread = np.std(getattr(imu, name)[200:], axis=0)
+        big = spread > 0.1 * spread.max()
+        assert np.all(np.sqrt(np.mean(error**2, axis=0))[big] < 0.03 * spread[big]), name
+    assert np.std(auto.gyro_B_radps[:, 1]) > 0.5  # the pitch chirp: ~0.7 rad/s RMS
+    assert np.all(auto.airborne[auto.t_s > auto.t_s[0] + 0.1])  # 5 m up: the ground is in XKF1 between windows
+
+
+def test_the_imu_source_is_checked():
+    with pytest.raises(LogError, match="no SystemID data"):
+        read_log(LOG, START, "SIDD")
+    with pytest.raises(ValueError, match="imu must be one of auto, IMU, SIDD"):
+        read_log(LOG, START, "sidd")

@@ -42,6 +42,13 @@ def register(sub) -> None:
         default=1.0,
         help="length of the fitted segments (s, default 1)",
     )
+    p.add_argument(
+        "--imu",
+        choices=("auto", "IMU", "SIDD"),
+        default="auto",
+        help="a DataFlash log's IMU messages: IMU when logged every loop (IMU_FAST), else SystemID's SIDD (auto, "
+        "the default), or the one named",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_identify)
 
@@ -58,7 +65,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             f"--vehicle is needed for {args.log}: a DataFlash log does not say which vehicle flew (a preset or a "
             "vehicle file)"
         )
-    log = read_log(args.log, given)
+    log = read_log(args.log, given, args.imu)
     start = given if given is not None else load_vehicle_arg(log.vehicle_preset or "")
     if args.mass_kg is not None:
         start = start.replace(mass_kg=args.mass_kg)

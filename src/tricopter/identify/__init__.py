@@ -19,9 +19,10 @@ from .flight_log import FlightLog, flight_log_from_run
 __all__ = ["Estimate", "FlightLog", "Identification", "LogError", "flight_log_from_run", "identify", "read_log"]
 
 
-def read_log(path: str | Path, vehicle: VehicleParams | None = None) -> FlightLog:
-    """A DataFlash log (``vehicle`` needed: its rotor speed limit scales the motors' commands) or a
-    run directory.
+def read_log(path: str | Path, vehicle: VehicleParams | None = None, imu: str = "auto") -> FlightLog:
+    """A DataFlash log (``vehicle`` needed: its rotor speed limit scales the motors' commands;
+    ``imu`` says which of its messages holds the IMU: :data:`~tricopter.identify.dataflash.IMU_SOURCES`)
+    or a run directory.
 
     Raises
     ------
@@ -30,6 +31,8 @@ def read_log(path: str | Path, vehicle: VehicleParams | None = None) -> FlightLo
     """
     p = Path(path)
     if p.is_dir():
+        if imu != "auto":
+            raise LogError(str(p), f"is a run directory, which has one IMU: imu={imu!r} is for DataFlash logs")
         return flight_log_from_run(p)
     if not p.exists():
         raise LogError(str(p), "does not exist (give a DataFlash .BIN log or a run directory)")
@@ -41,4 +44,4 @@ def read_log(path: str | Path, vehicle: VehicleParams | None = None) -> FlightLo
         raise LogError(
             str(p), "is a DataFlash log, which does not say which vehicle flew: name the start vehicle (--vehicle)"
         )
-    return read_dataflash(p, vehicle)
+    return read_dataflash(p, vehicle, imu)

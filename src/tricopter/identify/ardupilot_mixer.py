@@ -17,9 +17,10 @@ For inputs ``r, p, y, a`` (roll, pitch, yaw in [-1, 1], throttle in [0, 1]), the
    clamped to [0, 1];
 4. each thrust ``f`` to an actuator ``spin_min + (spin_max - spin_min) c``, ``c`` the inverse of
    the thrust curve ``(1 - e) c + e c^2 = lift_max f`` times ``1 / battery ratio``, clamped;
-5. PWM ``MOT_PWM_MIN + (MOT_PWM_MAX - MOT_PWM_MIN) actuator`` (whole microseconds), the servo
-   ``trim + alpha / alpha_max (max - trim)`` (or ``trim - min`` below the trim; reversed when
-   ``SERVOn_REVERSED``).
+5. PWM ``MOT_PWM_MIN + (MOT_PWM_MAX - MOT_PWM_MIN) actuator`` (whole microseconds, truncated), the
+   servo ``trim + alpha / alpha_max (max - trim)`` (or ``trim - min`` below the trim; reversed when
+   ``SERVOn_REVERSED``), with ``alpha`` and ``alpha_max`` in whole centidegrees and the offset
+   from the trim truncated towards the trim, as ArduPilot quantises it.
 
 The gain is ArduPilot's ``1 / lift_max`` times its air-density compensation
 ``1 / (rho / rho_0)``, which it computes from its barometer and does not log: it is found at every
@@ -100,11 +101,16 @@ def pwm_from_mixer_inputs(
     motors = lo + (hi - lo) * actuator
     s = servo_channel
     trim, s_min, s_max = params[f"SERVO{s}_TRIM"], params[f"SERVO{s}_MIN"], params[f"SERVO{s}_MAX"]
-    x = -pivot if params.get(f"SERVO{s}_REVERSED", 0.0) else pivot
-    servo = np.where(x >= 0.0, trim + x / alpha_max * (s_max - trim), trim + x / alpha_max * (trim - s_min))
+    high_cd = np.trunc(np.degrees(alpha_max) * 100.0)
+    x_cd = np.degrees(pivot) * 100.0
     if whole_us:
-        return np.floor(motors), np.trunc(servo)
-    return motors, servo
+        x_cd = np.trunc(x_cd)  # AP_Motors::rc_write_angle takes whole centidegrees
+    if params.get(f"SERVO{s}_REVERSED", 0.0):
+        x_cd = -x_cd
+    offset = np.abs(x_cd) / high_cd * np.where(x_cd > 0.0, s_max - trim, trim - s_min)
+    if whole_us:  # SRV_Channel::pwm_from_angle: the offset from the trim in whole µs, towards the trim
+        return np.floor(motors), trim + np.sign(x_cd) * np.floor(offset)
+    return motors, trim + np.sign(x_cd) * offset
 
 
 def compensation_gain_from_outputs(

@@ -2,8 +2,16 @@
 
 What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
 
-- ``IMU`` (instance 0): ``GyrX..Z`` (rad/s) and ``AccX..Z`` (m/s²), body FRD to FLU; its times
-  are the log's time grid;
+- ``IMU`` (instance 0): ``GyrX..Z`` (rad/s) and ``AccX..Z`` (m/s²), body FRD to FLU, through the
+  ``INS_GYRO_FILTER`` and ``INS_ACCEL_FILTER`` low-passes; its times are the log's time grid.
+  A log where SystemID (mode 25) ran is read from SystemID's own ``SIDD`` instead, which ArduCopter
+  writes every loop while SystemID runs whatever ``LOG_BITMASK`` says: ``Gx..z`` (deg/s) and
+  ``Ax..z`` (m/s²), the primary IMU's delta angle and delta velocity over the loop divided by its
+  length, before any low-pass. That is the replay's IMU model exactly, where ``IMU`` has been
+  through low-passes run at the sensor's rate (``GHz``, 1 kHz), which the model follows only at
+  the loop rate: on the SITL flight the committed test log was cut from, the held-out roll-rate
+  VAF is 99.9 % from ``SIDD`` and 95 % from ``IMU``. Only the SystemID stretches are fitted then;
+  ``imu="IMU"`` reads ``IMU`` (it must be at the loop rate: ``LOG_BITMASK`` IMU_FAST);
 - ``RCOU``: the PWM of every output, held from each record to the next, turned into the plant's
   command by ArduPilot's own output model and the log's parameters (the motors on the
   ``SERVOn_FUNCTION`` 33, 34, 36 channels through ``MOT_PWM_MIN/MAX``, ``MOT_SPIN_MIN/MAX`` and
@@ -12,8 +20,11 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
 - ``ATT`` (roll, pitch, yaw in degrees, NED/FRD) and ``XKF1`` core 0 (``VN, VE, VD``) for the
   segments' restarts, interpolated to the IMU's times;
 - ``MODE`` and ``SIDS``: when SystemID (mode 25) ran, on which axis, how hard and over which band;
-- ``PARM``: every parameter; ``INS_GYRO_FILTER`` and ``INS_ACCEL_FILTER`` are the low-pass cut-offs
-  the logged IMU went through.
+- ``PARM``: every parameter.
+
+ArduCopter logs ``RATE`` and ``ATT`` every loop while SystemID runs, whatever ``LOG_BITMASK``
+says, so a SystemID flight with the default bitmask (which has MOTBATT for ``MOTB``) holds all
+the reader needs.
 
 The vehicle is airborne from ArduPilot's NOT_LANDED event to its LAND_COMPLETE (or, in a log
 without them, while armed), 0.3 m above its lowest height then, with the vertical specific force
@@ -36,7 +47,7 @@ from .ardupilot_mixer import compensation_gain_from_outputs, pwm_from_mixer_inpu
 from .errors import LogError
 from .flight_log import FlightLog
 
-__all__ = ["DATAFLASH_MAGIC", "SYSTEMID_MODE", "is_dataflash", "read_dataflash"]
+__all__ = ["DATAFLASH_MAGIC", "IMU_SOURCES", "SYSTEMID_MODE", "is_dataflash", "read_dataflash"]
 
 DATAFLASH_MAGIC = b"\xa3\x95"
 """The first two bytes of every DataFlash message."""
@@ -45,7 +56,7 @@ _MOTOR_FUNCTIONS = (33, 34, 36)
 _TILT_FUNCTION = 39
 _NEEDED = ("IMU", "RCOU", "XKF1", "PARM")
 _HINTS = {
-    "IMU": "LOG_BITMASK bit 7, IMU; bit 18, IMU_FAST, for every loop",
+    "IMU": "LOG_BITMASK bit 7, IMU, with bit 18, IMU_FAST, for every loop; or SystemID's SIDD",
     "RCOU": "LOG_BITMASK bit 10, RCOUT",
     "ATT": "or ANG: LOG_BITMASK bit 0 or 1",
     "XKF1": "EKF3",
@@ -79,6 +90,7 @@ def _collect(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, fl
         "XKF1": ("TimeUS", "C", "VN", "VE", "VD", "PD"),
         "MODE": ("TimeUS", "ModeNum"),
         "SIDS": ("TimeUS", "Ax", "Mag", "FSt", "FSp", "TR"),
+        "SIDD": ("TimeUS", "Gx", "Gy", "Gz", "Ax", "Ay", "Az"),
         "EV": ("TimeUS", "Id"),
     }
     rows: dict[str, list] = {k: [] for k in (*fields, "RCOU")}
@@ -191,9 +203,10 @@ def _unwrap_deg(a: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(np.radians(a)))
 
 
-def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
+def read_dataflash(path: str | Path, vehicle: VehicleParams, imu: str = "auto") -> FlightLog:
     """The :class:`FlightLog` of a DataFlash log of ``vehicle`` (its rotor speed limit scales the
-    motors' command; see the module docstring for what is read).
+    motors' command; see the module docstring for what is read), its body rates and specific force
+    from ``imu`` (:data:`IMU_SOURCES`).
 
     Raises
     ------
@@ -203,36 +216,22 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     """
     p = Path(path)
     source = str(p)
+    if imu not in IMU_SOURCES:
+        raise ValueError(f"imu must be one of {', '.join(IMU_SOURCES)}, got {imu!r}")
     if not p.is_file():
         raise LogError(source, "does not exist or is not a file")
     if not is_dataflash(p):
         raise LogError(source, "is not a DataFlash log (a .BIN file starts with the bytes A3 95)")
     data, params = _collect(p)
-    missing = [k for k in _NEEDED if k != "PARM" and data[k]["TimeUS"].size == 0]
+    has_sidd = data["SIDD"]["TimeUS"].size > 0
+    missing = [k for k in _NEEDED if k != "PARM" and data[k]["TimeUS"].size == 0 and not (k == "IMU" and has_sidd)]
     if data["ATT"]["TimeUS"].size == 0 and data["ANG"]["TimeUS"].size == 0:
         missing.append("ATT")
     if not params:
         missing.append("PARM")
     if missing:
         raise LogError(source, "lacks the messages " + ", ".join(f"{m} ({_HINTS[m]})" for m in missing))
-    imu = data["IMU"]
-    keep = imu["I"] == 0 if np.any(np.isfinite(imu["I"])) else np.ones(imu["TimeUS"].size, bool)
-    t = imu["TimeUS"][keep] * 1e-6
-    order = np.argsort(t, kind="stable")
-    t = t[order]
-    unique = np.concatenate([[True], np.diff(t) > 0.0])
-    idx = np.flatnonzero(keep)[order][unique]
-    t = t[unique]
-    if t.size < 100:
-        raise LogError(source, f"has {t.size} IMU samples; needs at least 100")
-    if _rate_hz(imu["TimeUS"][idx]) < _FAST_HZ:
-        raise LogError(
-            source,
-            f"logs IMU at {_rate_hz(imu['TimeUS'][idx]):.0f} Hz: identification needs it at the loop rate "
-            "(LOG_BITMASK bit 18, IMU_FAST)",
-        )
-    gyro = frd_to_flu(np.column_stack([imu[c][idx] for c in ("GyrX", "GyrY", "GyrZ")]))
-    accel = frd_to_flu(np.column_stack([imu[c][idx] for c in ("AccX", "AccY", "AccZ")]))
+    t, gyro, accel, filtered, imu_how = _imu(data, source, imu)
 
     model = output_model(params, source)
     tilt_max = math.radians(_param(params, "MOT_YAW_SV_ANGLE", source, 5.0, 80.0))
@@ -257,7 +256,7 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
     v = ned_to_enu(_interp(t_ekf, np.column_stack([ekf["VN"][core0], ekf["VE"][core0], ekf["VD"][core0]]), t))
     height = -np.interp(t, t_ekf, ekf["PD"][core0])
 
-    airborne = _in_the_air(data, t, height) & (accel[:, 2] > 0.5 * 9.80665)
+    airborne = _in_the_air(data, t, height, t_ekf, -ekf["PD"][core0]) & (accel[:, 2] > 0.5 * 9.80665)
     if not airborne.any():
         raise LogError(source, "holds no flight: never in the air (ArduPilot's NOT_LANDED event) with thrust")
     cut = params.get("INS_GYRO_FILTER", 0.0)
@@ -272,10 +271,10 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams) -> FlightLog:
         airborne=airborne,
         plant_step_s=min(_PLANT_STEP_S, float(np.median(np.diff(t)))),
         imu_window_s=0.0,
-        gyro_filter_hz=float(cut),
-        accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)),
+        gyro_filter_hz=float(cut) if filtered else 0.0,
+        accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)) if filtered else 0.0,
         params=params,
-        excitation=(*_excitation(data), how),
+        excitation=(*_excitation(data), imu_how, how),
     )
 
 
@@ -288,6 +287,58 @@ _FAST_HZ = 100.0
 
 def _rate_hz(t_us: np.ndarray) -> float:
     return 1e6 / float(np.median(np.diff(t_us))) if t_us.size > 2 else 0.0
+
+
+def _increasing(t_s: np.ndarray) -> np.ndarray:
+    """The indices that put ``t_s`` in order, each time once (the first of equals)."""
+    order = np.argsort(t_s, kind="stable")
+    return order[np.concatenate([[True], np.diff(t_s[order]) > 0.0])]
+
+
+IMU_SOURCES = ("auto", "IMU", "SIDD")
+"""Where the body rates and specific force are read from: ``SIDD`` when SystemID ran, else ``IMU``
+(``auto``), or the one named (module docstring)."""
+
+
+def _imu(data, source: str, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, str]:
+    """The time grid (s), body rates (rad/s, FLU) and specific force (m/s², FLU), whether they
+    went through the ``INS_*_FILTER`` low-passes, and a line saying where they came from: ``IMU``
+    instance 0 at the loop rate, or SystemID's ``SIDD`` (module docstring; ``which``, one of
+    :data:`IMU_SOURCES`)."""
+    imu = data["IMU"]
+    keep = np.flatnonzero(imu["I"] == 0 if np.any(np.isfinite(imu["I"])) else np.ones(imu["TimeUS"].size, bool))
+    idx = keep[_increasing(imu["TimeUS"][keep])]
+    imu_hz = _rate_hz(imu["TimeUS"][idx])
+    sidd = data["SIDD"]
+    if which == "SIDD" and sidd["TimeUS"].size == 0:
+        raise LogError(source, "has no SystemID data (SIDD): it flew no SystemID (mode 25)")
+    if which == "IMU" or (which == "auto" and sidd["TimeUS"].size == 0):
+        if idx.size < 100:
+            raise LogError(source, f"has {idx.size} IMU samples; needs at least 100")
+        if imu_hz < _FAST_HZ:
+            raise LogError(
+                source,
+                f"logs IMU at {imu_hz:.0f} Hz"
+                + (" and has no SystemID data (SIDD)" if sidd["TimeUS"].size == 0 else "")
+                + ": identification needs the IMU at the loop rate (LOG_BITMASK bit 18, IMU_FAST), or a flight in "
+                "SystemID mode (25), which logs SIDD every loop",
+            )
+        gyro = frd_to_flu(np.column_stack([imu[c][idx] for c in ("GyrX", "GyrY", "GyrZ")]))
+        accel = frd_to_flu(np.column_stack([imu[c][idx] for c in ("AccX", "AccY", "AccZ")]))
+        return imu["TimeUS"][idx] * 1e-6, gyro, accel, True, f"IMU at {imu_hz:.0f} Hz through INS_*_FILTER"
+    idx = _increasing(sidd["TimeUS"])
+    sidd_hz = _rate_hz(sidd["TimeUS"][idx])
+    if idx.size < 100 or sidd_hz < _FAST_HZ:
+        raise LogError(
+            source,
+            f"logs IMU at {imu_hz:.0f} Hz and SystemID's SIDD at {sidd_hz:.0f} Hz ({idx.size} records): "
+            "identification needs SIDD at the loop rate with at least 100 samples, or the IMU at the loop rate "
+            "(LOG_BITMASK bit 18, IMU_FAST) read with imu='IMU'",
+        )
+    gyro = frd_to_flu(np.radians(np.column_stack([sidd[c][idx] for c in ("Gx", "Gy", "Gz")])))
+    accel = frd_to_flu(np.column_stack([sidd[c][idx] for c in ("Ax", "Ay", "Az")]))
+    how = f"SystemID's SIDD at {sidd_hz:.0f} Hz, unfiltered: the SystemID stretches only"
+    return sidd["TimeUS"][idx] * 1e-6, gyro, accel, False, how
 
 
 def _outputs(data, params, model: SitlConfig, t: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray, str]:
@@ -367,10 +418,12 @@ def _outputs(data, params, model: SitlConfig, t: np.ndarray, source: str) -> tup
 _EV_ARMED, _EV_DISARMED, _EV_LANDED, _EV_NOT_LANDED = 10, 11, 18, 28
 
 
-def _in_the_air(data, t: np.ndarray, height_m: np.ndarray) -> np.ndarray:
-    """In the air at each time: from ArduPilot's events, NOT_LANDED (28) until LAND_COMPLETE (18)
-    or DISARMED (11) (without them, armed: 10, 11; throughout when none), and 0.3 m above the
-    lowest height of that time."""
+def _in_the_air(data, t: np.ndarray, height_m: np.ndarray, t_ekf: np.ndarray, height_ekf_m: np.ndarray) -> np.ndarray:
+    """In the air at each time ``t`` (heights ``height_m``): from ArduPilot's events, NOT_LANDED
+    (28) until LAND_COMPLETE (18) or DISARMED (11) (without them, armed: 10, 11; throughout when
+    none), and 0.3 m above the lowest height the EKF logged in that time (``XKF1``: ``t_ekf``,
+    ``height_ekf_m``; a log cut to a few windows at altitude keeps its ``XKF1`` records between
+    them to say where the ground was)."""
     ev = data["EV"]
     te, ids = ev["TimeUS"] * 1e-6, ev["Id"].astype(int)
     if np.any(ids == _EV_NOT_LANDED):
@@ -384,12 +437,16 @@ def _in_the_air(data, t: np.ndarray, height_m: np.ndarray) -> np.ndarray:
     if marks:
         tm = np.array([m[0] for m in marks])
         on = np.array([m[1] for m in marks])
-        i = np.searchsorted(tm, t, side="right") - 1
-        state = np.where(i >= 0, on[np.maximum(i, 0)], ~on[0])
+
+        def events(times: np.ndarray) -> np.ndarray:
+            i = np.searchsorted(tm, times, side="right") - 1
+            return np.where(i >= 0, on[np.maximum(i, 0)], ~on[0])
+
+        state, state_ekf = events(t), events(t_ekf)
     else:
-        state = np.ones(t.size, bool)
-    if state.any():  # ArduPilot says landed only a while after touching down
-        state &= height_m > height_m[state].min() + 0.3
+        state, state_ekf = np.ones(t.size, bool), np.ones(t_ekf.size, bool)
+    if state_ekf.any():  # ArduPilot says landed only a while after touching down
+        state &= height_m > height_ekf_m[state_ekf].min() + 0.3
     return state
 
 
