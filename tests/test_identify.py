@@ -160,6 +160,7 @@ def test_a_mislabelled_vehicle_is_found_from_a_noisy_flight(noisy_run):
     assert v.mass_kg == start.mass_kg and v.geometry == start.geometry
     assert v.rotor.thrust_coeff_Ns2prad2 == pytest.approx(ident.estimate("b").value)
     assert np.all(np.abs(ident.correlation) <= 1.0 + 1e-9) and np.allclose(np.diag(ident.correlation), 1.0)
+    assert 0.0 <= ident.servo_delay_s < 5e-4  # the plant's servo has no dead time of its own
 
 
 def test_the_command_writes_a_vehicle_that_flies(noisy_run, tmp_path, monkeypatch, capsys):
@@ -310,3 +311,25 @@ def test_the_mixer_reproduces_pwm_and_finds_the_compensation_gain():
     one = (np.array([0.1]), np.zeros(1), np.zeros(1), np.array([0.4]))
     m, s = pwm_from_mixer_inputs(*one, np.full(1, 0.6), np.ones(1), np.ones(1), np.ones(1), params, 7)
     assert m[0, 1] > m[0, 2] > m[0, 0] and s[0] == params["SERVO7_TRIM"]  # left up, right down; rear between
+
+
+def test_the_servos_pwm_is_truncated_towards_its_trim_as_ardupilot_does():
+    """``SRV_Channel::pwm_from_angle``: whole centidegrees, then the offset from the trim in whole
+    µs towards the trim, on both sides (rounding the PWM itself down would put every negative
+    tilt 1 µs further out, which a hover's tail trim turns into a 1.6 % error in c)."""
+    from tricopter.identify.ardupilot_mixer import pwm_from_mixer_inputs
+
+    params = _tricopter_params()
+    trim = params["SERVO7_TRIM"]
+    assert params["SERVO7_MAX"] - trim == trim - params["SERVO7_MIN"]  # a symmetric range
+    yaw = np.linspace(0.003, 0.4, 300)
+    z, o = np.zeros(yaw.size), np.ones(yaw.size)
+    offsets = []
+    for sign in (1.0, -1.0):
+        args = (z, z, sign * yaw, 0.4 * o, 0.6 * o, o, o, o, params, 7)
+        whole, exact = pwm_from_mixer_inputs(*args)[1], pwm_from_mixer_inputs(*args, whole_us=False)[1]
+        offset, offset_exact = sign * (whole - trim), sign * (exact - trim)
+        assert np.all(offset == np.round(offset)) and np.all(offset >= 0.0)
+        assert np.all(offset <= offset_exact + 1e-9) and np.all(offset_exact - offset < 1.2)
+        offsets.append(offset)
+    assert np.array_equal(*offsets)  # the same tilt either way: the same distance from the trim

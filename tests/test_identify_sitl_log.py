@@ -76,6 +76,7 @@ def test_the_mislabelled_vehicle_is_found(log):
     assert ident.vaf_heldout_pct["gyro_x"] > 90.0 and ident.vaf_heldout_pct["gyro_y"] > 90.0
     assert ident.vaf_heldout_start_pct["gyro_x"] < ident.vaf_heldout_pct["gyro_x"] - 20.0  # the preset is wrong
     assert 0.0 <= ident.input_delay_s < 0.05
+    assert 0.0 <= ident.servo_delay_s < 0.005  # ArduPilot's servo output reaches the physics ~1 ms after the motors
 
 
 def test_a_damaged_log_is_refused(tmp_path):

@@ -78,7 +78,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     for e in ident.estimates:
         text = f"{e.value:.5g} ± {2 * e.sigma:.2g} (2σ)" if e.determined else f"{e.value:.5g} (not determined; kept)"
         print(f"  {e.name:10s} {text} {e.unit}  [start {e.start:.5g}]")
-    print(f"  input delay {1e3 * ident.input_delay_s:.1f} ± {2e3 * ident.input_delay_sigma_s:.1f} ms (2σ)")
+    print(f"  input delay {1e3 * ident.input_delay_s:.1f} ± {2e3 * ident.input_delay_sigma_s:.1f} ms (2σ), the "
+          f"servo's {1e3 * ident.servo_delay_s:.1f} ± {2e3 * ident.servo_delay_sigma_s:.1f} ms after it")  # fmt: skip
     vaf = ident.vaf_heldout_pct
     print(f"  held-out VAF: roll rate {vaf['gyro_x']:.1f} %, pitch rate {vaf['gyro_y']:.1f} %, "
           f"yaw rate {vaf['gyro_z']:.1f} %, "

@@ -4,8 +4,8 @@ The unknowns (:data:`UNKNOWNS`) are fitted in logarithmic ratios to the starting
 ``theta_i = ln(value_i / start_i)``, so every one is positive and its standard deviation reads as
 a relative one. With the log cut into segments (:func:`segments`; every fourth one held out), the
 fit minimises over ``theta``, the gyro and accelerometer biases ``b_g, b_a``, the delay ``d``
-between the logged commands and the plant, and each fitted segment's start rates and velocity
-``dw_s, dv_s``:
+between the logged commands and the plant, the servo's own delay ``d_s`` beyond it, and each
+fitted segment's start rates and velocity ``dw_s, dv_s``:
 
 1. ``J(theta) = sum_k sum_c ((y_c(t_k; theta) + b_c - m_c(t_k)) / sigma_c)^2`` over the fitted
    samples, ``y`` the plant's body rates and specific force
@@ -17,7 +17,9 @@ between the logged commands and the plant, and each fitted segment's start rates
    (:data:`_VELOCITY_PRIOR_MPS`), an estimator's velocity error, as residual rows of its own; the
    commands are flown delayed by ``d`` in [0, 0.1] s (ESC and servo latency, a log's timing):
    ``u_d(t_k) = (1 - a) u(t_{k-n}) + a u(t_{k-n-1})``, ``d = (n + a) T`` with ``T`` the median
-   sample period;
+   sample period; the servo's command by ``d + d_s``, ``d_s`` in [0, 0.05] s (a servo's own
+   dead time; on ArduPilot's SITL logs the servo's output reaches the physics about 1 ms after the
+   motors');
 3. ``sigma_c`` is each channel's residual RMS of a first pass (weighted by the channel's spread);
 4. the covariance of the estimate is the larger of ``M^-1`` and the segment-clustered sandwich
    ``M^-1 (sum_s g_s g_s^T) M^-1 S / (S - 1)``, ``M = J^T J`` with the weighted Jacobian and
@@ -46,6 +48,7 @@ import scipy.signal
 import scipy.sparse
 
 from ..params import VehicleParams, vehicle_record
+from ..state import U_TILT
 from .errors import LogError
 from .flight_log import FlightLog
 from .replay import BODY_SIZE, replay_outputs_into
@@ -142,8 +145,9 @@ _HELD_OUT_EVERY = 4
 _ZERO_DRAG_START = 1e-3
 _DIFF_STEP = 1e-6
 _PER_SEGMENT = 6  # a fitted segment's start rates (3) and velocity (3) offsets
-_GLOBAL = 7  # the gyro and accelerometer biases (3 each) and the input delay
+_GLOBAL = 8  # the gyro and accelerometer biases (3 each), the input delay, the servo's own delay
 _MAX_DELAY_S = 0.1
+_MAX_SERVO_DELAY_S = 0.05
 _VELOCITY_PRIOR_MPS = 0.05
 """The spread of a velocity estimate's error: the prior of the segments' velocity offsets."""
 
@@ -182,6 +186,8 @@ class Identification:
     input_delay_s, input_delay_sigma_s : float
         The delay between the logged commands and the plant (ESC and servo latency, the log's
         timing) and its standard deviation.
+    servo_delay_s, servo_delay_sigma_s : float
+        The servo's own delay beyond ``input_delay_s`` and its standard deviation.
     channel_sigma : numpy.ndarray, shape (6,)
         Residual RMS per channel of :data:`CHANNELS` on the fitted segments, at the estimate.
     vaf_fit_pct, vaf_heldout_pct : dict
@@ -206,6 +212,8 @@ class Identification:
     accel_bias_B_mps2: np.ndarray
     input_delay_s: float
     input_delay_sigma_s: float
+    servo_delay_s: float
+    servo_delay_sigma_s: float
     channel_sigma: np.ndarray
     vaf_fit_pct: dict[str, float]
     vaf_heldout_pct: dict[str, float]
@@ -368,7 +376,7 @@ class _Problem:
         w, f = np.zeros((n, 3)), np.zeros((n, 3))
         log = self.log
         args = (self.seg_start, self.seg_end, self.seg_jump, body, w, f)
-        u = self.delayed(theta[nf + 6])
+        u = self.delayed(theta[nf + 6], theta[nf + 7])
         k_bad = replay_outputs_into(vehicle_record(v), log.t_s, u, log.plant_step_s, log.imu_window_s, *args)
         self.evaluations += 1
         y = np.concatenate([w + b_g, f + b_a], axis=1)
@@ -381,18 +389,18 @@ class _Problem:
                     y[s:e, cols] = scipy.signal.sosfilt(sos, seg, axis=0, zi=zi)[0]
         return y
 
-    def delayed(self, delay_s: float) -> np.ndarray:
-        """The commands delayed by ``delay_s``: a whole number of sample periods and a blend of the
-        two commands around the fraction (module docstring, 2)."""
+    def delayed(self, delay_s: float, servo_delay_s: float) -> np.ndarray:
+        """The commands delayed by ``delay_s``, the servo's by ``delay_s + servo_delay_s``: a whole
+        number of sample periods and a blend of the two commands around the fraction (module
+        docstring, 2)."""
         u = self.log.command
-        if delay_s <= 0.0:
-            return u
-        n = int(delay_s // self.period_s)
-        a = delay_s / self.period_s - n
+        out = np.empty_like(u)
         idx = np.arange(u.shape[0])
-        u0 = u[np.maximum(idx - n, 0)]
-        u1 = u[np.maximum(idx - n - 1, 0)]
-        return np.ascontiguousarray((1.0 - a) * u0 + a * u1)
+        for cols, d in ((slice(0, U_TILT), delay_s), (slice(U_TILT, U_TILT + 1), delay_s + servo_delay_s)):
+            n = int(max(d, 0.0) // self.period_s)
+            a = max(d, 0.0) / self.period_s - n
+            out[:, cols] = (1.0 - a) * u[np.maximum(idx - n, 0), cols] + a * u[np.maximum(idx - n - 1, 0), cols]
+        return out
 
     def _fitted(self, theta: np.ndarray) -> np.ndarray:
         """The weighted model outputs on the fitted rows, (rows, 6); the last one is kept."""
@@ -417,7 +425,7 @@ class _Problem:
         nf, n_rows = self.nf, self.rows.size
         h = _DIFF_STEP
         steps = []
-        columns = [*range(nf + 3), nf + 6]  # the unknowns, the gyro bias, the delay
+        columns = [*range(nf + 3), nf + 6, nf + 7]  # the unknowns, the gyro bias, the delays
         for j in columns:
             t = theta.copy()
             t[j] += h
@@ -474,6 +482,7 @@ def _solve(
     hi = np.full(problem.n_params, np.inf)
     lo[:nf], hi[:nf] = -_BOUND, _BOUND
     lo[nf + 6], hi[nf + 6] = 0.0, _MAX_DELAY_S
+    lo[nf + 7], hi[nf + 7] = 0.0, _MAX_SERVO_DELAY_S
     theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
 
     def fun(theta):
@@ -571,7 +580,7 @@ def identify(
         nf = len(free)
         theta = np.zeros(problem.n_params)
         theta[:nf] = [theta_by_name[u.name] for u in free]
-        theta[nf + 6] = 0.002
+        theta[nf + 6] = theta[nf + 7] = 0.002
         if rest is not None:
             theta[nf:] = rest
 
@@ -630,6 +639,7 @@ def identify(
     corr = cov[:nf, :nf] / np.outer(sd, sd)
     b_g, b_a = sol.x[nf : nf + 3].copy(), sol.x[nf + 3 : nf + 6].copy()
     delay, delay_sigma = float(sol.x[nf + 6]), float(np.sqrt(cov[nf + 6, nf + 6]))
+    servo_delay, servo_delay_sigma = float(sol.x[nf + 7]), float(np.sqrt(cov[nf + 7, nf + 7]))
 
     y_fit = problem.simulate(sol.x)
     theta_out = sol.x.copy()
@@ -651,6 +661,8 @@ def identify(
         accel_bias_B_mps2=b_a,
         input_delay_s=delay,
         input_delay_sigma_s=delay_sigma,
+        servo_delay_s=servo_delay,
+        servo_delay_sigma_s=servo_delay_sigma,
         channel_sigma=final_rms,
         vaf_fit_pct=_vaf(m[problem.rows], y_fit[problem.rows]),
         vaf_heldout_pct=_vaf(m[held_rows], y_out[held_rows]),

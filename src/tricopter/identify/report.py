@@ -49,6 +49,8 @@ def identification_summary(ident: Identification, log: FlightLog) -> dict[str, A
         "accel_bias_B_mps2": ident.accel_bias_B_mps2.tolist(),
         "input_delay_s": ident.input_delay_s,
         "input_delay_sigma_s": ident.input_delay_sigma_s,
+        "servo_delay_s": ident.servo_delay_s,
+        "servo_delay_sigma_s": ident.servo_delay_sigma_s,
         "residual_rms": dict(zip(CHANNELS, ident.channel_sigma.tolist(), strict=True)),
         "vaf_fit_pct": ident.vaf_fit_pct,
         "vaf_heldout_pct": ident.vaf_heldout_pct,
@@ -133,7 +135,8 @@ correlated in time are not counted as independent samples). Strong correlations 
 IMU biases found: gyro {np.array2string(ident.gyro_bias_B_radps, precision=4)} rad/s, accelerometer
 {np.array2string(ident.accel_bias_B_mps2, precision=3)} m/s² (body FLU); the commands reach the plant
 {1e3 * ident.input_delay_s:.1f} ± {2e3 * ident.input_delay_sigma_s:.1f} ms after the log says (ESC and servo
-latency, the log's timing).
+latency, the log's timing), the servo's {1e3 * ident.servo_delay_s:.1f} ± {2e3 * ident.servo_delay_sigma_s:.1f} ms
+after that.
 
 ## Fit per channel (VAF, %)
 
