@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from tricopter.rotation import (
     enu_to_ned,
@@ -27,11 +27,13 @@ from tricopter.rotation import (
     quat_from_axis_angle,
     quat_from_euler,
     quat_from_scalar_last,
+    quat_midpoint_core,
     quat_multiply,
     quat_normalize,
     quat_to_rotmat,
     quat_to_scalar_last,
     rotmat_from_euler,
+    specific_force_body_core,
 )
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -258,3 +260,24 @@ def test_wrap_angle_range_and_identity():
     np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
     assert wrap_angle(-np.pi) == pytest.approx(np.pi)
     assert isinstance(wrap_angle(0.5), float)
+
+
+def test_the_midpoint_of_two_attitudes_is_slerps_and_the_specific_force_is_scipys_rotation():
+    """The IMU's two cores against SciPy's rotations (scalar-last there): the normalised sum of
+    two unit quaternions is the slerp at one half, exactly (the bisector on the unit sphere), and
+    the specific force is the world acceleration plus g, seen in the body axes."""
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        a = quat_normalize(rng.normal(size=4))
+        b = quat_normalize(a + 0.3 * rng.normal(size=4))
+        if a @ b < 0.0:
+            b = -b
+        half = Slerp([0.0, 1.0], Rotation.from_quat(quat_to_scalar_last(np.stack([a, b]))))(0.5)
+        mid = np.array(quat_midpoint_core(*a, *b))
+        np.testing.assert_allclose(np.abs(mid @ quat_from_scalar_last(half.as_quat())), 1.0, atol=1e-12)
+        acc = rng.normal(size=3) * 5.0
+        f = np.array(specific_force_body_core(*mid, *acc, 9.80665))
+        expected = Rotation.from_quat(quat_to_scalar_last(mid)).inv().apply(acc + np.array([0.0, 0.0, 9.80665]))
+        np.testing.assert_allclose(f, expected, atol=1e-12)
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    assert specific_force_body_core(*level, 0.0, 0.0, 0.0, 9.81) == (0.0, 0.0, 9.81)  # at rest: g, up

@@ -45,6 +45,7 @@ __all__ = [
     "quat_from_euler",
     "quat_from_euler_core",
     "quat_from_scalar_last",
+    "quat_midpoint_core",
     "quat_mul_core",
     "quat_multiply",
     "quat_normalize",
@@ -52,6 +53,7 @@ __all__ = [
     "quat_to_scalar_last",
     "rotmat_core",
     "rotmat_from_euler",
+    "specific_force_body_core",
     "wrap_angle",
     "wrap_angle_core",
 ]
@@ -119,6 +121,34 @@ def rotmat_core(w, x, y, z):
         2.0 * (y * z + w * x),
         1.0 - 2.0 * (x * x + y * y),
     )
+
+
+@nb.njit(cache=True, inline="always")
+def quat_midpoint_core(aw, ax, ay, az, bw, bx, by, bz):
+    """The attitude half-way between two close unit quaternions (in one hemisphere):
+
+    1. ``q = (a + b) / |a + b|``.
+    """
+    w, x, y, z = aw + bw, ax + bx, ay + by, az + bz
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * inv, x * inv, y * inv, z * inv
+
+
+@nb.njit(cache=True, inline="always")
+def specific_force_body_core(w, x, y, z, ax_W, ay_W, az_W, gravity_mps2):
+    """What an accelerometer at the centre of mass reads (m/s², body axes of ``q = [w, x, y, z]``)
+    when the body accelerates by ``a_W`` (m/s², world, z up): at rest ``[0, 0, g]``.
+
+    1. ``f_B = R_WB(q)^T (a_W + g e_z)``.
+
+    The project's flight sensors, the SITL bridge's replies and identification's replay all read
+    the IMU through it, with ``a_W`` the mean over a step, ``(v_1 - v_0) / dt``, and ``q`` the
+    attitude half-way through it (:func:`quat_midpoint_core`), which makes the step's mean
+    specific force exact to second order.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(w, x, y, z)
+    fz = az_W + gravity_mps2
+    return r00 * ax_W + r10 * ay_W + r20 * fz, r01 * ax_W + r11 * ay_W + r21 * fz, r02 * ax_W + r12 * ay_W + r22 * fz
 
 
 # Psi, Psi^-1 and Psi_dot are written once, as the 9 entries (row by row) of a scalar core. The

@@ -14,7 +14,9 @@ ArduPilot bridge compute it: over each plant step ``i`` of length ``dt`` (from `
 
 1. ``w_i = x_i[W_B]`` (rad/s, B), the rates at its end;
 2. ``f_i = R(q_mid)^T ((v_i - v_{i-1}) / dt + g e_z)`` (m/s², B), the mean specific force in
-   the body axes at its middle (``q_mid`` the normalised mean of its end quaternions);
+   the body axes at its middle (``q_mid`` the normalised mean of its end quaternions): the same
+   two cores as the flight sensors and the bridge (:func:`~tricopter.rotation.quat_midpoint_core`,
+   :func:`~tricopter.rotation.specific_force_body_core`);
 3. a sample is the mean of 1-2 over the steps of its window (``window_s``, an IMU's period); at
    the first sample after a jump (a new airborne stretch), the values at it (``v_dot`` from the
    plant's derivative).
@@ -29,7 +31,7 @@ import numpy as np
 
 from ..dynamics.integrate import plant_step_into
 from ..dynamics.plant import Mount, derivatives_work_into
-from ..rotation import rotmat_core
+from ..rotation import quat_midpoint_core, specific_force_body_core
 from ..state import I_TILT, OMEGA, Q_WB, STATE_SIZE, V_W, W_B
 
 __all__ = ["BODY_SIZE", "replay_outputs_into"]
@@ -93,14 +95,11 @@ def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg
             x[_TL] = min(max(u[a, 3], -p.tilt_max_rad), p.tilt_max_rad)
             _restart(x, seg_body[s])
             derivatives_work_into(x, u[a], p, ext, _FREE, d, work)
-            for i in range(6):
-                acc[i] = 0.0
-            _specific_force_add(
-                x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3], d[_V], d[_V + 1], d[_V + 2] + p.gravity_mps2, acc
-            )
+            f = specific_force_body_core(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3], d[_V], d[_V + 1], d[_V + 2],
+                                         p.gravity_mps2)  # fmt: skip
             for i in range(3):
                 out_w[a, i] = x[_W + i]
-                out_f[a, i] = acc[3 + i]
+                out_f[a, i] = f[i]
             last = a
         for k in range(last + 1, b_end):
             h = t_s[k] - t_s[k - 1]
@@ -141,35 +140,13 @@ def _restart(x, body):
 
 
 @nb.njit(cache=True, inline="always")
-def _specific_force_add(qw, qx, qy, qz, ax, ay, az, acc):
-    """Add ``R(q)^T a`` to ``acc[3:6]``."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(qw, qx, qy, qz)
-    acc[3] += r00 * ax + r10 * ay + r20 * az
-    acc[4] += r01 * ax + r11 * ay + r21 * az
-    acc[5] += r02 * ax + r12 * ay + r22 * az
-
-
-@nb.njit(cache=True, inline="always")
 def _step_outputs_add(x, v0, q0, dt, g, acc):
     """Add one plant step's IMU values (module docstring, 1-2) to ``acc``: the rates at its end,
     the mean specific force over it in the body axes at its middle."""
     inv_dt = 1.0 / dt
-    qw, qx, qy, qz = (
-        0.5 * (q0[0] + x[_Q]),
-        0.5 * (q0[1] + x[_Q + 1]),
-        0.5 * (q0[2] + x[_Q + 2]),
-        0.5 * (q0[3] + x[_Q + 3]),
-    )
-    inv_n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    _specific_force_add(
-        qw * inv_n,
-        qx * inv_n,
-        qy * inv_n,
-        qz * inv_n,
-        (x[_V] - v0[0]) * inv_dt,
-        (x[_V + 1] - v0[1]) * inv_dt,
-        (x[_V + 2] - v0[2]) * inv_dt + g,
-        acc,
-    )
+    qw, qx, qy, qz = quat_midpoint_core(q0[0], q0[1], q0[2], q0[3], x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    f = specific_force_body_core(qw, qx, qy, qz, (x[_V] - v0[0]) * inv_dt, (x[_V + 1] - v0[1]) * inv_dt,
+                                 (x[_V + 2] - v0[2]) * inv_dt, g)  # fmt: skip
     for i in range(3):
         acc[i] += x[_W + i]
+        acc[3 + i] += f[i]

@@ -51,7 +51,7 @@ import numba as nb
 import numpy as np
 
 from ..params import new_record
-from ..rotation import euler_from_quat_core, rotmat_core, wrap_angle_core
+from ..rotation import euler_from_quat_core, specific_force_body_core, wrap_angle_core
 from ..state import P_W, Q_WB, V_W, W_B
 from ..streams import standard_normal
 
@@ -429,11 +429,11 @@ def _sum_imu(fp, fs, x, a_W, q_mid):
     force ``a_W - g_W`` (``g_W = [0, 0, -g]``) in the body axes of the attitude ``q_mid`` at its
     middle (the body turns within the step; its axes at mid-step make the reading exact to second
     order)."""
-    fx, fy, fz = a_W[0], a_W[1], a_W[2] + fp.gravity_mps2
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(q_mid[0], q_mid[1], q_mid[2], q_mid[3])
-    fs.imu_sum_accel_mps2[0] += r00 * fx + r10 * fy + r20 * fz
-    fs.imu_sum_accel_mps2[1] += r01 * fx + r11 * fy + r21 * fz
-    fs.imu_sum_accel_mps2[2] += r02 * fx + r12 * fy + r22 * fz
+    fx, fy, fz = specific_force_body_core(q_mid[0], q_mid[1], q_mid[2], q_mid[3], a_W[0], a_W[1], a_W[2],
+                                          fp.gravity_mps2)  # fmt: skip
+    fs.imu_sum_accel_mps2[0] += fx
+    fs.imu_sum_accel_mps2[1] += fy
+    fs.imu_sum_accel_mps2[2] += fz
     for i in range(3):
         fs.imu_sum_gyro_radps[i] += x[_W + i]
     fs.imu_steps += 1.0

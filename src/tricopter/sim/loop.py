@@ -57,7 +57,7 @@ from ..estimation.estimator import (
 from ..params import VEHICLE
 from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
 from ..references.trajectory import TRAJECTORY
-from ..rotation import euler_from_quat_core
+from ..rotation import euler_from_quat_core, quat_midpoint_core
 from ..sensors.flight import (
     FLIGHT_LOG_SIZE,
     FLIGHT_SENSORS,
@@ -300,13 +300,8 @@ def _mid_step(run):
     half-way through it (the normalised mean of the quaternions before and after), for the IMU."""
     for i in range(3):
         run.a_W[i] = (run.x[_V + i] - run.v_before_W[i]) / run.dt_s
-    n = 0.0
-    for i in range(4):
-        run.q_mid[i] += run.x[_Q + i]
-        n += run.q_mid[i] * run.q_mid[i]
-    inv = 1.0 / math.sqrt(n)
-    for i in range(4):
-        run.q_mid[i] *= inv
+    q, x = run.q_mid, run.x
+    q[0], q[1], q[2], q[3] = quat_midpoint_core(q[0], q[1], q[2], q[3], x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -7,8 +7,10 @@ contact, termination, the log) flies it, and :func:`sitl_frame_into` writes what
 in its frames (world north-east-down from the home point, body forward-right-down):
 
 - ``gyro``: the body rates at the end of the step, ``(p, -q, -r)`` of ours (FLU to FRD);
-- ``accel_body``: the specific force over the step, ``R^T ((v1 - v0) / T - g_W)`` (FRD): what an
-  IMU measures (at rest ``[0, 0, -g]``), never the acceleration;
+- ``accel_body``: the mean specific force over the step, ``R(q_mid)^T ((v1 - v0) / T - g_W)``
+  (FRD; ``q_mid`` the attitude half-way through it: the flight sensors' IMU,
+  :func:`~tricopter.rotation.specific_force_body_core`): what an IMU measures (at rest
+  ``[0, 0, -g]``), never the acceleration;
 - ``position`` and ``velocity``: ours (ENU) as north ``y``, east ``x``, down ``-z``;
 - ``quaternion``: body FRD to NED, ``q_NED_ENU (x) q_WB (x) q_FLU_FRD``;
 - ``timestamp``: the physics time, one step per frame.
@@ -43,7 +45,7 @@ import numba as nb
 import numpy as np
 
 from ..params import new_records
-from ..rotation import quat_mul_core, rotmat_core
+from ..rotation import quat_midpoint_core, quat_mul_core, specific_force_body_core
 from ..sim.loop import GOING_ON, LOG_ROW, REASONS, final_row, fly_period
 from ..sim.results import SimResult
 from ..sim.sitl_table import SitlConfig
@@ -112,19 +114,24 @@ def sitl_frame_into(runs, sps, pwm, sig, k, stride, log, sig_log, row, home, out
     for i in range(sig.shape[0]):
         sig[i] = pwm[i]
     for i in range(3):
-        out[10 + i] = run.x[_V + i]  # the velocity before the step (scratch)
+        out[10 + i] = run.x[_V + i]  # the velocity and attitude before the step (scratch)
+    for i in range(4):
+        out[13 + i] = run.x[_Q + i]
     reason, t_end, row = fly_period(run, sig, k, stride, log, sig_log, row)
     x = run.x
     T = run.t_ctrl_s
-    g = run.vehicle.gravity_mps2
-    fx = (x[_V] - out[10]) / T
-    fy = (x[_V + 1] - out[11]) / T
-    fz = (x[_V + 2] - out[12]) / T + g
     w, qx, qy, qz = x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotmat_core(w, qx, qy, qz)
-    bx = r00 * fx + r10 * fy + r20 * fz  # R^T f: FLU
-    by = r01 * fx + r11 * fy + r21 * fz
-    bz = r02 * fx + r12 * fy + r22 * fz
+    mw, mx, my, mz = quat_midpoint_core(out[13], out[14], out[15], out[16], w, qx, qy, qz)
+    bx, by, bz = specific_force_body_core(
+        mw,
+        mx,
+        my,
+        mz,
+        (x[_V] - out[10]) / T,
+        (x[_V + 1] - out[11]) / T,
+        (x[_V + 2] - out[12]) / T,
+        run.vehicle.gravity_mps2,
+    )  # FLU; fmt: skip
     out[0] = t_end
     out[1], out[2], out[3] = x[_W], -x[_W + 1], -x[_W + 2]
     out[4], out[5], out[6] = bx, -by, -bz
