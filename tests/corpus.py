@@ -69,3 +69,22 @@ def assert_refused(code: int, err: str, needles, before: set[str], tmp: Path) ->
     for needle in needles:
         assert needle in err, (needle, err)
     assert files(tmp) == before, sorted(files(tmp) ^ before)
+
+
+SITL_SCENARIO = {
+    "description": "an ArduPilot-only scenario",
+    "duration_s": 60.0,
+    "dt_s": 0.001,
+    "control_rate_hz": 1000,
+    "seed": 1,
+    "mount": "free",
+    "vehicle": {"preset": "generic_y3"},
+    "initial": {
+        "position_m": [0.0, 0.0, 0.0],
+        "actuators": "explicit",
+        "omega_radps": [0.0, 0.0, 0.0],
+        "tilt_deg": 0.0,
+    },
+    "sitl": {"timeout_s": 0.5, "wait_s": 0.5},
+}
+"""A valid ArduPilot-only scenario (no [controller]); a bridge serving it waits 0.5 s for a frame."""

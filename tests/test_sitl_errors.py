@@ -20,29 +20,12 @@ from pathlib import Path
 
 import pytest
 
-from corpus import assert_refused, changed, cli, files, write
+from corpus import SITL_SCENARIO, assert_refused, changed, cli, files, write
 from tricopter.sitl.bridge import free_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
-
-SITL = {
-    "description": "the SITL corpus's scenario",
-    "duration_s": 60.0,
-    "dt_s": 0.001,
-    "control_rate_hz": 1000,
-    "seed": 1,
-    "mount": "free",
-    "vehicle": {"preset": "generic_y3"},
-    "initial": {
-        "position_m": [0.0, 0.0, 0.0],
-        "actuators": "explicit",
-        "omega_radps": [0.0, 0.0, 0.0],
-        "tilt_deg": 0.0,
-    },
-    "sitl": {"timeout_s": 0.5, "wait_s": 0.5},
-}
-"""A valid ArduPilot-only scenario (no [controller]); a bridge serving it waits 0.5 s for a frame."""
+SITL = SITL_SCENARIO
 
 
 def _argv(command: str, file: str = "s.toml") -> list[str]:

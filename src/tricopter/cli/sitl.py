@@ -1,5 +1,6 @@
 """``tricopter sitl``: serve a scenario's TRUE vehicle to ArduPilot SITL; ``sitl params`` (the
-matching ArduPilot parameters) and ``sitl fly-check`` (a real ArduCopter flies it)."""
+matching ArduPilot parameters), ``sitl fly-check`` (a real ArduCopter flies it) and ``sitl
+fly-sysid`` (a real ArduCopter flies SystemID chirps and keeps its log for ``tricopter identify``)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..errors import TricopterError
+from ..sitl.fly_sysid import FLY_SYSID_RANGES
 from .common import EXIT_ELSEWHERE, EXIT_INTERRUPTED, EXIT_OK, bounded, note
 
 __all__ = ["register"]
@@ -21,20 +23,36 @@ def register(sub) -> None:
     """Add ``sitl`` to the command's sub-parsers."""
     p = sub.add_parser(
         "sitl",
-        help="serve a scenario's vehicle to ArduPilot SITL (JSON backend); 'sitl params', 'sitl fly-check'",
+        help="serve a scenario's vehicle to ArduPilot SITL (JSON backend); 'sitl params', 'sitl fly-check', "
+        "'sitl fly-sysid'",
         description="tricopter sitl SCENARIO.toml [--address A] [--instance N] [--out DIR]: serve the "
         "scenario's TRUE vehicle to ArduPilot's JSON interface (UDP 9002 + 10 N) until the peer stops; "
         "tricopter sitl params SCENARIO.toml: the matching ArduPilot parameters on stdout; "
         "tricopter sitl fly-check SCENARIO.toml [--instance N] [--out DIR]: launch ArduPilot (--arducopter, else "
         "$ARDUPILOT_SITL, else arducopter on PATH) against the bridge and fly arm, take-off to 5 m, yaw 90 deg, "
-        "land (docs/sitl.md). The scenario needs a [sitl] table.",
+        "land (docs/sitl.md); tricopter sitl fly-sysid SCENARIO.toml --out DIR [--params-from NOMINAL.toml]: "
+        "ArduPilot, given NOMINAL's parameters, flies SystemID chirps on the mixer's roll, pitch, yaw and thrust "
+        "against the bridge serving SCENARIO, and its log is kept as DIR/sysid.BIN for tricopter identify "
+        "(docs/identify.md). The scenario needs a [sitl] table.",
     )
-    p.add_argument("target", nargs="+", metavar="SCENARIO | params SCENARIO | fly-check SCENARIO")
+    p.add_argument("target", nargs="+", metavar="SCENARIO | params SCENARIO | fly-check SCENARIO | fly-sysid SCENARIO")
     p.add_argument("--address", default=None, help="serving: the IPv4 address to listen on (default 127.0.0.1)")
     p.add_argument("--instance", type=bounded(int, 0, strict=False, upper=100), default=None,
                    help="ArduPilot's -I instance: UDP port 9002 + 10 N (default 0)")  # fmt: skip
-    p.add_argument("--out", help="serving, fly-check: output directory (default out/<scenario>)")
-    p.add_argument("--arducopter", help="fly-check: the arducopter SITL program (default $ARDUPILOT_SITL)")
+    p.add_argument("--out", help="serving, fly-check, fly-sysid: output directory (default out/<scenario>; "
+                   "fly-sysid: required)")  # fmt: skip
+    p.add_argument("--arducopter", help="fly-check, fly-sysid: the arducopter SITL program (default $ARDUPILOT_SITL)")
+    p.add_argument("--params-from", metavar="NOMINAL",
+                   help="fly-sysid: the scenario whose vehicle gives ArduPilot its parameters (default: the served "
+                   "one); serve a vehicle mis-labelled, as a real one flies with the parameters it is believed to "
+                   "have")  # fmt: skip
+    p.add_argument("--axes", help="fly-sysid: the axes flown, in order (default roll,pitch,yaw,thrust)")
+    lo, hi = FLY_SYSID_RANGES["chirp_s"]
+    p.add_argument("--chirp-s", type=bounded(float, lo, strict=False, upper=hi), default=None,
+                   help=f"fly-sysid: each chirp's sweep, SID_T_REC (s, {lo:g}-{hi:g}, default 12)")  # fmt: skip
+    lo, hi = FLY_SYSID_RANGES["speedup"]
+    p.add_argument("--speedup", type=bounded(float, lo, strict=False, upper=hi), default=None,
+                   help=f"fly-sysid: ArduPilot's --speedup ({lo:g}-{hi:g}, default 3)")  # fmt: skip
     p.add_argument(
         "--gains-for",
         metavar="VEHICLE",
@@ -49,19 +67,25 @@ def register(sub) -> None:
 _NOT_USED = {
     "params": ("--address", "--instance", "--out"),
     "fly-check": ("--address",),
+    "fly-sysid": ("--address", "--gains-for"),
     "serve": ("--gains-for",),
 }
 """Options a command does not use (given, they are refused rather than ignored)."""
 _WHY = {
     "params": "it writes the parameters to stdout: redirect them to a file",
     "fly-check": "it runs the bridge and ArduCopter on 127.0.0.1; run it in `unshare -rn` to keep them off the network",
+    "fly-sysid": "it runs the bridge and ArduCopter on 127.0.0.1, with the rate gains of "
+    "tricopter.sitl.fly_sysid.SYSID_PARAMS; run it in `unshare -rn` to keep them off the network",
     "serve": "ArduPilot's parameters are written by 'tricopter sitl params'",
 }
+_SYSID_ONLY = ("--params-from", "--axes", "--chirp-s", "--speedup")
+"""Options only ``fly-sysid`` uses."""
+_COMMANDS = ("params", "fly-check", "fly-sysid")
 
 
 def _cmd_sitl(args: argparse.Namespace) -> int:
     what = args.target
-    command = what[0] if what[0] in ("params", "fly-check") else "serve"
+    command = what[0] if what[0] in _COMMANDS else "serve"
     if command != "serve":
         files = what[1:]
         if len(files) != 1:
@@ -69,13 +93,20 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
             raise TricopterError(f"usage: tricopter sitl {command} SCENARIO.toml (got {len(files)} files{named})")
     elif len(what) != 1:
         raise TricopterError(
-            "usage: tricopter sitl SCENARIO.toml | params SCENARIO.toml | fly-check SCENARIO.toml, got "
+            "usage: tricopter sitl SCENARIO.toml | params SCENARIO.toml | fly-check SCENARIO.toml | fly-sysid "
+            "SCENARIO.toml --out DIR, got "
             f"{len(what)} scenarios: {', '.join(what)}"
         )
-    if args.arducopter is not None and command != "fly-check":
+    if args.arducopter is not None and command not in ("fly-check", "fly-sysid"):
         raise TricopterError(
-            f"--arducopter is used only by 'tricopter sitl fly-check', got --arducopter {args.arducopter}"
+            "--arducopter is used only by 'tricopter sitl fly-check' and 'fly-sysid', got --arducopter "
+            f"{args.arducopter}"
         )
+    if command != "fly-sysid":
+        for option in _SYSID_ONLY:
+            value = getattr(args, option[2:].replace("-", "_"))
+            if value is not None:
+                raise TricopterError(f"{option} is used only by 'tricopter sitl fly-sysid', got {option} {value}")
     for option in _NOT_USED[command]:
         value = getattr(args, option[2:].replace("-", "_"))
         if value is not None:
@@ -85,6 +116,8 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
         return _sitl_params(args, what[1])
     if command == "fly-check":
         return _sitl_fly_check(args, what[1])
+    if command == "fly-sysid":
+        return _sitl_fly_sysid(args, what[1])
     return _sitl_serve(args, what[0])
 
 
@@ -237,5 +270,33 @@ def _sitl_fly_check(args: argparse.Namespace, file: str) -> int:
                          notify=None if args.quiet else note, instance=instance)  # fmt: skip
     for line in comparison_lines(report):
         note(line)
+    print(json.dumps(report, indent=2))
+    return EXIT_OK if report["passed"] else EXIT_ELSEWHERE
+
+
+def _sitl_fly_sysid(args: argparse.Namespace, file: str) -> int:
+    from ..outputs import check_output_dir
+    from ..sitl.fly_sysid import checked_axes, fly_sysid
+
+    if args.out is None:
+        raise TricopterError(
+            f"usage: tricopter sitl fly-sysid {file} --out DIR: --out is required (DIR/sysid.BIN is ArduPilot's log, "
+            "DIR/report.json the report, DIR/flight the served truth)"
+        )
+    if args.params_from is not None:
+        if not args.params_from.strip():
+            raise TricopterError(f"--params-from must name a scenario with a [sitl] table, got {args.params_from!r}")
+        from ..sitl.serve import load_sitl_scenario
+
+        try:  # refused here, named as the option, before the served scenario
+            load_sitl_scenario(args.params_from)
+        except TricopterError as exc:
+            raise TricopterError(f"--params-from {args.params_from}: {exc}") from None
+    axes = checked_axes(args.axes, "--axes") if args.axes is not None else ("roll", "pitch", "yaw", "thrust")
+    out = check_output_dir(args.out)
+    given = {k: v for k, v in (("chirp_s", args.chirp_s), ("speedup", args.speedup), ("instance", args.instance))
+             if v is not None}  # fmt: skip
+    report = fly_sysid(file, params_from=args.params_from, arducopter=args.arducopter, out=out, axes=axes,
+                       notify=None if args.quiet else note, **given)  # fmt: skip
     print(json.dumps(report, indent=2))
     return EXIT_OK if report["passed"] else EXIT_ELSEWHERE

@@ -25,22 +25,29 @@ motor commands while holding beside them (:func:`truth_hold`).
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 import shutil
-import signal
-import stat
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import TricopterError
 from ..rotation import euler_from_quat
+from .ardupilot_process import (  # the machinery fly-sysid shares
+    MAVLINK_PORT,
+    SAVE_S,
+    StepFailed,
+    TimedOut,
+    connect_mavlink,
+    find_arducopter,
+    finish_bridge,
+    pause,
+    start_children,
+    stop_child,
+    wait_for,
+    wait_serving,
+)
 
 __all__ = ["find_arducopter", "flight_metrics", "fly_check", "fly_compare", "truth_hold"]
 
@@ -55,209 +62,10 @@ _ATTITUDE_HZ = 50.0
 """``ATTITUDE`` and ``ATTITUDE_TARGET`` asked for at this rate (ArduPilot's clock) when the metrics
 are recorded: enough for the 3–5 Hz of a rate-loop limit cycle."""
 _MSG_ATTITUDE, _MSG_ATTITUDE_TARGET = 30, 83
-_COMPARE_CONNECT_S = 240.0
-"""The wait for ArduPilot's first heartbeat in :func:`fly_compare`: the bridge's start (which
-ArduPilot's clock waits for) took over 60 s on a loaded two-core machine."""
 ATTITUDE_SOURCE = (
     "ArduPilot's ATTITUDE_TARGET (its attitude controller's target) minus its ATTITUDE (its EKF's estimate, not "
     "the TRUE state) over MAVLink; altitude from GLOBAL_POSITION_INT, heading from ATTITUDE"
 )
-
-_SAVE_S = 120.0
-"""How long the bridge may take to save the flight once ArduPilot is silent (a few seconds; its
-saving is bounded), before it is stopped: a signal while it saves would lose the flight."""
-_MAVLINK_PORT = 5760
-"""ArduPilot's MAVLink (SERIAL0) on TCP ``5760 + 10 N`` for ``-I N``."""
-
-
-class _Step(Exception):
-    """A step of the check not reached (the message says why)."""
-
-
-class _TimedOut(_Step):
-    """A wait's deadline passed (a step may try again; a child's death is never retried)."""
-
-
-@dataclass
-class _Child:
-    name: str
-    proc: subprocess.Popen
-    log: Path
-    started_s: float
-
-
-def _tail(path: Path, n: int) -> list[str]:
-    try:
-        return [line for line in path.read_text(errors="replace").splitlines() if line.strip()][-n:]
-    except OSError:
-        return []
-
-
-def _alive(children: list[_Child]) -> None:
-    """Raise :class:`_Step` naming the first child that has ended: its status or signal and its
-    last lines."""
-    for c in children:
-        code = c.proc.poll()
-        if code is None:
-            continue
-        if code < 0:
-            try:
-                how = f"was killed by signal {signal.Signals(-code).name}"
-            except ValueError:
-                how = f"was killed by signal {-code}"
-        else:
-            how = f"exited with status {code}"
-        tail = _tail(c.log, 4)
-        raise _Step(
-            f"{c.name} {how} {time.monotonic() - c.started_s:.1f} s after it started; its last lines: "
-            + (" | ".join(tail) if tail else "(it wrote none)")
-        )
-
-
-def _pause(seconds: float, children: list[_Child], m=None) -> None:
-    """Sleep, watching the children; with ``m``, read its messages meanwhile (a recorder sees them)."""
-    end = time.monotonic() + seconds
-    while (left := end - time.monotonic()) > 0:
-        _alive(children)
-        if m is None:
-            time.sleep(min(0.1, left))
-        else:
-            m.recv_match(blocking=True, timeout=min(0.1, left))
-
-
-def _mavlink(port: int, deadline_s: float, children: list[_Child], attempt_s: int = 5):
-    """ArduPilot's MAVLink connection once it has sent a heartbeat: each connection waits
-    ``attempt_s`` for one before it is closed and made again, until ``deadline_s``."""
-    from pymavlink import mavutil
-
-    end = time.monotonic() + deadline_s
-    while True:
-        _alive(children)
-        m = None
-        try:  # one attempt (pymavlink's own retries sleep for seconds, blind to the children)
-            m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, autoreconnect=False,
-                                           retries=0)  # fmt: skip
-            for _ in range(attempt_s):
-                if m.wait_heartbeat(timeout=1) is not None:
-                    return m
-                _alive(children)
-        except OSError:
-            pass
-        if m is not None:
-            m.close()  # ArduPilot's port serves one client
-        if time.monotonic() > end:
-            raise _Step(f"no MAVLink heartbeat on tcp:127.0.0.1:{port} within {deadline_s:g} s")
-        _pause(0.5, children)
-
-
-def _serving(log: Path, timeout_s: float, children: list[_Child]) -> None:
-    """Wait until the bridge's log says it serves (its warm-up done), watching the children."""
-    end = time.monotonic() + timeout_s
-    while "serving" not in "".join(_tail(log, 4)):
-        if time.monotonic() > end:
-            raise _Step(f"the bridge did not start serving within {timeout_s:g} s")
-        _pause(0.2, children)
-
-
-def _wait(m, what: str, test, timeout_s: float, children, types=None, deadline: float = math.inf):
-    end = min(time.monotonic() + timeout_s, deadline)
-    while time.monotonic() < end:
-        _alive(children)
-        msg = m.recv_match(type=types, blocking=True, timeout=0.5)
-        if msg is not None and test(msg):
-            return msg
-    raise _TimedOut(f"{what}: not within {timeout_s:g} s (wall) or the check's overall limit")
-
-
-def _stop(proc, grace_s: float = 10.0) -> None:
-    """End a child and everything it started (its own session): SIGTERM, then SIGKILL after
-    ``grace_s``."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=grace_s)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-
-
-def _finish_bridge(proc, had_peer: bool, timeout_s: float) -> None:
-    """Let the bridge end by itself once ArduPilot is silent (``peer_timeout`` after ``timeout_s``)
-    when ArduPilot had started its physics; otherwise, or when it does not end in time, stop it
-    (SIGTERM: it saves what it has; its saving is bounded) and kill it if that does not end it."""
-    if had_peer:
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=timeout_s)
-    _stop(proc, grace_s=_SAVE_S)
-
-
-def find_arducopter(arducopter: str | None = None) -> Path:
-    """The ArduCopter SITL program to start: ``arducopter`` (a path, or a name looked up on
-    ``PATH``), else ``$ARDUPILOT_SITL``, else ``arducopter`` on ``PATH``.
-
-    Raises
-    ------
-    TricopterError
-        Naming where it looked (the option, the variable, ``PATH``) and why the program cannot be
-        started: missing, a directory, not a regular file, not executable, neither an ELF
-        executable nor a ``#!`` script.
-    """
-    if arducopter is not None:
-        if not arducopter.strip():
-            raise TricopterError(f"--arducopter must name a program, got {arducopter!r}")
-        return _checked_program(arducopter, f"--arducopter {arducopter}")
-    env = os.environ.get("ARDUPILOT_SITL")
-    if env is not None:
-        if not env.strip():
-            raise TricopterError(
-                "ARDUPILOT_SITL is set but empty: set it to the arducopter SITL program, or give --arducopter PATH"
-            )
-        return _checked_program(env, f"ARDUPILOT_SITL={env}")
-    found = shutil.which("arducopter")
-    if found is None:
-        raise TricopterError(
-            "no ArduCopter SITL program: --arducopter is not given, ARDUPILOT_SITL is not set and there is no "
-            f"'arducopter' on PATH ({os.environ.get('PATH', '')}); build one (docs/sitl.md) and give "
-            "--arducopter PATH"
-        )
-    return _checked_program(found, f"'arducopter' on PATH ({found})")
-
-
-def _checked_program(text: str, label: str) -> Path:
-    """``text`` as a program this system can start, or a TricopterError starting with ``label``."""
-    if "\x00" in text:
-        raise TricopterError(f"{label!r} is not a usable path: it holds a NUL character")
-    p = Path(text)
-    if os.sep not in text and not p.exists():  # a bare name: where a shell would look
-        found = shutil.which(text)
-        if found is None:
-            raise TricopterError(
-                f"{label}: no such file here, and not on PATH ({os.environ.get('PATH', '')}); give its path"
-            )
-        p = Path(found)
-    try:
-        st = p.stat()
-    except FileNotFoundError:
-        raise TricopterError(f"{label} does not exist") from None
-    except OSError as exc:
-        raise TricopterError(f"{label}: cannot use it: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise TricopterError(f"{label} is a directory, not a program (the SITL build's is build/sitl/bin/arducopter)")
-    if not stat.S_ISREG(st.st_mode):
-        raise TricopterError(f"{label} is not a regular file ({stat.filemode(st.st_mode)}), not a program")
-    if not os.access(p, os.X_OK):
-        raise TricopterError(f"{label} is not executable (mode {stat.filemode(st.st_mode)}): chmod +x it")
-    try:
-        with open(p, "rb") as f:
-            head = f.read(4)
-    except OSError:
-        head = None  # executable but unreadable: starting it will tell
-    if head is not None and head != b"\x7fELF" and not head.startswith(b"#!"):
-        raise TricopterError(
-            f"{label} is not a program this system can start (neither an ELF executable nor a '#!' script)"
-        )
-    return p.resolve()
 
 
 def fly_check(
@@ -270,7 +78,7 @@ def fly_check(
     rate_gains: dict[str, float] | None = None,
     gains_note: list[str] | tuple[str, ...] = (),
     metrics: bool = False,
-    connect_s: float | None = None,
+    connect_s: float = 240.0,
 ) -> dict:
     """Fly the check (see the module docstring) within ``timeout_s`` of wall time.
 
@@ -296,12 +104,12 @@ def fly_check(
         Record ArduPilot's attitude, target, altitude and heading over MAVLink and add
         ``metrics`` (:func:`flight_metrics`) and ``truth_hold`` (:func:`truth_hold`) to the report;
         it then reads MAVLink during the check's pauses too.
-    connect_s : float, optional
-        Given, the check first waits (up to ``connect_s``, wall) for the bridge to serve, and only
-        then connects (one connection, waiting up to ``connect_s`` for a heartbeat), so that
-        ArduPilot starts its physics with the bridge ready: frames it resends while the bridge
-        starts would otherwise queue up at the bridge (``duplicates``), and every flight here with
-        such a queue went into a limit cycle. Default: connect at once, 60 s, reconnecting every 5 s.
+    connect_s : float
+        The check first waits (up to ``connect_s``, wall) for the bridge to serve, and only then
+        connects (one connection, waiting up to ``connect_s`` for a heartbeat), so that ArduPilot
+        starts its physics with the bridge ready: frames it resends while the bridge starts would
+        otherwise queue up at the bridge (``duplicates``), and every flight here with such a queue
+        went into a limit cycle. The bridge's start took over 60 s on a loaded two-core machine.
 
     Returns
     -------
@@ -340,41 +148,21 @@ def fly_check(
     if rate_gains:
         report["rate_gains"] = dict(rate_gains)
     rec = _Recorder() if metrics else None
-    logs = {name: open(work / f"{name}.log", "w") for name in ("bridge", "ardupilot")}
-    run_dir = work / "ardupilot"
-    run_dir.mkdir()
-    try:  # ArduPilot first: it waits for MAVLink before its physics, and a program that fails to start starts nothing
-        ap = subprocess.Popen(
-            [binary, "--model", "JSON:127.0.0.1", "--speedup", str(_SPEEDUP), f"-I{instance}",
-             "--defaults", ",".join(defaults)],
-            cwd=run_dir, stdout=logs["ardupilot"], stderr=subprocess.STDOUT, start_new_session=True,
-        )  # fmt: skip
-    except OSError as exc:
-        for f in logs.values():
-            f.close()
+    try:
+        ap, bridge, children, logs = start_children(binary, defaults, _SPEEDUP, instance, scenario_file, out, work)
+    except TricopterError:
         shutil.rmtree(work, ignore_errors=True)
-        raise TricopterError(f"the ArduCopter program {binary}: cannot start it: {exc.strerror or exc}") from None
-    started = time.monotonic()
-    bridge = subprocess.Popen(
-        [sys.executable, "-m", "tricopter", "sitl", scenario_file, "--out", str(out), "--quiet",
-         "--instance", str(instance)],
-        stdout=logs["bridge"], stderr=subprocess.STDOUT, start_new_session=True,
-    )  # fmt: skip
-    children = [
-        _Child("arducopter", ap, work / "ardupilot.log", started),
-        _Child("the bridge", bridge, work / "bridge.log", time.monotonic()),
-    ]
+        raise
+    run_dir = work / "ardupilot"
     t0 = time.monotonic()
     deadline = t0 + timeout_s
     steps = report["steps"]
     m = None
     try:
-        port = _MAVLINK_PORT + 10 * instance
-        if connect_s is None:
-            m = _mavlink(port, 60.0, children)
-        else:  # ArduPilot's physics only once the bridge serves: no resent frames queued for it
-            _serving(work / "bridge.log", connect_s, children)
-            m = _mavlink(port, connect_s, children, int(connect_s))
+        port = MAVLINK_PORT + 10 * instance
+        # ArduPilot's physics only once the bridge serves: no resent frames queued for it
+        wait_serving(work / "bridge.log", connect_s, children)
+        m = connect_mavlink(port, connect_s, children, int(connect_s))
         say("fly-check: MAVLink connected; waiting for the EKF to align")
         m.mav.request_data_stream_send(m.target_system, m.target_component, mavutil.mavlink.MAV_DATA_STREAM_ALL, 10, 1)
         if rec is not None:
@@ -387,11 +175,11 @@ def fly_check(
         m.set_mode("GUIDED")
         while not m.motors_armed():
             if time.monotonic() > min(deadline, t0 + 180.0):
-                raise _Step("arming in GUIDED: not accepted within 180 s")
+                raise StepFailed("arming in GUIDED: not accepted within 180 s")
             m.arducopter_arm()
             try:
-                _wait(m, "armed", lambda msg: m.motors_armed(), 3.0, children, types="HEARTBEAT")
-            except _TimedOut:
+                wait_for(m, "armed", lambda msg: m.motors_armed(), 3.0, children, types="HEARTBEAT")
+            except TimedOut:
                 m.set_mode("GUIDED")
         steps["armed"] = round(time.monotonic() - t0, 1)
         if rec is not None:
@@ -399,13 +187,13 @@ def fly_check(
         say("fly-check: armed; taking off")
         m.mav.command_long_send(m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF,
                                 0, 0, 0, 0, 0, 0, 0, _TAKEOFF_M)  # fmt: skip
-        up = _wait(m, f"take-off to {_TAKEOFF_M:g} m", lambda g: g.relative_alt / 1000.0 > _TAKEOFF_M - 0.2, 120.0,
-                   children, types="GLOBAL_POSITION_INT", deadline=deadline)  # fmt: skip
+        up = wait_for(m, f"take-off to {_TAKEOFF_M:g} m", lambda g: g.relative_alt / 1000.0 > _TAKEOFF_M - 0.2, 120.0,
+                       children, types="GLOBAL_POSITION_INT", deadline=deadline)  # fmt: skip
         steps["took_off"] = round(time.monotonic() - t0, 1)
         if rec is not None:
             rec.mark("hold_start", up.time_boot_ms / 1000.0)
-        _pause(2.0, children, pm)
-        start = _wait(m, "heading", lambda g: True, 10.0, children, types="GLOBAL_POSITION_INT", deadline=deadline)
+        pause(2.0, children, pm)
+        start = wait_for(m, "heading", lambda g: True, 10.0, children, types="GLOBAL_POSITION_INT", deadline=deadline)
         start_heading = start.hdg / 100.0
         report["start_heading_deg"] = start_heading
         m.mav.command_long_send(m.target_system, m.target_component, mavutil.mavlink.MAV_CMD_CONDITION_YAW,
@@ -417,19 +205,20 @@ def fly_check(
         def turned(g):
             return abs(math.remainder(g.hdg / 100.0 - target, 360.0)) < 5.0
 
-        msg = _wait(m, f"yaw {_YAW_DEG:g} deg", turned, 60.0, children, types="GLOBAL_POSITION_INT", deadline=deadline)
+        msg = wait_for(m, f"yaw {_YAW_DEG:g} deg", turned, 60.0, children, types="GLOBAL_POSITION_INT",
+                       deadline=deadline)  # fmt: skip
         steps["yawed"] = round(time.monotonic() - t0, 1)
         report["heading_after_yaw_deg"] = msg.hdg / 100.0
         report["altitude_after_yaw_m"] = msg.relative_alt / 1000.0
-        _pause(2.0, children, pm)
+        pause(2.0, children, pm)
         if rec is not None:
             rec.mark("hold_end")
         m.set_mode("LAND")
-        _wait(m, "landed and disarmed", lambda h: not m.motors_armed(), 180.0, children, types="HEARTBEAT",
-              deadline=deadline)  # fmt: skip
+        wait_for(m, "landed and disarmed", lambda h: not m.motors_armed(), 180.0, children, types="HEARTBEAT",
+                 deadline=deadline)  # fmt: skip
         steps["landed"] = round(time.monotonic() - t0, 1)
         report["passed"] = True
-    except _Step as exc:
+    except StepFailed as exc:
         report["failed_at"] = str(exc)
         say(f"fly-check failed: {exc}")
     finally:
@@ -437,9 +226,9 @@ def fly_check(
             rec.mark("end")
         if m is not None:
             m.close()
-        _stop(ap)
+        stop_child(ap)
         # ArduPilot started its physics only once MAVLink was up: only then has the bridge a flight to end
-        _finish_bridge(bridge, had_peer=m is not None, timeout_s=sitl.timeout_s + _SAVE_S)
+        finish_bridge(bridge, had_peer=m is not None, timeout_s=sitl.timeout_s + SAVE_S)
         for f in logs.values():
             f.close()
         report["wall_s"] = round(time.monotonic() - t0, 1)
@@ -741,8 +530,7 @@ def fly_compare(
         say(f"fly-check {i}/2: " + ("ArduPilot's own rate gains" if g is None else f"gains designed on {gains_for}"))
         note = [] if g is None else [f"rate-loop gains designed on {gains_for}", *design]
         flights[name] = fly_check(scenario_file, arducopter, None if out is None else Path(out) / name, notify,
-                                  timeout_s, instance, rate_gains=g, gains_note=note, metrics=True,
-                                  connect_s=_COMPARE_CONNECT_S)  # fmt: skip
+                                  timeout_s, instance, rate_gains=g, gains_note=note, metrics=True)  # fmt: skip
     return {
         "scenario": scenario_file,
         "gains_for": gains_for,
