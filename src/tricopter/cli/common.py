@@ -47,6 +47,14 @@ def note(text: str) -> None:
         pass
 
 
+def command_line() -> str:
+    """This command as a user would type it again: ``tricopter`` and its arguments, quoted for a
+    shell (``sys.argv[0]`` is a path to ``__main__.py`` under ``python -m tricopter``)."""
+    import shlex
+
+    return " ".join(["tricopter", *(shlex.quote(a) for a in sys.argv[1:])])
+
+
 def overrides(**given) -> dict:
     """Command-line values that replace keys of the file: ``key -> (option, value)``."""
     return {key: (option, value) for key, (option, value) in given.items() if value is not None}

@@ -4,11 +4,10 @@ or a run directory), with its uncertainty, as a vehicle file."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..errors import TricopterError
-from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, note
+from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, command_line, note
 
 __all__ = ["register"]
 
@@ -73,7 +72,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     say = (lambda text: None) if args.quiet else note
     say(f"identifying {start.name} from {args.log}: {log.duration_s:.1f} s, {log.airborne_s:.1f} s in the air")
     ident = identify(log, start, segment_s=args.segment_s, progress=say)
-    command = " ".join(sys.argv)
+    command = command_line()
     where, paths, problem = save_with_fallback(lambda d: write_outputs(ident, log, d, command), out, "identify")
     for e in ident.estimates:
         text = f"{e.value:.5g} ± {2 * e.sigma:.2g} (2σ)" if e.determined else f"{e.value:.5g} (not determined; kept)"

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..errors import TricopterError
-from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, note, positive_int
+from .common import EXIT_ELSEWHERE, EXIT_OK, bounded, command_line, note, positive_int
 
 __all__ = ["register"]
 
@@ -79,7 +78,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
-    command = " ".join(sys.argv)
+    command = command_line()
     where, paths, problem_text = save_with_fallback(
         lambda d: write_outputs(problem, outcome, held_out, d, command), out, "tune"
     )

@@ -40,7 +40,7 @@ def plot_heldout(ident: Identification, path: Path) -> Path:
             if col >= len(chosen):
                 ax.set_visible(False)
                 continue
-            sel = seg == chosen[col]
+            sel = np.flatnonzero(seg == chosen[col])[1:]  # its first sample is the step into it, not yet restarted
             t = h["t_s"][sel]
             ax.plot(t, h["measured"][sel, c] * _SCALE[c], color="0.55", lw=0.8, label="logged")
             ax.plot(t, h["start"][sel, c] * _SCALE[c], color="C3", lw=0.9, ls="--", label=f"{ident.start.name} (start)")
