@@ -139,7 +139,8 @@ GOALS = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.05, "J_zz": 0.10, "tau_motor": 0.10,
 def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served_one(tmp_path):
     """Serve generic_y3 mis-labelled, fly ArduCopter's SystemID on it with the nominal preset's
     parameters, identify from the nominal preset with the mass weighed, compare with the served
-    truth. The 2-sigma intervals are not asserted (docs/identify.md)."""
+    truth; then fly the check with ArduPilot's own rate gains and with those designed on the
+    identified model. The 2-sigma intervals are not asserted (docs/identify.md)."""
     out = tmp_path / "sysid"
     script = (
         f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-sysid {SERVED_FILE} "
@@ -188,3 +189,21 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
     assert abs(ident["estimates"]["c"]["value"] / truth.rotor.reaction_coeff_m - 1.0) < 0.01
     inside = {k: abs(e["value"] - report["served"][k]) <= 2.0 * e["sigma"] for k, e in ident["estimates"].items()}
     print("truth inside 2-sigma: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in inside.items()))
+
+    # and back: rate gains designed on the identified model fly the served vehicle's check at least as well as
+    # ArduPilot's own (attitude tracking, yaw overshoot; the height within a quarter: both hold it to ~2 cm)
+    script = (
+        f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-check {SERVED_FILE} "
+        f"--arducopter {ARDUPILOT} --gains-for {ident_dir / 'vehicle.toml'} --out {tmp_path / 'gains'}"
+    )
+    t2 = time.monotonic()
+    done = subprocess.run(["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, timeout=1500)
+    print(f"fly-check --gains-for {time.monotonic() - t2:.1f} s (wall)")
+    compared = json.loads(done.stdout[done.stdout.index("{") :])
+    print(done.stderr[-1500:])
+    assert done.returncode == 0 and compared["flights"]["designed"]["passed"], compared["flights"]["designed"]
+    c = compared["comparison"]
+    for key in ("roll_error_rms_deg", "pitch_error_rms_deg", "yaw_overshoot_deg", "steps_reached"):
+        assert c[key]["designed_at_least_as_good"], (key, c[key])
+    height = c["height_error_rms_m"]  # None for a flight that never held (then the other is better)
+    assert height["defaults"] is None or height["designed"] <= 1.25 * height["defaults"], height
