@@ -333,3 +333,49 @@ def test_the_servos_pwm_is_truncated_towards_its_trim_as_ardupilot_does():
         assert np.all(offset <= offset_exact + 1e-9) and np.all(offset_exact - offset < 1.2)
         offsets.append(offset)
     assert np.array_equal(*offsets)  # the same tilt either way: the same distance from the trim
+
+
+def test_systemids_record_alone_is_read_and_must_be_every_loops():
+    """A log with SIDD and no IMU message at all is read from SIDD (deg/s to rad/s, FRD to FLU);
+    SIDD every fourth loop (ArduCopter's default LOG_BITMASK, without ATTITUDE_FAST) is refused."""
+    from tricopter.identify.dataflash import _imu
+
+    def data(hz: float) -> dict:
+        t_us = np.arange(400) * 1e6 / hz
+        sidd = {"TimeUS": t_us, "Gx": np.full(400, 57.29577951308232), "Gy": np.zeros(400), "Gz": np.zeros(400),
+                "Ax": np.zeros(400), "Ay": np.zeros(400), "Az": np.full(400, -9.8)}  # fmt: skip
+        empty = np.zeros(0)
+        imu = {k: empty for k in ("TimeUS", "I", "GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")}
+        return {"IMU": imu, "SIDD": sidd}
+
+    t, gyro, accel, filtered, how = _imu(data(400.0), {"SCHED_LOOP_RATE": 400.0}, "x.BIN", "auto")
+    assert t.size == 400 and not filtered and "SIDD at 400 Hz" in how
+    np.testing.assert_allclose(gyro[0], [1.0, 0.0, 0.0])  # 57.3 deg/s about forward is 1 rad/s about x (FLU)
+    np.testing.assert_allclose(accel[0], [0.0, 0.0, 9.8])  # FRD's -9.8 down is +9.8 up
+    with pytest.raises(LogError, match="ATTITUDE_FAST and ATTITUDE_MED"):
+        _imu(data(100.0), {"SCHED_LOOP_RATE": 400.0}, "x.BIN", "auto")
+    with pytest.raises(LogError, match="has 0 IMU samples"):
+        _imu(data(400.0), {"SCHED_LOOP_RATE": 400.0}, "x.BIN", "IMU")
+
+
+def test_the_servo_at_its_limit_is_its_max_pwm_and_offsets_truncate_as_ardupilot_computes_them():
+    """``SRV_Channel::pwm_from_angle`` by hand on a 400 µs half-range (1100/1500/1900) with
+    ``MOT_YAW_SV_ANGLE`` 30: the pivot at its limit (3000 cdeg) is 1900 µs exactly, not 1899 (30° through
+    radians is 2999.9999999999995 cdeg); a pivot of 12.3456° is 1234 cdeg, offset trunc(1234 * 400 / 3000); one of
+    29.995° is 2999 cdeg, 1899 µs."""
+    from tricopter.identify.ardupilot_mixer import pwm_from_mixer_inputs
+
+    params = _tricopter_params(SERVO7_MIN=1100.0, SERVO7_TRIM=1500.0, SERVO7_MAX=1900.0, MOT_YAW_SV_ANGLE=30.0)
+    o = np.ones(1)
+    rest = (0.4 * o, 0.6 * o, o, o, o, params, 7)
+    for sign, limit in ((1.0, 1900.0), (-1.0, 1100.0)):
+        _, s = pwm_from_mixer_inputs(0 * o, 0 * o, sign * 2.0 * o, *rest)  # saturated: the pivot at its limit
+        assert s[0] == limit
+    y = math.sin(math.radians(12.3456)) / math.sin(math.radians(30.0))  # the mixer's asin(y sin alpha_max)
+    _, s = pwm_from_mixer_inputs(0 * o, 0 * o, y * o, *rest)
+    assert s[0] == 1500.0 + math.trunc(1234 * 400 / 3000)  # 1664
+    _, s = pwm_from_mixer_inputs(0 * o, 0 * o, -y * o, *rest)
+    assert s[0] == 1500.0 - math.trunc(1234 * 400 / 3000)  # 1336: towards the trim, not 1335
+    y = math.sin(math.radians(29.995)) / math.sin(math.radians(30.0))  # 2999 cdeg: 399.87 µs out, truncated
+    _, s = pwm_from_mixer_inputs(0 * o, 0 * o, y * o, *rest)
+    assert s[0] == 1899.0  # a 2999-cdeg range would make it 2999 / 2999 of 400 µs: 1900

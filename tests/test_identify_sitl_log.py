@@ -57,13 +57,14 @@ def test_the_log_is_read_through_arducopters_mixer(log):
 
 def test_the_mislabelled_vehicle_is_found(log):
     """The issue's accuracy on the served truth, and the held-out fit. The 2-sigma intervals are
-    not asserted here: on this log some are narrower than the error (J_yy 1.5 % off with 0.7 %,
-    the servo lag 1.8 % with 1.2 %; docs/identify.md), where the project's own runs keep the truth
+    not asserted here: on this log two are narrower than the error (J_yy 1.4 % off with 0.7 %,
+    the servo lag 0.9 % with 0.4 %; docs/identify.md), where the project's own runs keep the truth
     inside every interval (tests/test_identify.py). The reaction ratio, set by the hover's tail
-    trim, is within 0.1 % once the servo's PWM is quantised as ArduPilot does it (1.6 % off
-    before: a microsecond on the tail's trim)."""
+    trim, is asserted within 0.5 % (0.01 % measured) now that the servo's PWM is quantised as
+    ArduPilot does it (1.5 % off before: a microsecond on the tail's trim); the servo's own delay
+    is asserted below 5 ms (0.8 ms measured)."""
     ident = identify(log, START)
-    goal = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.10, "J_zz": 0.10, "tau_motor": 0.10, "tau_servo": 0.15}
+    goal = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.05, "J_zz": 0.10, "tau_motor": 0.10, "tau_servo": 0.15}
     for u in UNKNOWNS:
         if u.name not in goal:
             continue
@@ -111,6 +112,15 @@ def test_systemids_own_imu_record_is_read_in_the_right_units_and_frames():
 
 
 def test_the_imu_source_is_checked():
+    import argparse
+
+    from tricopter.cli import identify as cli_identify
+    from tricopter.identify.dataflash import IMU_SOURCES
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    cli_identify.register(sub)
+    imu = next(a for a in sub.choices["identify"]._actions if a.dest == "imu")
+    assert tuple(imu.choices) == IMU_SOURCES  # the command line offers what the reader takes
     with pytest.raises(LogError, match="no SystemID data"):
         read_log(LOG, START, "SIDD")
     with pytest.raises(ValueError, match="imu must be one of auto, IMU, SIDD"):

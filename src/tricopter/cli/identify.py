@@ -43,7 +43,7 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--imu",
-        choices=("auto", "IMU", "SIDD"),
+        choices=("auto", "IMU", "SIDD"),  # tricopter.identify.dataflash.IMU_SOURCES (not imported: startup time)
         default="auto",
         help="a DataFlash log's IMU messages: IMU when logged every loop (IMU_FAST), else SystemID's SIDD (auto, "
         "the default), or the one named",

@@ -241,7 +241,8 @@ def _sitl_serve(args: argparse.Namespace, file: str) -> int:
 
 def _sitl_fly_check(args: argparse.Namespace, file: str) -> int:
     from ..outputs import check_output_dir
-    from ..sitl.fly_check import comparison_lines, find_arducopter, fly_check, fly_compare
+    from ..sitl.ardupilot_process import find_arducopter
+    from ..sitl.fly_check import comparison_lines, fly_check, fly_compare
 
     out = check_output_dir(args.out) if args.out is not None else None
     instance = args.instance if args.instance is not None else 0

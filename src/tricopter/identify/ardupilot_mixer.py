@@ -101,8 +101,8 @@ def pwm_from_mixer_inputs(
     motors = lo + (hi - lo) * actuator
     s = servo_channel
     trim, s_min, s_max = params[f"SERVO{s}_TRIM"], params[f"SERVO{s}_MIN"], params[f"SERVO{s}_MAX"]
-    high_cd = np.trunc(np.degrees(alpha_max) * 100.0)
-    x_cd = np.degrees(pivot) * 100.0
+    high_cd = np.trunc(np.round(np.clip(params["MOT_YAW_SV_ANGLE"], 5.0, 80.0) * 100.0, 6))  # SRV_Channel high_out
+    x_cd = np.round(np.degrees(pivot) * 100.0, 6)  # 30 deg through radians is 2999.9999999999995 cdeg
     if whole_us:
         x_cd = np.trunc(x_cd)  # AP_Motors::rc_write_angle takes whole centidegrees
     if params.get(f"SERVO{s}_REVERSED", 0.0):

@@ -5,7 +5,8 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
 - ``IMU`` (instance 0): ``GyrX..Z`` (rad/s) and ``AccX..Z`` (m/s²), body FRD to FLU, through the
   ``INS_GYRO_FILTER`` and ``INS_ACCEL_FILTER`` low-passes; its times are the log's time grid.
   A log where SystemID (mode 25) ran is read from SystemID's own ``SIDD`` instead, which ArduCopter
-  writes every loop while SystemID runs whatever ``LOG_BITMASK`` says: ``Gx..z`` (deg/s) and
+  writes while SystemID runs, every loop when ``LOG_BITMASK`` has bits 0 and 1 (ATTITUDE_FAST and
+  ATTITUDE_MED; every fourth loop with MED alone, ArduCopter's default): ``Gx..z`` (deg/s) and
   ``Ax..z`` (m/s²), the primary IMU's delta angle and delta velocity over the loop divided by its
   length, before any low-pass. That is the replay's IMU model exactly, where ``IMU`` has been
   through low-passes run at the sensor's rate (``GHz``, 1 kHz), which the model follows only at
@@ -22,9 +23,10 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
 - ``MODE`` and ``SIDS``: when SystemID (mode 25) ran, on which axis, how hard and over which band;
 - ``PARM``: every parameter.
 
-ArduCopter logs ``RATE`` and ``ATT`` every loop while SystemID runs, whatever ``LOG_BITMASK``
-says, so a SystemID flight with the default bitmask (which has MOTBATT for ``MOTB``) holds all
-the reader needs.
+While SystemID runs, ArduCopter logs ``RATE`` and ``ATT`` with ``SIDD``, so a SystemID flight
+with ``LOG_BITMASK`` bits 0 and 1 (ATTITUDE_FAST, ATTITUDE_MED) and 17 (MOTBATT, for ``MOTB``)
+holds all the reader needs, at the loop rate; ``SIDD`` and ``RATE`` below the loop rate
+(``SCHED_LOOP_RATE``) are refused.
 
 The vehicle is airborne from ArduPilot's NOT_LANDED event to its LAND_COMPLETE (or, in a log
 without them, while armed), 0.3 m above its lowest height then, with the vertical specific force
@@ -231,7 +233,7 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams, imu: str = "auto") 
         missing.append("PARM")
     if missing:
         raise LogError(source, "lacks the messages " + ", ".join(f"{m} ({_HINTS[m]})" for m in missing))
-    t, gyro, accel, filtered, imu_how = _imu(data, source, imu)
+    t, gyro, accel, filtered, imu_how = _imu(data, params, source, imu)
 
     model = output_model(params, source)
     tilt_max = math.radians(_param(params, "MOT_YAW_SV_ANGLE", source, 5.0, 80.0))
@@ -289,10 +291,12 @@ def _rate_hz(t_us: np.ndarray) -> float:
     return 1e6 / float(np.median(np.diff(t_us))) if t_us.size > 2 else 0.0
 
 
-def _increasing(t_s: np.ndarray) -> np.ndarray:
-    """The indices that put ``t_s`` in order, each time once (the first of equals)."""
-    order = np.argsort(t_s, kind="stable")
-    return order[np.concatenate([[True], np.diff(t_s[order]) > 0.0])]
+def _increasing(t: np.ndarray) -> np.ndarray:
+    """The indices that put the times ``t`` in order, each time once (the first of equals)."""
+    order = np.argsort(t, kind="stable")
+    if order.size == 0:
+        return order
+    return order[np.concatenate([[True], np.diff(t[order]) > 0.0])]
 
 
 IMU_SOURCES = ("auto", "IMU", "SIDD")
@@ -300,7 +304,14 @@ IMU_SOURCES = ("auto", "IMU", "SIDD")
 (``auto``), or the one named (module docstring)."""
 
 
-def _imu(data, source: str, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, str]:
+def _loop_hz(params: dict[str, float]) -> float:
+    """The rate a message must have to be every loop's: nine tenths of ``SCHED_LOOP_RATE`` (Hz),
+    or :data:`_FAST_HZ` when the log does not say."""
+    loop = params.get("SCHED_LOOP_RATE", 0.0)
+    return 0.9 * loop if math.isfinite(loop) and loop > 0.0 else _FAST_HZ
+
+
+def _imu(data, params, source: str, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, str]:
     """The time grid (s), body rates (rad/s, FLU) and specific force (m/s², FLU), whether they
     went through the ``INS_*_FILTER`` low-passes, and a line saying where they came from: ``IMU``
     instance 0 at the loop rate, or SystemID's ``SIDD`` (module docstring; ``which``, one of
@@ -328,12 +339,12 @@ def _imu(data, source: str, which: str) -> tuple[np.ndarray, np.ndarray, np.ndar
         return imu["TimeUS"][idx] * 1e-6, gyro, accel, True, f"IMU at {imu_hz:.0f} Hz through INS_*_FILTER"
     idx = _increasing(sidd["TimeUS"])
     sidd_hz = _rate_hz(sidd["TimeUS"][idx])
-    if idx.size < 100 or sidd_hz < _FAST_HZ:
+    if idx.size < 100 or sidd_hz < _loop_hz(params):
         raise LogError(
             source,
             f"logs IMU at {imu_hz:.0f} Hz and SystemID's SIDD at {sidd_hz:.0f} Hz ({idx.size} records): "
-            "identification needs SIDD at the loop rate with at least 100 samples, or the IMU at the loop rate "
-            "(LOG_BITMASK bit 18, IMU_FAST) read with imu='IMU'",
+            "identification needs SIDD every loop with at least 100 samples (LOG_BITMASK bits 0 and 1, "
+            "ATTITUDE_FAST and ATTITUDE_MED), or the IMU at the loop rate (bit 18, IMU_FAST) read with imu='IMU'",
         )
     gyro = frd_to_flu(np.radians(np.column_stack([sidd[c][idx] for c in ("Gx", "Gy", "Gz")])))
     accel = frd_to_flu(np.column_stack([sidd[c][idx] for c in ("Ax", "Ay", "Az")]))
@@ -363,7 +374,7 @@ def _outputs(data, params, model: SitlConfig, t: np.ndarray, source: str) -> tup
         logged[:, c - 1] = rc[f"C{c}"]
     if _rate_hz(rc["TimeUS"]) >= _FAST_HZ:
         return logged, t_rc, f"outputs from RCOU at {_rate_hz(rc['TimeUS']):.0f} Hz"
-    if _rate_hz(rate["TimeUS"]) < _FAST_HZ or motb["TimeUS"].size == 0:
+    if _rate_hz(rate["TimeUS"]) < _loop_hz(params) or motb["TimeUS"].size == 0:
         raise LogError(
             source,
             f"logs RCOU at {_rate_hz(rc['TimeUS']):.0f} Hz and RATE at {_rate_hz(rate['TimeUS']):.0f} Hz"

@@ -57,7 +57,9 @@ MAVLINK_PORT = 5760
 
 
 class StepFailed(Exception):
-    """A step of the check not reached (the message says why)."""
+    """A step of the flight not reached (the message says why). Control flow inside a flight: the
+    flights (``fly_check``, ``fly_sysid``) catch it and report it as ``failed_at``; it never reaches
+    a user, so it is not one of :mod:`tricopter.errors`."""
 
 
 class TimedOut(StepFailed):

@@ -49,7 +49,7 @@ from .ardupilot_process import (  # the machinery fly-sysid shares
     wait_serving,
 )
 
-__all__ = ["find_arducopter", "flight_metrics", "fly_check", "fly_compare", "truth_hold"]
+__all__ = ["flight_metrics", "fly_check", "fly_compare", "truth_hold"]
 
 _SPEEDUP = 5
 _TAKEOFF_M = 5.0

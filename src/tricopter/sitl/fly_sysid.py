@@ -43,6 +43,7 @@ from .ardupilot_process import (
     MAVLINK_PORT,
     SAVE_S,
     StepFailed,
+    TimedOut,
     check_alive,
     connect_mavlink,
     find_arducopter,
@@ -223,11 +224,12 @@ class _Pilot:
                                                  self.throttle_us, 1500, *(4 * [_RC_IGNORE]))  # fmt: skip
 
     def until(self, what: str, test: Callable[[], bool], timeout_s: float) -> None:
-        """Read messages until ``test()``; :class:`StepFailed` after ``timeout_s`` (wall)."""
+        """Read messages until ``test()``; :class:`TimedOut` after ``timeout_s`` (wall) (a child's
+        death or the flight's limit is a :class:`StepFailed`, never retried)."""
         end = time.monotonic() + timeout_s
         while not test():
             if time.monotonic() > end:
-                raise StepFailed(f"{what}: not within {timeout_s:g} s (wall)")
+                raise TimedOut(f"{what}: not within {timeout_s:g} s (wall)")
             self.pump()
 
     def sleep(self, seconds: float) -> None:
@@ -245,7 +247,7 @@ class _Pilot:
             try:
                 self.until(f"mode {mode}", lambda: self.mode == mode, timeout_s / 5)
                 return
-            except StepFailed:
+            except TimedOut:
                 pass
         said = " | ".join(self.texts[-3:])
         raise StepFailed(f"mode {mode}: not accepted within {timeout_s:g} s; ArduPilot said: {said}")
@@ -425,6 +427,9 @@ def fly_sysid(
     except StepFailed as exc:
         report["failed_at"] = str(exc)
         say(f"fly-sysid failed: {exc}")
+    except OSError as exc:  # ArduPilot's MAVLink connection broken (it died between two checks)
+        report["failed_at"] = f"the MAVLink connection to ArduPilot broke: {type(exc).__name__}: {exc}"
+        say(f"fly-sysid failed: {report['failed_at']}")
     finally:
         if m is not None:
             m.close()
@@ -438,17 +443,18 @@ def fly_sysid(
         shutil.copy2(sysid_parm, out / "sysid.parm")
         report["ardupilot_tail"] = (work / "ardupilot.log").read_text(errors="replace").splitlines()[-8:]
         report["bridge_tail"] = (work / "bridge.log").read_text(errors="replace").splitlines()[-4:]
-    _keep_log(run_dir, out, report)
-    try:
-        info = json.loads((out / "flight" / "sitl.json").read_text())
-        info.pop("segments", None)
-        report["bridge"] = info
-    except (OSError, ValueError) as exc:
-        report["bridge"] = f"no flight saved: {exc}"
+        # kept and cleaned up however the flight ended (an interrupt too): the log, the report
+        _keep_log(run_dir, out, report)
+        try:
+            info = json.loads((out / "flight" / "sitl.json").read_text())
+            info.pop("segments", None)
+            report["bridge"] = info
+        except (OSError, ValueError) as exc:
+            report["bridge"] = f"no flight saved: {exc}"
+        (out / "report.json").write_text(json.dumps(report, indent=2))
+        shutil.rmtree(work, ignore_errors=True)
     if report["passed"]:
         say(f"fly-sysid passed in {report['wall_s']} s (wall); the log is {report.get('bin')}")
-    (out / "report.json").write_text(json.dumps(report, indent=2))
-    shutil.rmtree(work, ignore_errors=True)
     return report
 
 
@@ -469,7 +475,7 @@ def _fly(p: _Pilot, axes, chirp_s: float, speedup: float, report: dict, say, now
                                 1, 0, 0, 0, 0, 0, 0)  # fmt: skip
         try:
             p.until("armed", lambda: p.armed, 3.0)
-        except StepFailed:
+        except TimedOut:
             pass
     steps["armed"] = now()
     say("fly-sysid: armed; taking off")
