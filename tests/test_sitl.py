@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
-import shutil
 import subprocess
 import sys
 import threading
@@ -15,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ardupilot_run import needs_ardupilot, tricopter_in_netns
 from sitl_peer import Peer, euler_ned, frame, mix, parse_reply
 from tricopter.dynamics.plant import Mount
 from tricopter.dynamics.trim import trim
@@ -359,19 +358,12 @@ def test_the_cli_writes_a_parameter_file_and_refuses_a_bad_sitl_table(tmp_path):
 
 
 # -- ArduPilot itself ---------------------------------------------------------------------------------
-ARDUPILOT = os.environ.get("ARDUPILOT_SITL")
 
 
-@pytest.mark.skipif(not ARDUPILOT, reason="set ARDUPILOT_SITL to an arducopter SITL binary to fly ArduPilot")
-@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare for a loopback-only network namespace")
+@needs_ardupilot
 def test_ardupilot_arms_takes_off_yaws_and_lands(tmp_path):
     out = tmp_path / "flight"
-    script = (
-        f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-check scenarios/sitl_tri.toml "
-        f"--arducopter {ARDUPILOT} --out {out}"
-    )
-    done = subprocess.run(["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, timeout=600)
-    report = json.loads(done.stdout[done.stdout.index("{") :])
+    done, report = tricopter_in_netns(["sitl", "fly-check", "scenarios/sitl_tri.toml", "--out", out], 600)
     print(json.dumps(report, indent=2))
     assert done.returncode == 0 and report["passed"], report
     truth = report["truth"]

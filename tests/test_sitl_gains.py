@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from ardupilot_run import needs_ardupilot, tricopter_in_netns
 from tricopter.sitl.fly_check import (
     _Recorder,
     compare_flights,
@@ -26,7 +26,6 @@ from tricopter.sitl.fly_check import (
 pytestmark = pytest.mark.xdist_group("sitl")
 
 ROOT = Path(__file__).resolve().parents[1]
-ARDUPILOT = os.environ.get("ARDUPILOT_SITL")
 
 
 def _series(t_end=20.0, rate=50.0):
@@ -143,21 +142,17 @@ def test_a_bad_gains_for_vehicle_is_refused_before_anything_starts(tmp_path):
     assert not (tmp_path / "started").exists() and done.stdout == ""
 
 
-@pytest.mark.skipif(not ARDUPILOT, reason="set ARDUPILOT_SITL to an arducopter SITL binary to fly ArduPilot")
-@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare for a loopback-only network namespace")
+@needs_ardupilot
 @pytest.mark.skipif(
     not os.environ.get("TRICOPTER_SITL_LONG"),
     reason="two whole fly-checks (3-7 min): set TRICOPTER_SITL_LONG=1 (CI flies the single fly-check of test_sitl.py)",
 )
 def test_ardupilot_flies_its_own_and_the_designed_gains_and_the_report_compares_them(tmp_path):
     out = tmp_path / "flights"
-    script = (
-        f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-check scenarios/sitl_tri.toml "
-        f"--arducopter {ARDUPILOT} --gains-for generic_y3 --out {out}"
+    done, report = tricopter_in_netns(
+        ["sitl", "fly-check", "scenarios/sitl_tri.toml", "--gains-for", "generic_y3", "--out", out], 1500
     )
-    done = subprocess.run(["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, timeout=1500)
     print(done.stderr[-4000:])
-    report = json.loads(done.stdout[done.stdout.index("{") :])
     flights = report["flights"]
     assert set(flights) == {"defaults", "designed"} and len(report["design"]) == 8
     assert report["designed_gains"]["ATC_RAT_RLL_P"] > 0.0 and "ATTITUDE_TARGET" in report["attitude_source"]

@@ -6,8 +6,6 @@ mis-labelled, ArduCopter (given the nominal preset's parameters) flies SystemID 
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 import time
@@ -15,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from ardupilot_run import needs_ardupilot, tricopter_in_netns
 from corpus import SITL_SCENARIO, assert_refused, cli, files, write
 from tricopter.errors import TricopterError
 from tricopter.params import load_vehicle
@@ -28,7 +27,6 @@ pytestmark = pytest.mark.xdist_group("sitl")
 ROOT = Path(__file__).resolve().parents[1]
 SERVED_FILE = "scenarios/sitl_tri_mislabelled.toml"
 NOMINAL_FILE = "scenarios/sitl_tri.toml"
-ARDUPILOT = os.environ.get("ARDUPILOT_SITL")
 
 SITL = SITL_SCENARIO
 
@@ -134,23 +132,17 @@ GOALS = {"b": 0.05, "J_xx": 0.05, "J_yy": 0.05, "J_zz": 0.10, "tau_motor": 0.10,
 """The issue's accuracy on the served truth (relative)."""
 
 
-@pytest.mark.skipif(not ARDUPILOT, reason="set ARDUPILOT_SITL to an arducopter SITL binary to fly ArduPilot")
-@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare for a loopback-only network namespace")
+@needs_ardupilot
 def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served_one(tmp_path):
     """Serve generic_y3 mis-labelled, fly ArduCopter's SystemID on it with the nominal preset's
     parameters, identify from the nominal preset with the mass weighed, compare with the served
     truth; then fly the check with ArduPilot's own rate gains and with those designed on the
     identified model. The 2-sigma intervals are not asserted (docs/identify.md)."""
     out = tmp_path / "sysid"
-    script = (
-        f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-sysid {SERVED_FILE} "
-        f"--params-from {NOMINAL_FILE} --arducopter {ARDUPILOT} --out {out} --chirp-s {CHIRP_S:g} "
-        f"--speedup {SPEEDUP:g}"
-    )
     t0 = time.monotonic()
-    done = subprocess.run(["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, timeout=1200)
+    done, report = tricopter_in_netns(["sitl", "fly-sysid", SERVED_FILE, "--params-from", NOMINAL_FILE, "--out", out,
+                                       "--chirp-s", f"{CHIRP_S:g}", "--speedup", f"{SPEEDUP:g}"], 1200)  # fmt: skip
     flight_s = time.monotonic() - t0
-    report = json.loads(done.stdout[done.stdout.index("{") :])
     assert done.returncode == 0 and report["passed"], (report.get("failed_at"), done.stderr[-2000:])
     assert [c["axis"] for c in report["chirps"]] == ["roll", "pitch", "yaw", "thrust"]
     assert all(c["said"][-1] == "SystemID Finished" for c in report["chirps"]), report["chirps"]
@@ -192,14 +184,10 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
 
     # and back: rate gains designed on the identified model fly the served vehicle's check at least as well as
     # ArduPilot's own (attitude tracking, yaw overshoot; the height within a quarter: both hold it to ~2 cm)
-    script = (
-        f"ip link set lo up && cd {ROOT} && {sys.executable} -m tricopter sitl fly-check {SERVED_FILE} "
-        f"--arducopter {ARDUPILOT} --gains-for {ident_dir / 'vehicle.toml'} --out {tmp_path / 'gains'}"
-    )
     t2 = time.monotonic()
-    done = subprocess.run(["unshare", "-rn", "bash", "-c", script], capture_output=True, text=True, timeout=1500)
+    done, compared = tricopter_in_netns(["sitl", "fly-check", SERVED_FILE, "--gains-for", ident_dir / "vehicle.toml",
+                                         "--out", tmp_path / "gains"], 1500)  # fmt: skip
     print(f"fly-check --gains-for {time.monotonic() - t2:.1f} s (wall)")
-    compared = json.loads(done.stdout[done.stdout.index("{") :])
     print(done.stderr[-1500:])
     assert done.returncode == 0 and compared["flights"]["designed"]["passed"], compared["flights"]["designed"]
     c = compared["comparison"]
