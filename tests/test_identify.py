@@ -110,7 +110,7 @@ def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
     ends = np.append(starts[1:], n)
     jump = np.zeros(starts.size, bool)
     segs = (starts, ends, jump, body, w, f)
-    done = replay_outputs_into(TRUTH.record, run.t_s, run.command, 1e-3, log.imu_window_s, *segs)
+    done = replay_outputs_into(TRUTH.record, run.t_s, run.command, 1e-3, log.imu_window_s, False, *segs)
     assert done == n
     col = run.extra_names.index
     gyro = run.extra[:, col("imu_gyro_B_x_radps") : col("imu_gyro_B_x_radps") + 3]
@@ -124,8 +124,41 @@ def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
     assert np.sqrt(np.mean((accel[sel] - f[sel]) ** 2, axis=0)).max() < 2e-3
     # a vehicle off by 20 % reads differently: the comparison can fail
     v = guessed().record
-    replay_outputs_into(v, run.t_s, run.command, 1e-3, log.imu_window_s, *segs)
+    replay_outputs_into(v, run.t_s, run.command, 1e-3, log.imu_window_s, False, *segs)
     assert np.sqrt(np.mean((gyro[sel] - w[sel]) ** 2, axis=0)).max() > 1e-2
+
+
+def test_replay_of_an_integrating_imu_is_the_mean_rate_over_each_sample(clean_run):
+    """An IMU that reports delta angles (ArduPilot's SIDD) reads the mean rate over its period: the
+    replay's trapezoidal mean over 1 ms steps is that mean as a 0.05 ms-step replay's is (within
+    1 % of the rate's spread), where the rate at the sample, what the flight sensors' mean of step
+    ends is closest to, is off by over four times as much; the specific force is the mean over
+    the steps either way."""
+    run = SimResult.load(clean_run)
+    n = run.t_s.size
+    starts = np.arange(250, n - 10, 250)
+    body = np.concatenate([run.state[starts][:, V_W], run.state[starts][:, Q_WB], run.state[starts][:, W_B]], axis=1)
+    ends, jump = np.append(starts[1:], n), np.zeros(starts.size, bool)
+    period = float(np.median(np.diff(run.t_s)))
+
+    def replay(step_s, window_s, delta_angles):
+        w, f = np.zeros((n, 3)), np.zeros((n, 3))
+        assert replay_outputs_into(TRUTH.record, run.t_s, run.command, step_s, window_s, delta_angles,
+                                   starts, ends, jump, body, w, f) == n  # fmt: skip
+        keep = np.ones(n, bool)
+        keep[:500] = False
+        keep[starts] = False  # a restart's first sample is the step into it
+        return w[keep], f[keep]
+
+    w_mean, f_mean = replay(5e-5, period, False)  # the continuous mean, to 0.025 ms
+    w_trapezoid, f_trapezoid = replay(1e-3, period, True)
+    w_end, _ = replay(1e-3, 0.0, False)
+    spread = np.std(w_mean, axis=0)
+    error_trapezoid = np.sqrt(np.mean((w_trapezoid - w_mean) ** 2, axis=0)) / spread
+    error_end = np.sqrt(np.mean((w_end - w_mean) ** 2, axis=0)) / spread
+    assert error_trapezoid.max() < 0.01, error_trapezoid
+    assert np.all(error_end > 4.0 * error_trapezoid), (error_end, error_trapezoid)
+    assert np.sqrt(np.mean((f_trapezoid - f_mean) ** 2)) < 1e-3 * np.std(f_mean)
 
 
 def test_segments_leave_the_lead_in_and_hold_out_every_fourth(noisy_run):
@@ -153,6 +186,7 @@ def test_a_mislabelled_vehicle_is_found_from_a_noisy_flight(noisy_run):
             assert abs(e.value / truth - 1.0) < tolerance[u.name], (e, truth)
             assert abs(e.value - truth) <= 2.0 * e.sigma, (e, truth)  # inside the stated 2-sigma interval
             assert 0.0 < e.sigma < 0.05 * truth  # and the interval says something
+            assert e.sigma_model == 0.0 and e.sigma_statistical == e.sigma  # a run's log: no model error known
     for ch in ("gyro_x", "gyro_y", "gyro_z", "accel_z"):
         assert ident.vaf_heldout_pct[ch] > 95.0, ident.vaf_heldout_pct
     # the identified vehicle is the vehicle file's own type, validated, with the start's mass and arms

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from tricopter.identify import LogError, identify, read_log
+from tricopter.identify.dataflash import MODEL_ERROR_REL
 from tricopter.identify.fit import UNKNOWNS
 from tricopter.params import load_vehicle
 
@@ -72,6 +73,9 @@ def test_the_mislabelled_vehicle_is_found(log):
         assert e.determined
         assert abs(e.value / truth - 1.0) < goal[u.name], (e, truth)
         assert 0.0 < e.sigma < 0.1 * truth
+        # the model error of an IMU-read ArduPilot log is in the interval (docs/identify.md)
+        assert e.sigma_model == pytest.approx(MODEL_ERROR_REL["IMU"].get(u.name, 0.0) * e.value)
+        assert e.sigma_statistical <= e.sigma
     assert abs(ident.estimate("c").value / SERVED.rotor.reaction_coeff_m - 1.0) < 0.005
     assert ident.estimate("drag_xy").determined is False  # a hover in calm air says little of it: held
     assert ident.vaf_heldout_pct["gyro_x"] > 90.0 and ident.vaf_heldout_pct["gyro_y"] > 90.0
@@ -98,6 +102,10 @@ def test_systemids_own_imu_record_is_read_in_the_right_units_and_frames():
     auto, imu = read_log(SIDD_LOG, START), read_log(SIDD_LOG, START, "IMU")
     assert "SIDD" in auto.excitation[-2] and "IMU at 400 Hz" in imu.excitation[-2]
     assert auto.gyro_filter_hz == 0.0 and imu.gyro_filter_hz == 20.0
+    # SIDD is a loop's delta angle over its length: the replay takes the rates' mean over each loop
+    assert auto.imu_delta_angles and auto.imu_window_s == pytest.approx(0.0025, rel=1e-3)
+    assert not imu.imu_delta_angles and imu.imu_window_s == 0.0
+    assert auto.model_error_rel == MODEL_ERROR_REL["SIDD"] and imu.model_error_rel == MODEL_ERROR_REL["IMU"]
     assert np.array_equal(auto.t_s, imu.t_s)  # written in the same loop
     sos = scipy.signal.butter(2, 20.0, fs=400.0, output="sos")
     for name in ("gyro_B_radps", "accel_B_mps2"):

@@ -16,6 +16,7 @@ import pytest
 from ardupilot_run import needs_ardupilot, tricopter_in_netns
 from corpus import SITL_SCENARIO, assert_refused, cli, files, write
 from tricopter.errors import TricopterError
+from tricopter.identify.dataflash import MODEL_ERROR_REL
 from tricopter.params import load_vehicle
 from tricopter.sitl.bridge import free_instance
 from tricopter.sitl.fly_sysid import fly_sysid
@@ -137,7 +138,7 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
     """Serve generic_y3 mis-labelled, fly ArduCopter's SystemID on it with the nominal preset's
     parameters, identify from the nominal preset with the mass weighed, compare with the served
     truth; then fly the check with ArduPilot's own rate gains and with those designed on the
-    identified model. The 2-sigma intervals are not asserted (docs/identify.md)."""
+    identified model. Each truth is asserted inside 3 sigma of its estimate (below)."""
     out = tmp_path / "sysid"
     t0 = time.monotonic()
     done, report = tricopter_in_netns(["sitl", "fly-sysid", SERVED_FILE, "--params-from", NOMINAL_FILE, "--out", out,
@@ -179,8 +180,18 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
     assert vaf["gyro_x"] >= 90.0 and vaf["gyro_y"] >= 90.0, vaf
     assert any("SystemID's SIDD" in line for line in ident["excitation"])  # read from SystemID's own IMU record
     assert abs(ident["estimates"]["c"]["value"] / truth.rotor.reaction_coeff_m - 1.0) < 0.01
-    inside = {k: abs(e["value"] - report["served"][k]) <= 2.0 * e["sigma"] for k, e in ident["estimates"].items()}
-    print("truth inside 2-sigma: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in inside.items()))
+    z = {k: (e["value"] - report["served"][k]) / e["sigma"] for k, e in ident["estimates"].items() if e["determined"]}
+    print("error / sigma: " + ", ".join(f"{k} {v:+.1f}" for k, v in z.items()))
+    # the intervals hold the model error of reading ArduPilot's log (docs/identify.md): each truth
+    # inside 2 sigma on 126 of 128 values of 16 flights; asserted at 3 sigma, so that the one in twenty
+    # a 2-sigma interval misses by definition does not fail the test
+    for name in (*GOALS, "c"):
+        assert abs(z[name]) <= 3.0, (name, ident["estimates"][name], report["served"][name])
+        assert ident["estimates"][name]["sigma_model"] == pytest.approx(
+            MODEL_ERROR_REL["SIDD"][name] * ident["estimates"][name]["value"]
+        )
+    assert not ident["estimates"]["drag_z"]["determined"]  # 31 % off RMS on SITL flights: not determined from SIDD
+    assert "model error of reading this kind of log" in (ident_dir / "report.md").read_text()
 
     # and back: rate gains designed on the identified model fly the served vehicle's check at least as well as
     # ArduPilot's own (attitude tracking, yaw overshoot; the height within a quarter: both hold it to ~2 cm)

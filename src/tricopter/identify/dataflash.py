@@ -8,11 +8,13 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
   writes while SystemID runs, every loop when ``LOG_BITMASK`` has bits 0 and 1 (ATTITUDE_FAST and
   ATTITUDE_MED; every fourth loop with MED alone, ArduCopter's default): ``Gx..z`` (deg/s) and
   ``Ax..z`` (m/s²), the primary IMU's delta angle and delta velocity over the loop divided by its
-  length, before any low-pass. That is the replay's IMU model exactly, where ``IMU`` has been
-  through low-passes run at the sensor's rate (``GHz``, 1 kHz), which the model follows only at
-  the loop rate: on the SITL flight the committed test log was cut from, the held-out roll-rate
-  VAF is 99.9 % from ``SIDD`` and 95 % from ``IMU``. Only the SystemID stretches are fitted then;
-  ``imu="IMU"`` reads ``IMU`` (it must be at the loop rate: ``LOG_BITMASK`` IMU_FAST);
+  length, before any low-pass: the replay's IMU model with the rates' mean over each loop
+  (``imu_delta_angles``; read as the rate at the loop's end instead, the motor and servo lags
+  came out 1.2-1.7 % long on SITL flights). ``IMU`` has been through low-passes run at the
+  sensor's rate (``GHz``, 1 kHz), which the model follows only at the loop rate: on the SITL
+  flight the committed test log was cut from, the held-out roll-rate VAF is 99.9 % from ``SIDD``
+  and 95 % from ``IMU``. Only the SystemID stretches are fitted then; ``imu="IMU"`` reads ``IMU``
+  (it must be at the loop rate: ``LOG_BITMASK`` IMU_FAST);
 - ``RCOU``: the PWM of every output, held from each record to the next, turned into the plant's
   command by ArduPilot's own output model and the log's parameters (the motors on the
   ``SERVOn_FUNCTION`` 33, 34, 36 channels through ``MOT_PWM_MIN/MAX``, ``MOT_SPIN_MIN/MAX`` and
@@ -49,7 +51,7 @@ from .ardupilot_mixer import compensation_gain_from_outputs, pwm_from_mixer_inpu
 from .errors import LogError
 from .flight_log import FlightLog
 
-__all__ = ["DATAFLASH_MAGIC", "IMU_SOURCES", "SYSTEMID_MODE", "is_dataflash", "read_dataflash"]
+__all__ = ["DATAFLASH_MAGIC", "IMU_SOURCES", "MODEL_ERROR_REL", "SYSTEMID_MODE", "is_dataflash", "read_dataflash"]
 
 DATAFLASH_MAGIC = b"\xa3\x95"
 """The first two bytes of every DataFlash message."""
@@ -272,11 +274,13 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams, imu: str = "auto") 
         command=command,
         airborne=airborne,
         plant_step_s=min(_PLANT_STEP_S, float(np.median(np.diff(t)))),
-        imu_window_s=0.0,
+        imu_window_s=0.0 if filtered else float(np.median(np.diff(t))),  # SIDD: a loop's delta angle
+        imu_delta_angles=not filtered,
         gyro_filter_hz=float(cut) if filtered else 0.0,
         accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)) if filtered else 0.0,
         params=params,
         excitation=(*_excitation(data), imu_how, how),
+        model_error_rel=MODEL_ERROR_REL["IMU" if filtered else "SIDD"],
     )
 
 
@@ -302,6 +306,20 @@ def _increasing(t: np.ndarray) -> np.ndarray:
 IMU_SOURCES = ("auto", "IMU", "SIDD")
 """Where the body rates and specific force are read from: ``SIDD`` when SystemID ran, else ``IMU``
 (``auto``), or the one named (module docstring)."""
+
+MODEL_ERROR_REL: dict[str, dict[str, float]] = {
+    "SIDD": {"b": 1e-4, "c": 5e-5, "J_xx": 5e-4, "J_yy": 1e-3, "J_zz": 5e-4, "tau_motor": 1e-3,
+             "tau_servo": 5e-4, "drag_xy": 0.02, "drag_z": 0.5},
+    "IMU": {"b": 0.0, "c": 1e-4, "J_xx": 2e-3, "J_yy": 1e-3, "J_zz": 1e-3, "tau_motor": 0.0,
+            "tau_servo": 0.0, "drag_xy": 0.05, "drag_z": 0.1},
+}  # fmt: skip
+"""The model error of a log read from ``SIDD`` or from ``IMU`` (relative, 1σ, per unknown:
+:attr:`FlightLog.model_error_rel`): the maximum-likelihood spread of the errors against the served
+truth beyond their statistical intervals, over ArduCopter SITL SystemID flights of differently
+mis-labelled vehicles (16 read from ``SIDD``, 12 of them from ``IMU``), rounded up to 1, 2 or 5 in
+its decade (docs/identify.md, "How far the intervals can be trusted"). It is what reading
+ArduPilot's log leaves out (its loop's timing, the low-pass of ``IMU``, interpolated compensation
+gains); a real vehicle's physics the plant leaves out comes on top, and no log says how much."""
 
 
 def _loop_hz(params: dict[str, float]) -> float:

@@ -25,7 +25,11 @@ fitted segment's start rates and velocity ``dw_s, dv_s``:
    ``M^-1 (sum_s g_s g_s^T) M^-1 S / (S - 1)``, ``M = J^T J`` with the weighted Jacobian and
    ``g_s = J_s^T r_s`` the score of segment ``s`` (residuals correlated within a segment are not
    counted as independent samples);
-5. an unknown whose 2-sigma interval is wider than :data:`UNDETERMINED_2SIGMA` of its value is
+5. an unknown's standard deviation is ``sigma_i = value_i sqrt(s_i^2 + k_i^2)``, ``s_i`` the
+   statistical one of 4 (relative) and ``k_i`` the log's model error
+   (:attr:`~tricopter.identify.flight_log.FlightLog.model_error_rel`: what reading that kind of
+   log leaves out, the same however long the log; 0 for this project's runs);
+6. an unknown whose 2-sigma interval is wider than :data:`UNDETERMINED_2SIGMA` of its value is
    not determined by the log: it is held at the starting vehicle's value and the rest fitted again.
 
 The fit is judged on the held-out segments, flown from their logged start with no fitted offset:
@@ -154,7 +158,8 @@ _VELOCITY_PRIOR_MPS = 0.05
 
 @dataclass(frozen=True)
 class Estimate:
-    """One unknown's estimate; ``sigma`` is its standard deviation (same unit)."""
+    """One unknown's estimate; ``sigma`` is its standard deviation (same unit), of which
+    ``sigma_model`` is the log's model error (module docstring, 5)."""
 
     name: str
     key: str
@@ -163,6 +168,11 @@ class Estimate:
     sigma: float
     start: float
     determined: bool
+    sigma_model: float = 0.0
+
+    @property
+    def sigma_statistical(self) -> float:
+        return math.sqrt(max(self.sigma**2 - self.sigma_model**2, 0.0))
 
     @property
     def relative_2sigma(self) -> float:
@@ -377,7 +387,8 @@ class _Problem:
         log = self.log
         args = (self.seg_start, self.seg_end, self.seg_jump, body, w, f)
         u = self.delayed(theta[nf + 6], theta[nf + 7])
-        k_bad = replay_outputs_into(vehicle_record(v), log.t_s, u, log.plant_step_s, log.imu_window_s, *args)
+        k_bad = replay_outputs_into(vehicle_record(v), log.t_s, u, log.plant_step_s, log.imu_window_s,
+                                     log.imu_delta_angles, *args)  # fmt: skip
         self.evaluations += 1
         y = np.concatenate([w + b_g, f + b_a], axis=1)
         y[k_bad:] = np.nan
@@ -475,8 +486,9 @@ def _vaf(measured: np.ndarray, simulated: np.ndarray) -> dict[str, float]:
 
 
 def _solve(
-    problem: _Problem, theta0: np.ndarray, progress, tolerance: float = 1e-6, max_steps: int = 40
+    problem: _Problem, theta0: np.ndarray, progress, tolerance: float = 1e-6, max_steps: int = 40, x_scale="jac"
 ) -> scipy.optimize.OptimizeResult:
+    """Trust-region least squares from ``theta0``, the variables scaled by ``x_scale``."""
     nf = len(problem.free)
     lo = np.full(problem.n_params, -np.inf)
     hi = np.full(problem.n_params, np.inf)
@@ -497,7 +509,7 @@ def _solve(
         jac=lambda theta: problem.jacobian(theta),
         bounds=(lo, hi),
         method="trf",
-        x_scale="jac",
+        x_scale=x_scale,
         xtol=tolerance,
         ftol=tolerance,
         max_nfev=max_steps,
@@ -596,6 +608,12 @@ def identify(
             theta = rough.x
         problem.sigma = sigma
         sol = _solve(problem, theta, tick)
+        if sol.status == 3 and sol.nfev <= 3:
+            # SciPy's "trf" also ends on its step test when a first step is rejected and the
+            # shrunk one is small in the Jacobian's scaling, far from the minimum (6 of 11 SITL
+            # logs): on from there with the variables unscaled (31 steps to the minimum on one)
+            say(f"fit {attempt + 1}: stopped after {sol.nfev} steps by a rejected one; on from there")
+            sol = _solve(problem, sol.x, tick, x_scale=1.0)
         rest = sol.x[nf:].copy()
         final_rms = np.sqrt(
             np.mean(
@@ -610,14 +628,15 @@ def identify(
         evaluations += problem.evaluations
         cov = _covariance(problem, sol)
         sig = np.sqrt(np.diag(cov)[:nf])
-        wide = [u for u, s in zip(free, sig, strict=True) if 2.0 * s > UNDETERMINED_2SIGMA]
+        total = [math.hypot(float(s), log.model_error_rel.get(u.name, 0.0)) for u, s in zip(free, sig, strict=True)]
+        wide = [u for u, s in zip(free, total, strict=True) if 2.0 * s > UNDETERMINED_2SIGMA]
         for u, th in zip(free, sol.x[:nf], strict=True):
             theta_by_name[u.name] = float(th)
         if not wide or attempt == 2:
             break
         say(f"not determined by the log: {', '.join(u.name for u in wide)}; held at the start's value, fitted again")
         for u in wide:
-            held[u.name] = float(sig[free.index(u)])
+            held[u.name] = total[free.index(u)]
             theta_by_name[u.name] = 0.0
         free = [u for u in free if u not in wide]
 
@@ -627,7 +646,9 @@ def identify(
         if u in free:
             i = free.index(u)
             value = u.get(vehicle)
-            estimates.append(Estimate(u.name, u.key, u.unit, value, value * float(sig[i]), u.get(start), True))
+            k = log.model_error_rel.get(u.name, 0.0)  # module docstring, 5
+            sigma = value * math.hypot(float(sig[i]), k)
+            estimates.append(Estimate(u.name, u.key, u.unit, value, sigma, u.get(start), True, value * k))
         else:
             value = u.get(start)
             estimates.append(

@@ -53,6 +53,10 @@ class FlightLog:
     imu_window_s : float
         Each IMU sample is the mean over this window before it (an IMU's period; 0: the value at
         the sample).
+    imu_delta_angles : bool
+        The gyro's samples are delta angles over ``imu_window_s`` divided by it (its continuous
+        mean, as ArduPilot's ``SIDD`` and an integrating IMU report), not the mean of the plant
+        steps' end rates (this project's flight sensors).
     gyro_filter_hz, accel_filter_hz : float
         Cut-off of the low-pass (second-order Butterworth) the logged IMU went through, 0 for none.
     vehicle_preset : str or None
@@ -61,6 +65,10 @@ class FlightLog:
         The autopilot's parameters from the log (empty for a run).
     excitation : tuple of str
         What the log says excited the vehicle (``"SystemID roll 0.5-10 Hz, 20 s"``...).
+    model_error_rel : dict
+        Per unknown (:data:`~tricopter.identify.fit.UNKNOWNS`' names), the relative standard
+        deviation of the error reading this kind of log leaves in its estimate however long the
+        log is (added to the statistical one; empty: none known).
     """
 
     source: str
@@ -73,11 +81,13 @@ class FlightLog:
     airborne: np.ndarray
     plant_step_s: float = 1e-3
     imu_window_s: float = 0.0
+    imu_delta_angles: bool = False
     gyro_filter_hz: float = 0.0
     accel_filter_hz: float = 0.0
     vehicle_preset: str | None = None
     params: dict[str, float] = field(default_factory=dict)
     excitation: tuple[str, ...] = ()
+    model_error_rel: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]

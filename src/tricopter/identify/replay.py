@@ -12,7 +12,9 @@ The outputs are what an IMU at the centre of mass reads, as the project's flight
 ArduPilot bridge compute it: over each plant step ``i`` of length ``dt`` (from ``x_{i-1}`` to
 ``x_i``),
 
-1. ``w_i = x_i[W_B]`` (rad/s, B), the rates at its end;
+1. ``w_i = x_i[W_B]`` (rad/s, B), the rates at its end; for an IMU that integrates its gyro
+   (``delta_angles``: a delta angle over its period, as ArduPilot's ``SIDD``),
+   ``w_i = (x_{i-1}[W_B] + x_i[W_B]) / 2``, the mean over the step (trapezoidal);
 2. ``f_i = R(q_mid)^T ((v_i - v_{i-1}) / dt + g e_z)`` (m/s², B), the mean specific force in
    the body axes at its middle (``q_mid`` the normalised mean of its end quaternions): the same
    two cores as the flight sensors and the bridge (:func:`~tricopter.rotation.quat_midpoint_core`,
@@ -44,7 +46,9 @@ _NO_GROUND = -1e300
 
 
 @nb.njit(cache=True, error_model="numpy", nogil=True)
-def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg_jump, seg_body, out_w, out_f):
+def replay_outputs_into(
+    p, t_s, u, max_step_s, window_s, delta_angles, seg_start, seg_end, seg_jump, seg_body, out_w, out_f
+):
     """Fly the plant ``p`` (a VEHICLE record) through the log's segments and write its outputs.
 
     Parameters
@@ -60,6 +64,9 @@ def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg
     window_s : float
         The outputs are the means over the steps of the last ``window_s`` before each sample (an
         IMU's sample is the mean over its period); 0 for the values at the sample.
+    delta_angles : bool
+        Each step's rate is its trapezoidal mean (an IMU reporting delta angles), not its end value
+        (module docstring, 1).
     seg_start, seg_end : numpy.ndarray of int, shape (S,)
         Increasing sample ranges ``[start, end)`` where the body restarts.
     seg_jump : numpy.ndarray of bool, shape (S,)
@@ -86,6 +93,7 @@ def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg
     acc = np.empty(6)
     v0 = np.empty(3)
     q0 = np.empty(4)
+    w0 = np.empty(3)
     last = -1  # the sample the state is at
     for s in range(seg_start.shape[0]):
         a, b_end = seg_start[s], seg_end[s]
@@ -111,13 +119,14 @@ def replay_outputs_into(p, t_s, u, max_step_s, window_s, seg_start, seg_end, seg
             for j in range(m):
                 for i in range(3):
                     v0[i] = x[_V + i]
+                    w0[i] = x[_W + i]
                 for i in range(4):
                     q0[i] = x[_Q + i]
                 finite, _impact = plant_step_into(x, u[k - 1], p, ext, dt, _FREE, _NO_GROUND, x_new, work)
                 if not finite:
                     return k
                 if j >= m - n_avg:
-                    _step_outputs_add(x, v0, q0, dt, p.gravity_mps2, acc)
+                    _step_outputs_add(x, v0, q0, w0, delta_angles, dt, p.gravity_mps2, acc)
             if k == a:  # a segment that follows on: its first value is the step into it, then the restart
                 _restart(x, seg_body[s])
             if k >= a:
@@ -140,13 +149,14 @@ def _restart(x, body):
 
 
 @nb.njit(cache=True, inline="always")
-def _step_outputs_add(x, v0, q0, dt, g, acc):
-    """Add one plant step's IMU values (module docstring, 1-2) to ``acc``: the rates at its end,
-    the mean specific force over it in the body axes at its middle."""
+def _step_outputs_add(x, v0, q0, w0, delta_angles, dt, g, acc):
+    """Add one plant step's IMU values (module docstring, 1-2) to ``acc``: the rates at its end
+    (with ``delta_angles``, their mean over it from ``w0`` at its start), the mean specific force
+    over it in the body axes at its middle."""
     inv_dt = 1.0 / dt
     qw, qx, qy, qz = quat_midpoint_core(q0[0], q0[1], q0[2], q0[3], x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
     f = specific_force_body_core(qw, qx, qy, qz, (x[_V] - v0[0]) * inv_dt, (x[_V + 1] - v0[1]) * inv_dt,
                                  (x[_V + 2] - v0[2]) * inv_dt, g)  # fmt: skip
     for i in range(3):
-        acc[i] += x[_W + i]
+        acc[i] += 0.5 * (w0[i] + x[_W + i]) if delta_angles else x[_W + i]
         acc[3 + i] += f[i]

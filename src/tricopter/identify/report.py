@@ -36,6 +36,8 @@ def identification_summary(ident: Identification, log: FlightLog) -> dict[str, A
                 "unit": e.unit,
                 "value": e.value,
                 "sigma": e.sigma if math.isfinite(e.sigma) else None,
+                "sigma_statistical": e.sigma_statistical if math.isfinite(e.sigma) else None,
+                "sigma_model": e.sigma_model,
                 "start": e.start,
                 "determined": e.determined,
             }
@@ -79,6 +81,20 @@ def _vehicle_toml(ident: Identification, log: FlightLog, command: str) -> str:
     table["name"] = f"{ident.start.name}_identified"
     table["description"] = f"{ident.start.name} identified from {Path(log.source).name}"
     return "".join(f"# {line}\n" for line in lines) + tomli_w.dumps(jsonable(table))
+
+
+def _model_error(ident: Identification) -> str:
+    """The report's words on the model-error part of the intervals, if the log's kind has one."""
+    parts = [
+        f"{e.name} {100 * e.sigma_model / e.value:.2g} %" for e in ident.estimates if e.determined and e.sigma_model
+    ]
+    if not parts:
+        return ""
+    return (
+        ", with the model error of reading this kind of log added (1σ, relative: "
+        + ", ".join(parts)
+        + "; docs/identify.md says how it was measured)"
+    )
 
 
 def _report(ident: Identification, log: FlightLog, figures: list[str], command: str) -> str:
@@ -129,7 +145,7 @@ limits are the start's: the thrust coefficient is determined as thrust per mass,
 
 {said}
 The intervals are the larger of the Cramér–Rao bound and a sandwich estimate over groups of segments (residuals
-correlated in time are not counted as independent samples). Strong correlations (|r| ≥ 0.9):
+correlated in time are not counted as independent samples){_model_error(ident)}. Strong correlations (|r| ≥ 0.9):
 {", ".join(strong) if strong else "none"}.
 
 IMU biases found: gyro {np.array2string(ident.gyro_bias_B_radps, precision=4)} rad/s, accelerometer

@@ -9,8 +9,11 @@ Added to them (``sysid.parm``): the log ArduPilot must write for identification 
 log it) and IMU_FAST; ``LOG_DISARMED`` 1, so the log holds the arming event, ``LOG_FILE_DSRMROT``
 1), rate-loop gains that hover a generic_y3 quietly (ArduPilot's defaults put it into 3-5 Hz roll
 and pitch and 1 Hz yaw limit cycles: ``ATC_RAT_RLL/PIT`` P, I, D 0.07, 0.07, 0.0018;
-``ATC_RAT_YAW`` P 0.5, I 0.05, ``FLTE`` 0) and the chirp (``SID_F_START_HZ``, ``SID_F_STOP_HZ``,
-``SID_T_REC``, fade-in and fade-out 1 s).
+``ATC_RAT_YAW`` P 0.5, I 0.05, ``FLTE`` 0), the chirp (``SID_F_START_HZ``, ``SID_F_STOP_HZ``,
+``SID_T_REC``, fade-in and fade-out 1 s) and the accelerometers' scale calibration
+``INS_ACC*SCAL_*`` 1, as the bridge's sensors are (the SITL's ``copter.parm`` sets 1.001, which
+scales every logged specific force by +0.1 %; a thrust coefficient identified from such a log is
+0.1 % high, as a real vehicle's inherits its accelerometer's calibration error).
 
 The processes and the waits are fly-check's (:mod:`tricopter.sitl.ardupilot_process`): ArduPilot
 (``arducopter --model JSON:127.0.0.1 --speedup X -I N``) and the bridge start as child processes
@@ -79,6 +82,10 @@ SYSID_PARAMS: dict[str, float] = {
     "ATC_RAT_YAW_FLTE": 0.0,
     "SID_T_FADE_IN": 1.0,
     "SID_T_FADE_OUT": 1.0,
+    # the accelerometers' calibration as the bridge's sensors are: no scale error (copter.parm's
+    # 1.001 scales every logged specific force, and so the thrust coefficient found, by +0.1 %);
+    # the offsets stay non-zero, which ArduPilot needs to see an accelerometer as calibrated
+    **{f"INS_ACC{i}SCAL_{a}": 1.0 for i in ("", "2") for a in "XYZ"},
 }
 """ArduPilot's parameters added for the flight (see the module docstring); the chirp's band and
 length, and the first axis, come from :func:`fly_sysid`'s arguments."""
