@@ -183,7 +183,7 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
     z = {k: (e["value"] - report["served"][k]) / e["sigma"] for k, e in ident["estimates"].items() if e["determined"]}
     print("error / sigma: " + ", ".join(f"{k} {v:+.1f}" for k, v in z.items()))
     # the intervals hold the model error of reading ArduPilot's log (docs/identify.md): each truth
-    # inside 2 sigma on 126 of 128 values of 16 flights; asserted at 3 sigma, so that the one in twenty
+    # inside 2 sigma on 136 of 136 values of 17 flights; asserted at 3 sigma, so that the one in twenty
     # a 2-sigma interval misses by definition does not fail the test
     for name in (*GOALS, "c"):
         assert abs(z[name]) <= 3.0, (name, ident["estimates"][name], report["served"][name])

@@ -308,16 +308,17 @@ IMU_SOURCES = ("auto", "IMU", "SIDD")
 (``auto``), or the one named (module docstring)."""
 
 MODEL_ERROR_REL: dict[str, dict[str, float]] = {
-    "SIDD": {"b": 1e-4, "c": 5e-5, "J_xx": 5e-4, "J_yy": 1e-3, "J_zz": 5e-4, "tau_motor": 1e-3,
-             "tau_servo": 5e-4, "drag_xy": 0.02, "drag_z": 0.5},
-    "IMU": {"b": 0.0, "c": 1e-4, "J_xx": 2e-3, "J_yy": 1e-3, "J_zz": 1e-3, "tau_motor": 0.0,
-            "tau_servo": 0.0, "drag_xy": 0.05, "drag_z": 0.1},
+    "SIDD": {"b": 5e-4, "c": 2e-4, "J_xx": 1e-3, "J_yy": 1e-3, "J_zz": 1e-3, "tau_motor": 2e-3,
+             "tau_servo": 2e-3, "drag_xy": 0.05, "drag_z": 0.5},
+    "IMU": {"b": 1e-3, "c": 2e-4, "J_xx": 5e-3, "J_yy": 2e-3, "J_zz": 2e-3, "tau_motor": 5e-3,
+            "tau_servo": 5e-3, "drag_xy": 0.05, "drag_z": 0.1},
 }  # fmt: skip
 """The model error of a log read from ``SIDD`` or from ``IMU`` (relative, 1σ, per unknown:
-:attr:`FlightLog.model_error_rel`): the maximum-likelihood spread of the errors against the served
-truth beyond their statistical intervals, over ArduCopter SITL SystemID flights of differently
-mis-labelled vehicles (16 read from ``SIDD``, 12 of them from ``IMU``), rounded up to 1, 2 or 5 in
-its decade (docs/identify.md, "How far the intervals can be trusted"). It is what reading
+:attr:`FlightLog.model_error_rel`): the spread of the errors against the served truth beyond
+their statistical intervals, over ArduCopter SITL SystemID flights of differently mis-labelled
+vehicles (17 read from ``SIDD``, 12 from ``IMU``): the upper one-sided 95 % profile-likelihood
+bound of ``k`` in ``error ~ N(0, s^2 + k^2)``, rounded up to 1, 2 or 5 in its decade
+(docs/identify.md, "How far the intervals can be trusted"). It is what reading
 ArduPilot's log leaves out (its loop's timing, the low-pass of ``IMU``, interpolated compensation
 gains); a real vehicle's physics the plant leaves out comes on top, and no log says how much."""
 
