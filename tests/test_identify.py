@@ -130,10 +130,11 @@ def test_replay_reads_what_the_flight_sensors_imu_reads(clean_run):
 
 def test_replay_of_an_integrating_imu_is_the_mean_rate_over_each_sample(clean_run):
     """An IMU that reports delta angles (ArduPilot's SIDD) reads the mean rate over its period: the
-    replay's trapezoidal mean over 1 ms steps is that mean as a 0.05 ms-step replay's is (within
-    1 % of the rate's spread), where the rate at the sample, what the flight sensors' mean of step
-    ends is closest to, is off by over four times as much; the specific force is the mean over
-    the steps either way."""
+    replay's trapezoidal mean over 1 ms steps, and over one step per sample (a DataFlash log's
+    replay), is that mean as a 0.05 ms-step replay's is (within 1 % and 3 % of the rate's spread),
+    where the mean of the steps' end values (the flight sensors' model) and the rate at the sample
+    are off by over twice and four times as much; the specific force is the mean over the steps
+    either way."""
     run = SimResult.load(clean_run)
     n = run.t_s.size
     starts = np.arange(250, n - 10, 250)
@@ -151,14 +152,18 @@ def test_replay_of_an_integrating_imu_is_the_mean_rate_over_each_sample(clean_ru
         return w[keep], f[keep]
 
     w_mean, f_mean = replay(5e-5, period, False)  # the continuous mean, to 0.025 ms
-    w_trapezoid, f_trapezoid = replay(1e-3, period, True)
-    w_end, _ = replay(1e-3, 0.0, False)
     spread = np.std(w_mean, axis=0)
-    error_trapezoid = np.sqrt(np.mean((w_trapezoid - w_mean) ** 2, axis=0)) / spread
-    error_end = np.sqrt(np.mean((w_end - w_mean) ** 2, axis=0)) / spread
-    assert error_trapezoid.max() < 0.01, error_trapezoid
-    assert np.all(error_end > 4.0 * error_trapezoid), (error_end, error_trapezoid)
-    assert np.sqrt(np.mean((f_trapezoid - f_mean) ** 2)) < 1e-3 * np.std(f_mean)
+
+    def error(w):
+        return np.sqrt(np.mean((w - w_mean) ** 2, axis=0)) / spread
+
+    w_trapezoid, f_trapezoid = replay(1e-3, period, True)
+    w_one_step, _ = replay(period, period, True)
+    step_ends, at_sample = error(replay(1e-3, period, False)[0]), error(replay(1e-3, 0.0, False)[0])
+    assert error(w_trapezoid).max() < 0.01 and error(w_one_step).max() < 0.03, (error(w_trapezoid), error(w_one_step))
+    assert np.all(step_ends > 2.0 * error(w_trapezoid)), (step_ends, error(w_trapezoid))
+    assert np.all(at_sample > 4.0 * error(w_trapezoid)), (at_sample, error(w_trapezoid))
+    assert np.all(np.sqrt(np.mean((f_trapezoid - f_mean) ** 2, axis=0)) < 1e-3 * np.std(f_mean, axis=0))
 
 
 def test_segments_leave_the_lead_in_and_hold_out_every_fourth(noisy_run):

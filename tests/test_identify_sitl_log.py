@@ -14,6 +14,7 @@ ground was), cut the same way."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +59,11 @@ def test_the_log_is_read_through_arducopters_mixer(log):
 
 def test_the_mislabelled_vehicle_is_found(log):
     """The issue's accuracy on the served truth, and the held-out fit. The 2-sigma intervals are
-    not asserted here: on this log two are narrower than the error (J_yy 1.4 % off with 0.7 %,
-    the servo lag 0.9 % with 0.4 %; docs/identify.md), where the project's own runs keep the truth
-    inside every interval (tests/test_identify.py). The reaction ratio, set by the hover's tail
+    not asserted here: this log was flown at speedup 1, out of lockstep (21 ms between the log and
+    the physics), outside the flights the IMU's model error was measured on, and J_yy's interval
+    is narrower than its error (1.4 %; docs/identify.md); the model error's part in each interval
+    is. The project's own runs keep the truth inside every interval (tests/test_identify.py), and
+    SITL flights read from SIDD do (tests/test_sitl_sysid.py). The reaction ratio, set by the hover's tail
     trim, is asserted within 0.5 % (0.01 % measured) now that the servo's PWM is quantised as
     ArduPilot does it (1.5 % off before: a microsecond on the tail's trim); the servo's own delay
     is asserted below 5 ms (0.8 ms measured)."""
@@ -74,8 +77,8 @@ def test_the_mislabelled_vehicle_is_found(log):
         assert abs(e.value / truth - 1.0) < goal[u.name], (e, truth)
         assert 0.0 < e.sigma < 0.1 * truth
         # the model error of an IMU-read ArduPilot log is in the interval (docs/identify.md)
-        assert e.sigma_model == pytest.approx(MODEL_ERROR_REL["IMU"].get(u.name, 0.0) * e.value)
-        assert e.sigma_statistical <= e.sigma
+        assert e.sigma_model == pytest.approx(MODEL_ERROR_REL["IMU"][u.name] * e.value)
+        assert e.sigma == pytest.approx(math.hypot(e.sigma_statistical, e.sigma_model)) and e.sigma_statistical > 0.0
     assert abs(ident.estimate("c").value / SERVED.rotor.reaction_coeff_m - 1.0) < 0.005
     assert ident.estimate("drag_xy").determined is False  # a hover in calm air says little of it: held
     assert ident.vaf_heldout_pct["gyro_x"] > 90.0 and ident.vaf_heldout_pct["gyro_y"] > 90.0
@@ -106,6 +109,7 @@ def test_systemids_own_imu_record_is_read_in_the_right_units_and_frames():
     assert auto.imu_delta_angles and auto.imu_window_s == pytest.approx(0.0025, rel=1e-3)
     assert not imu.imu_delta_angles and imu.imu_window_s == 0.0
     assert auto.model_error_rel == MODEL_ERROR_REL["SIDD"] and imu.model_error_rel == MODEL_ERROR_REL["IMU"]
+    assert all(set(table) == {u.name for u in UNKNOWNS} for table in MODEL_ERROR_REL.values())  # every unknown's
     assert np.array_equal(auto.t_s, imu.t_s)  # written in the same loop
     sos = scipy.signal.butter(2, 20.0, fs=400.0, output="sos")
     for name in ("gyro_B_radps", "accel_B_mps2"):

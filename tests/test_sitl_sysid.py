@@ -190,7 +190,9 @@ def test_arducopters_systemid_log_of_a_mislabelled_vehicle_identifies_the_served
         assert ident["estimates"][name]["sigma_model"] == pytest.approx(
             MODEL_ERROR_REL["SIDD"][name] * ident["estimates"][name]["value"]
         )
-    assert not ident["estimates"]["drag_z"]["determined"]  # 31 % off RMS on SITL flights: not determined from SIDD
+    # 31 % off RMS on SITL flights: SIDD's model error for it (50 %) leaves it not determined, held from the start
+    drag_z = ident["estimates"]["drag_z"]
+    assert not drag_z["determined"] and drag_z["sigma_model"] == pytest.approx(0.5 * drag_z["start"])
     assert "model error of reading this kind of log" in (ident_dir / "report.md").read_text()
 
     # and back: rate gains designed on the identified model fly the served vehicle's check at least as well as

@@ -10,7 +10,7 @@ What is read (ArduPilot's frames converted once, :mod:`tricopter.rotation`):
   ``Ax..z`` (m/s²), the primary IMU's delta angle and delta velocity over the loop divided by its
   length, before any low-pass: the replay's IMU model with the rates' mean over each loop
   (``imu_delta_angles``; read as the rate at the loop's end instead, the motor and servo lags
-  came out 1.2-1.7 % long on SITL flights). ``IMU`` has been through low-passes run at the
+  came out 1.2-1.8 % long on SITL flights). ``IMU`` has been through low-passes run at the
   sensor's rate (``GHz``, 1 kHz), which the model follows only at the loop rate: on the SITL
   flight the committed test log was cut from, the held-out roll-rate VAF is 99.9 % from ``SIDD``
   and 95 % from ``IMU``. Only the SystemID stretches are fitted then; ``imu="IMU"`` reads ``IMU``
@@ -280,7 +280,7 @@ def read_dataflash(path: str | Path, vehicle: VehicleParams, imu: str = "auto") 
         accel_filter_hz=float(params.get("INS_ACCEL_FILTER", 0.0)) if filtered else 0.0,
         params=params,
         excitation=(*_excitation(data), imu_how, how),
-        model_error_rel=MODEL_ERROR_REL["IMU" if filtered else "SIDD"],
+        model_error_rel=dict(MODEL_ERROR_REL["IMU" if filtered else "SIDD"]),
     )
 
 

@@ -30,7 +30,8 @@ fitted segment's start rates and velocity ``dw_s, dv_s``:
    (:attr:`~tricopter.identify.flight_log.FlightLog.model_error_rel`: what reading that kind of
    log leaves out, the same however long the log; 0 for this project's runs);
 6. an unknown whose 2-sigma interval is wider than :data:`UNDETERMINED_2SIGMA` of its value is
-   not determined by the log: it is held at the starting vehicle's value and the rest fitted again.
+   not determined by the log: it is held at the starting vehicle's value and the rest fitted again
+   (from the start, one whose model error alone is that wide).
 
 The fit is judged on the held-out segments, flown from their logged start with no fitted offset:
 ``VAF_c = 1 - var(m_c - y_c - b_c) / var(m_c)``.
@@ -172,7 +173,8 @@ class Estimate:
 
     @property
     def sigma_statistical(self) -> float:
-        return math.sqrt(max(self.sigma**2 - self.sigma_model**2, 0.0))
+        """The statistical part of ``sigma`` (same unit; ``sigma`` when that is not finite)."""
+        return math.sqrt(max(self.sigma**2 - self.sigma_model**2, 0.0)) if math.isfinite(self.sigma) else self.sigma
 
     @property
     def relative_2sigma(self) -> float:
@@ -577,10 +579,15 @@ def identify(
             f"({_HELD_OUT_EVERY * segment_s + 1:g} s in the air)",
         )
     fit_mask = use == FIT
-    free = list(UNKNOWNS)
-    held: dict[str, float] = {}
-    evaluations = 0
     say = progress or (lambda _text: None)
+    # held (relative sigma) from the start: what the log's kind cannot determine by its model error alone
+    held: dict[str, float] = {
+        u.name: k for u in UNKNOWNS if 2.0 * (k := log.model_error_rel.get(u.name, 0.0)) > UNDETERMINED_2SIGMA
+    }
+    if held:
+        say(f"not determined by this kind of log (its model error): {', '.join(held)}; held at the start's value")
+    free = [u for u in UNKNOWNS if u.name not in held]
+    evaluations = 0
     theta_by_name = {u.name: 0.0 for u in UNKNOWNS}
     sigma = None
     rest = None  # the biases, delay and segment offsets of the attempt before
@@ -651,11 +658,10 @@ def identify(
             estimates.append(Estimate(u.name, u.key, u.unit, value, sigma, u.get(start), True, value * k))
         else:
             value = u.get(start)
-            estimates.append(
-                Estimate(
-                    u.name, u.key, u.unit, value, abs(problem.base[u.name]) * held.get(u.name, math.inf), value, False
-                )
-            )
+            base = abs(problem.base[u.name])
+            model = base * log.model_error_rel.get(u.name, 0.0)
+            sigma = base * held.get(u.name, math.inf)
+            estimates.append(Estimate(u.name, u.key, u.unit, value, sigma, value, False, model))
     sd = np.sqrt(np.diag(cov)[:nf])
     corr = cov[:nf, :nf] / np.outer(sd, sd)
     b_g, b_a = sol.x[nf : nf + 3].copy(), sol.x[nf + 3 : nf + 6].copy()

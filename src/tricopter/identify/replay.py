@@ -66,7 +66,8 @@ def replay_outputs_into(
         IMU's sample is the mean over its period); 0 for the values at the sample.
     delta_angles : bool
         Each step's rate is its trapezoidal mean (an IMU reporting delta angles), not its end value
-        (module docstring, 1).
+        (module docstring, 1), and a sample is the mean over the whole interval since the one
+        before, whatever ``window_s`` says (a delta angle covers the time since the last one).
     seg_start, seg_end : numpy.ndarray of int, shape (S,)
         Increasing sample ranges ``[start, end)`` where the body restarts.
     seg_jump : numpy.ndarray of bool, shape (S,)
@@ -113,7 +114,7 @@ def replay_outputs_into(
             h = t_s[k] - t_s[k - 1]
             m = max(1, math.ceil(h / max_step_s - 1e-9))
             dt = h / m
-            n_avg = min(m, max(1, round(window_s / dt)))
+            n_avg = m if delta_angles else min(m, max(1, round(window_s / dt)))  # a delta angle: the whole interval
             for i in range(6):
                 acc[i] = 0.0
             for j in range(m):
