@@ -653,9 +653,8 @@ def identify(
         if u in free:
             i = free.index(u)
             value = u.get(vehicle)
-            k = log.model_error_rel.get(u.name, 0.0)  # module docstring, 5
-            sigma = value * math.hypot(float(sig[i]), k)
-            estimates.append(Estimate(u.name, u.key, u.unit, value, sigma, u.get(start), True, value * k))
+            k = log.model_error_rel.get(u.name, 0.0)  # module docstring, 5: in total[i] with the statistical one
+            estimates.append(Estimate(u.name, u.key, u.unit, value, value * total[i], u.get(start), True, value * k))
         else:
             value = u.get(start)
             base = abs(problem.base[u.name])

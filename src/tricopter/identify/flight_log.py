@@ -54,9 +54,10 @@ class FlightLog:
         Each IMU sample is the mean over this window before it (an IMU's period; 0: the value at
         the sample).
     imu_delta_angles : bool
-        The gyro's samples are delta angles over ``imu_window_s`` divided by it (its continuous
-        mean, as ArduPilot's ``SIDD`` and an integrating IMU report), not the mean of the plant
-        steps' end rates (this project's flight sensors).
+        The gyro's samples are delta angles over the interval since the sample before, divided by
+        it (the rate's continuous mean, as ArduPilot's ``SIDD`` and an integrating IMU report;
+        ``imu_window_s`` is then that interval's usual length), not the mean of the plant steps'
+        end rates (this project's flight sensors).
     gyro_filter_hz, accel_filter_hz : float
         Cut-off of the low-pass (second-order Butterworth) the logged IMU went through, 0 for none.
     vehicle_preset : str or None
