@@ -4,8 +4,8 @@ Every test builds its own truth: a smooth trajectory with analytic position, vel
 acceleration and an analytic Z-Y-X attitude (its body rate ``w_B = Psi(euler) euler_dot``
 analytic too), the ideal IMU of it (``f_B = R^T (a_W - g_W)``, ``gyro = w_B``) with seeded noise
 and biases where a test wants them, and measurement events. A compiled driver hands the IMU
-samples and the measurements to the filter as a flight computer would and logs the outputs; the
-simulator loop plays no part.
+samples and the measurements to the filter as the flight sensors' loop does (what arrives with an
+IMU sample before it) and logs the outputs; the simulator loop plays no part.
 """
 
 from __future__ import annotations
@@ -221,10 +221,10 @@ def _drive(ep, es, t, gyro, accel, ev_step, ev_sensor, ev_t, ev_value, snap_ever
     e = 0
     ns = 0
     for k in range(t.size):
-        eskf_imu_into(ep, es, t[k], gyro[k], accel[k])
-        while e < ev_step.size and ev_step[e] == k:
+        while e < ev_step.size and ev_step[e] == k:  # what arrived with this IMU sample, before it
             eskf_measure_into(ep, es, ev_sensor[e], ev_t[e], ev_value[e])
             e += 1
+        eskf_imu_into(ep, es, t[k], gyro[k], accel[k])
         eskf_log_into(es, log[k])
         eskf_output_into(ep, es, meas[k])
         if k % snap_every == 0:
@@ -457,6 +457,19 @@ def _yaw(q: np.ndarray) -> float:
     return float(euler_from_quat(q)[2])
 
 
+def _batch_update(P, x, H, R, nu):
+    """The textbook batch update of ``x``, ``P`` by innovations ``nu`` (rows ``H``, noise ``R``),
+    the error injected and the covariance reset ``P <- G P G^T``."""
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    d = K @ nu
+    P1 = P - K @ S @ K.T
+    G = np.eye(ERR_SIZE)
+    h = 0.5 * d[ERR_THETA]
+    G[ERR_THETA, ERR_THETA] -= np.array([[0, -h[2], h[1]], [h[2], 0, -h[0]], [-h[1], h[0], 0]])
+    return _boxplus(x, d), G @ P1 @ G.T
+
+
 def test_updates_match_an_independent_batch_update():
     """One heading and one position vector fused into a random correlated covariance at a strongly
     tilted attitude (roll 40°, pitch 30°) equal the textbook batch update computed here, with the
@@ -469,15 +482,7 @@ def test_updates_match_an_independent_batch_update():
     x = (rng.standard_normal(3), rng.standard_normal(3), quat_from_euler(np.radians([40.0, 30.0, 100.0])),
          0.01 * rng.standard_normal(3), 0.1 * rng.standard_normal(3))  # fmt: skip
 
-    def expected(P, x, H, R, nu):
-        S = H @ P @ H.T + R
-        K = P @ H.T @ np.linalg.inv(S)
-        d = K @ nu
-        P1 = P - K @ S @ K.T
-        G = np.eye(ERR_SIZE)
-        h = 0.5 * d[ERR_THETA]
-        G[ERR_THETA, ERR_THETA] -= np.array([[0, -h[2], h[1]], [h[2], 0, -h[0]], [-h[1], h[0], 0]])
-        return _boxplus(x, d), G @ P1 @ G.T
+    expected = _batch_update
 
     def fused(sensor_code, value):
         es = new_record(ESKF_STATE)
@@ -510,6 +515,57 @@ def test_updates_match_an_independent_batch_update():
     np.testing.assert_allclose(es.P, P1, rtol=1e-9, atol=1e-14)
     for got, want in zip((es.p_W, es.v_W, es.q_WB, es.b_g, es.b_a), x1, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-14)
+
+
+def test_samples_fused_at_one_grid_time_equal_their_stacked_batch_update():
+    """Two position samples and two altitudes, taken 2 and 6 ms after a grid time of the 100 Hz
+    filter, wait in the queues and are fused when the filter reaches that time, one update per
+    sensor and one injection: the result equals the textbook batch update of the four stacked
+    samples computed here (``H`` 8 x 15, each sample's prediction moved to its own time), from a
+    random correlated covariance, tilted, turning and moving; the counters count samples."""
+    rng = np.random.default_rng(8)
+    ep = params(filter_rate_hz=FILTER_HZ, position_std_m=(0.02, 0.03, 0.05), baro_std_m=0.04)
+    M = rng.standard_normal((ERR_SIZE, ERR_SIZE))
+    P0 = 0.05 * (M @ M.T / ERR_SIZE + np.eye(ERR_SIZE))
+    q0 = quat_from_euler(np.radians([20.0, -10.0, 40.0]))
+    v0 = np.array([1.0, -0.5, 0.3])
+    gyro = np.array([0.1, -0.2, 0.3])
+    accel = quat_to_rotmat(q0).T @ np.array([0.5, 0.2, GRAVITY + 0.3])
+
+    def start_and_step(events=()):
+        es = new_record(ESKF_STATE)
+        eskf_reset_into(ep, es, 0.0, np.zeros(3), v0, q0, np.zeros(3), np.zeros(3), np.ones(ERR_SIZE))
+        es.P[:] = P0
+        for sensor_code, t_s, value in events:
+            eskf_measure_into(ep, es, sensor_code, t_s, value)
+        assert es.queue_count.sum() == len(events) and es.fused.sum() == 0
+        for k in range(6):  # 0, 2, ..., 10 ms: one filter step, to 10 ms
+            eskf_imu_into(ep, es, k / RATE_HZ, gyro, accel)
+        return es
+
+    prior = start_and_step()  # what the filter fuses into
+    assert prior.t_s == pytest.approx(0.01)
+    t_k = np.array([0.012, 0.016])
+    dt_k = prior.t_s - t_k
+    dt = dt_k[:, None]
+    predicted = prior.p_W[None, :] - prior.v_W[None, :] * dt + 0.5 * prior.acc_W_last[None, :] * dt**2
+    nu = np.array([[0.10, -0.20, 0.05], [0.06, -0.12, 0.11]])
+    nu_z = np.array([-0.03, 0.02])
+    z_p, z_b = predicted + nu, predicted[:, 2] + nu_z
+    es = start_and_step([(POSITION, t_k[0], z_p[0]), (POSITION, t_k[1], z_p[1]),
+                         (BARO, t_k[0], z_b[:1]), (BARO, t_k[1], z_b[1:])])  # fmt: skip
+    assert es.fused[POSITION] == 2 and es.fused[BARO] == 2 and es.queue_count.sum() == 0
+
+    x = (prior.p_W.copy(), prior.v_W.copy(), prior.q_WB.copy(), prior.b_g.copy(), prior.b_a.copy())
+    H = np.zeros((8, ERR_SIZE))
+    H[0:3, ERR_P] = H[3:6, ERR_P] = np.eye(3)
+    H[6:8, ERR_P.start + 2] = 1.0
+    R = np.diag(np.r_[np.tile(np.array([0.02, 0.03, 0.05]) ** 2, 2), 0.04**2, 0.04**2])
+    x1, P1 = _batch_update(prior.P.copy(), x, H, R, np.r_[nu.ravel(), nu_z])
+    np.testing.assert_allclose(es.P, P1, rtol=1e-9, atol=1e-14)
+    for got, want in zip((es.p_W, es.v_W, es.q_WB, es.b_g, es.b_a), x1, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-14)
+    assert np.abs(x1[0] - prior.p_W).max() > 0.01  # the updates moved the state
 
 
 # -- 2. consistency -----------------------------------------------------------------------------------
@@ -700,7 +756,7 @@ def _horizon_runs():
     std = {"position_std_m": 0.02, "velocity_std_mps": 0.05, "heading_std_rad": 0.01}
 
     def events(lat_pos, lat_vel, r):
-        return Events.merge(  # queued ones first: the horizon fuses its queue, then what arrives
+        return Events.merge(
             sensor(truth, VELOCITY, 20.0, std["velocity_std_mps"], r, lat_vel),
             sensor(truth, HEADING, 50.0, std["heading_std_rad"], r),
             sensor(truth, POSITION, 25.0, std["position_std_m"], r, lat_pos),

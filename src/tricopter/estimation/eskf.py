@@ -45,15 +45,20 @@ Measurements (sensor codes)
     sequential scalar updates in the symmetric form ``P <- P - u u^T / S`` (``u = P h^T``, which
     equals the Joseph form for the optimal gain and is symmetric by construction), with the
     innovation of each scalar corrected by the error already estimated from the vector's earlier
-    axes (so the sequence equals the batch update). After each vector the error is injected into the
-    nominal state and reset; the covariance reset Jacobian ``G = blockdiag(I, I, I - [dtheta / 2]x,
-    I, I)`` **is applied** (``P <- G P G^T``: the covariance of the new attitude error is expressed
-    about the corrected attitude).
+    axes (so the sequence equals the batch update). Samples of one sensor fused at one grid time
+    share their rows of ``H``: they are fused as one update, the mean of their innovations with
+    each axis's noise variance divided by their number, which equals the batch update of the
+    stacked samples (a 200 Hz position source costs the 100 Hz filter one update per step). After
+    the updates at one grid time (every sensor fused there, however many) the error is injected
+    into the nominal state once and reset, which makes them one batch update; the covariance reset
+    Jacobian ``G = blockdiag(I, I, I - [dtheta / 2]x, I, I)`` **is applied** (``P <- G P G^T``:
+    the covariance of the new attitude error is expressed about the corrected attitude).
 Innovation gate
-    Before fusing a vector, each axis's test ratio ``nu^2 / (gate_sigma^2 S)`` is computed with the
-    prior covariance (the PX4 convention: above 1 fails); if any axis fails, or the value is not
-    finite, the whole vector is rejected and counted in ``rejected[sensor]``. The ratios of the last
-    vector are kept in ``test_ratio[sensor]`` for logging.
+    Before fusing, each sample's test ratio ``nu^2 / (gate_sigma^2 S)`` is computed per axis with
+    the prior covariance, or, after other sensors fused at the same grid time, with their posterior
+    and the innovation about their error (the PX4 convention: above 1 fails); if any axis fails, or the value is
+    not finite, the whole sample is rejected and counted in ``rejected[sensor]``. The largest
+    ratios of the samples last gated together are kept in ``test_ratio[sensor]`` for logging.
 Alignment phase (``align_s`` after a reset; 0 by default)
     A first-order error model is a poor guide while the attitude is tens of degrees off: the part
     of the specific-force error along the estimated thrust axis is second order in ``dtheta``, so a
@@ -230,12 +235,16 @@ ESKF_STATE = np.dtype(
         ("dropped", "i8", (N_SENSORS,)),
         ("imu_skipped", "i8"),
         ("align_until_s", "f8"),  # the alignment ends when the delayed filter reaches it
-        ("test_ratio", "f8", (N_SENSORS, _MAX_MEAS)),  # nu^2 / (gate^2 S) of the last vector
+        ("test_ratio", "f8", (N_SENSORS, _MAX_MEAS)),  # the largest nu^2 / (gate^2 S) of the samples last gated
         # scratch of the propagation and the updates (no allocation on the IMU's path)
         ("work_F", "f8", (3, 3, 3)),
         ("work_delta", "f8", (10,)),  # one interval's [dt, phi, dv, dp]
         ("work_h", "f8", (_MAX_MEAS, ERR_SIZE)),
-        ("work_nu", "f8", (_MAX_MEAS,)),
+        ("work_nu", "f8", (_MAX_MEAS,)),  # the sum of the accepted innovations
+        ("work_nu_k", "f8", (_MAX_MEAS,)),  # one sample's
+        ("work_s", "f8", (_MAX_MEAS,)),  # each axis's innovation variance
+        ("work_values", "f8", (MEAS_QUEUE_CAPACITY, _MAX_MEAS)),  # the samples fused together
+        ("work_t_s", "f8", (MEAS_QUEUE_CAPACITY,)),
         ("work_r", "f8", (_MAX_MEAS,)),
         ("work_dx", "f8", (ERR_SIZE,)),
         ("work_u", "f8", (ERR_SIZE,)),
@@ -265,7 +274,7 @@ ESKF_LOG_NAMES: tuple[str, ...] = (
 )
 """Logged columns (:func:`eskf_log_into`): the current-time estimate, the biases, the 1-sigma of
 the delayed filter's 15 error states (attitude: the body-frame error ``dtheta``), the rejected
-measurement vectors per sensor and the largest test ratio of each sensor's last vector."""
+measurement samples per sensor and the largest test ratio of each sensor's samples last gated."""
 ESKF_LOG_SIZE = len(ESKF_LOG_NAMES)
 _LOG_SIGMA = ESKF_LOG_NAMES.index("est_sigma_p_W_x_m")
 _LOG_REJECTED = ESKF_LOG_NAMES.index("est_rejected_position")
@@ -642,6 +651,26 @@ def _scalar_update(P, dx, h, nu, r, u, n_est, idx):
 
 
 @nb.njit(cache=True, inline="always")
+def _unit_update(P, dx, j, nu, r, u, n_est):
+    """:func:`_scalar_update` for ``h = e_j`` (an axis of the position, the velocity or the
+    altitude): ``u`` is column ``j`` of ``P`` and ``S = P_jj + r``."""
+    n = ERR_SIZE
+    for i in range(n):
+        u[i] = P[i, j] if i >= j else P[j, i]
+    S = r + u[j]
+    k = (nu - dx[j]) / S
+    for i in range(n_est):
+        dx[i] += u[i] * k
+    c = 1.0 / math.sqrt(S)
+    for i in range(n):
+        u[i] *= c
+    for i in range(n):
+        wi = u[i]
+        for jj in range(n_est if i >= n_est else i + 1):
+            P[i, jj] -= wi * u[jj]
+
+
+@nb.njit(cache=True, inline="always")
 def _innovation_variance(P, h, r, idx):
     """``h P h^T + r`` from the lower triangle of ``P`` and the non-zero entries of ``h`` (their
     indices written to ``idx``)."""
@@ -674,95 +703,131 @@ def _inject(es, dx):
         es.b_a[i] += dx[_DBA + i]
     hx, hy, hz = 0.5 * dx[_DT], 0.5 * dx[_DT + 1], 0.5 * dx[_DT + 2]
     _rotate_by_into(es.q_WB, dx[_DT], dx[_DT + 1], dx[_DT + 2])
-    # G_θθ = I - [dtheta / 2]x, applied to the theta rows, then the theta columns
+    # P <- G P G^T with G_θθ = I - [dtheta / 2]x = [[1, hz, -hy], [-hz, 1, hx], [hy, -hx, 1]]: the theta
+    # rows off the theta block are G P_θj (mirrored into the columns), the block G P_θθ G^T
     n = ERR_SIZE
     for j in range(n):
+        if _DT <= j < _DT + 3:
+            continue
         t0, t1, t2 = P[_DT, j], P[_DT + 1, j], P[_DT + 2, j]
-        P[_DT, j] = t0 + hz * t1 - hy * t2
-        P[_DT + 1, j] = -hz * t0 + t1 + hx * t2
-        P[_DT + 2, j] = hy * t0 - hx * t1 + t2
-    for j in range(n):
-        t0, t1, t2 = P[j, _DT], P[j, _DT + 1], P[j, _DT + 2]
-        P[j, _DT] = t0 + hz * t1 - hy * t2
-        P[j, _DT + 1] = -hz * t0 + t1 + hx * t2
-        P[j, _DT + 2] = hy * t0 - hx * t1 + t2
-    for i in range(_DT, _DT + 3):  # only the theta rows and columns lost their symmetry
-        for j in range(n):
-            v = 0.5 * (P[i, j] + P[j, i])
-            P[i, j] = v
-            P[j, i] = v
+        a0, a1, a2 = t0 + hz * t1 - hy * t2, -hz * t0 + t1 + hx * t2, hy * t0 - hx * t1 + t2
+        P[_DT, j], P[_DT + 1, j], P[_DT + 2, j] = a0, a1, a2
+        P[j, _DT], P[j, _DT + 1], P[j, _DT + 2] = a0, a1, a2
+    B = es.work_F[0]
+    for k in range(3):  # B = G P_θθ
+        t0, t1, t2 = P[_DT, _DT + k], P[_DT + 1, _DT + k], P[_DT + 2, _DT + k]
+        B[0, k], B[1, k], B[2, k] = t0 + hz * t1 - hy * t2, -hz * t0 + t1 + hx * t2, hy * t0 - hx * t1 + t2
+    for i in range(3):  # B G^T, its lower triangle mirrored
+        b0, b1, b2 = B[i, 0], B[i, 1], B[i, 2]
+        c0, c1, c2 = b0 + hz * b1 - hy * b2, -hz * b0 + b1 + hx * b2, hy * b0 - hx * b1 + b2
+        P[_DT + i, _DT] = c0
+        if i >= 1:
+            P[_DT + i, _DT + 1] = c1
+        if i == 2:
+            P[_DT + 2, _DT + 2] = c2
+    for i in range(3):
+        for k in range(i):
+            P[_DT + k, _DT + i] = P[_DT + i, _DT + k]
 
 
 @nb.njit(cache=True)
-def _fuse(ep, es, sensor, value, t_sample_s):
-    """Gate, then fuse, one measurement vector taken at ``t_sample_s`` at the filter's time; True
-    if fused.
+def _update(ep, es, sensor, values, t_samples_s, m):
+    """Gate each of ``m`` samples of one sensor (``values[k]`` taken at ``t_samples_s[k]``), then
+    fuse those accepted into ``P`` and the error ``es.work_dx`` (injected by the caller) at the
+    filter's time; the number fused.
 
     The filter's state exists only on its own grid (the sensors run on their own clocks): a
     measurement is fused at the grid time ``t`` at or just before its sample time (or, late, after
     it), and the prediction is moved by ``dt = t - t_sample`` to the sample's time (position and
     altitude by ``-v dt + a dt^2 / 2``, velocity by ``-a dt``, the heading by ``-rate dt``), so
-    that a vehicle moving at 3 m/s does not read a 100 Hz grid's 5 ms as 15 mm of error."""
+    that a vehicle moving at 3 m/s does not read a 100 Hz grid's 5 ms as 15 mm of error.
+
+    Samples of one sensor fused at one grid time share their rows of ``H``, so fusing them one
+    after another is fusing the mean of their innovations with each axis's noise variance divided
+    by their number (the information form); a 200 Hz position source costs a 100 Hz filter one
+    update per step, not two. The innovations, and their gate, are taken about the error already
+    estimated at this time (``H dx``), so that what several sensors fuse before one injection is
+    their batch update."""
     size = SENSOR_SIZES[sensor]
-    dt = es.t_s - t_sample_s
-    hdt2 = 0.5 * dt * dt
-    h, nu, r = es.work_h, es.work_nu, es.work_r
-    for a in range(_MAX_MEAS):
-        nu[a] = r[a] = 0.0
-        for i in range(ERR_SIZE):
-            h[a, i] = 0.0
+    h, nu_sum, r, S = es.work_h, es.work_nu, es.work_r, es.work_s
+    heading_h0 = heading_h1 = yaw = yaw_rate = 0.0
+    heading_ok = True
     if sensor == POSITION:
         for a in range(3):
-            h[a, _DP + a] = 1.0
-            nu[a] = value[a] - (es.p_W[a] - es.v_W[a] * dt + es.acc_W_last[a] * hdt2)
             r[a] = ep.position_std_m[a] ** 2
+            S[a] = es.P[_DP + a, _DP + a] + r[a]
     elif sensor == VELOCITY:
         for a in range(3):
-            h[a, _DV + a] = 1.0
-            nu[a] = value[a] - (es.v_W[a] - es.acc_W_last[a] * dt)
             r[a] = ep.velocity_std_mps[a] ** 2
+            S[a] = es.P[_DV + a, _DV + a] + r[a]
     elif sensor == BARO:
-        h[0, _DP + 2] = 1.0
-        nu[0] = value[0] - (es.p_W[2] - es.v_W[2] * dt + es.acc_W_last[2] * hdt2)
         r[0] = ep.baro_std_m**2
+        S[0] = es.P[_DP + 2, _DP + 2] + r[0]
     else:
         q = es.q_WB
         r00, r01, r02, r10, r11, r12, _, _, _ = rotmat_core(q[0], q[1], q[2], q[3])
         den = r00 * r00 + r10 * r10
         roll, pitch, yaw = euler_from_quat_core(q[0], q[1], q[2], q[3])
         # yaw = atan2(R10, R00) with R <- R (I + [dtheta]x): dR00 = R01 dθz - R02 dθy, dR10 = R11 dθz - R12 dθy
-        if den > _MIN_YAW_DEN:
-            h[0, _DT + 1] = (r10 * r02 - r00 * r12) / den
-            h[0, _DT + 2] = (r00 * r11 - r10 * r01) / den
+        heading_ok = den > _MIN_YAW_DEN
+        if heading_ok:
+            heading_h0 = (r10 * r02 - r00 * r12) / den
+            heading_h1 = (r00 * r11 - r10 * r01) / den
             w = es.w_B_last
             yaw_rate = (math.sin(roll) * w[1] + math.cos(roll) * w[2]) / math.cos(pitch)
-            nu[0] = wrap_angle_core(value[0] - (yaw - yaw_rate * dt))
-        else:
-            nu[0] = math.nan
+        for i in range(ERR_SIZE):
+            h[0, i] = 0.0
+        h[0, _DT + 1], h[0, _DT + 2] = heading_h0, heading_h1
         r[0] = ep.heading_std_rad**2
+        S[0] = _innovation_variance(es.P, h[0], r[0], es.work_idx)
     gate2 = ep.gate_sigma * ep.gate_sigma
     aligning = es.t_s < es.align_until_s - _EPS_S
-    accept = True
     for a in range(_MAX_MEAS):
-        if a < size:
-            ratio = nu[a] * nu[a] / (gate2 * _innovation_variance(es.P, h[a], r[a], es.work_idx))
+        nu_sum[a] = 0.0
+        es.test_ratio[sensor, a] = 0.0
+    nu = es.work_nu_k
+    dx = es.work_dx
+    first = _DV if sensor == VELOCITY else (_DP + 2 if sensor == BARO else _DP)  # unit rows of H from here
+    n_fused = 0
+    for k in range(m):
+        dt = es.t_s - t_samples_s[k]
+        hdt2 = 0.5 * dt * dt
+        v = values[k]
+        if sensor == POSITION:
+            for a in range(3):
+                nu[a] = v[a] - (es.p_W[a] - es.v_W[a] * dt + es.acc_W_last[a] * hdt2)
+        elif sensor == VELOCITY:
+            for a in range(3):
+                nu[a] = v[a] - (es.v_W[a] - es.acc_W_last[a] * dt)
+        elif sensor == BARO:
+            nu[0] = v[0] - (es.p_W[2] - es.v_W[2] * dt + es.acc_W_last[2] * hdt2)
+        else:
+            nu[0] = wrap_angle_core(v[0] - (yaw - yaw_rate * dt)) if heading_ok else math.nan
+        accept = True
+        for a in range(size):
+            hdx = heading_h0 * dx[_DT + 1] + heading_h1 * dx[_DT + 2] if sensor == HEADING else dx[first + a]
+            ratio = (nu[a] - hdx) ** 2 / (gate2 * S[a])
             if not (ratio <= 1.0 or (aligning and math.isfinite(nu[a]))):  # NaN fails too
                 accept = False
-            es.test_ratio[sensor, a] = ratio if not math.isnan(ratio) else math.inf
+            es.test_ratio[sensor, a] = max(es.test_ratio[sensor, a], ratio if not math.isnan(ratio) else math.inf)
+        if accept:
+            for a in range(size):
+                nu_sum[a] += nu[a]
+            n_fused += 1
         else:
-            es.test_ratio[sensor, a] = 0.0
-    if not accept:
-        es.rejected[sensor] += 1
-        return False
-    dx, u = es.work_dx, es.work_u
-    for i in range(ERR_SIZE):
-        dx[i] = 0.0
+            es.rejected[sensor] += 1
+    if n_fused == 0:
+        return 0
+    u = es.work_u
     n_est = _DBG if aligning else ERR_SIZE
-    for a in range(size):
-        _scalar_update(es.P, dx, h[a], nu[a], r[a], u, n_est, es.work_idx)
-    _inject(es, dx)
-    es.fused[sensor] += 1
-    return True
+    inv = 1.0 / n_fused
+    if sensor == HEADING:
+        _scalar_update(es.P, dx, h[0], nu_sum[0] * inv, r[0] * inv, u, n_est, es.work_idx)
+    else:
+        for a in range(size):
+            _unit_update(es.P, dx, first + a, nu_sum[a] * inv, r[a] * inv, u, n_est)
+    es.fused[sensor] += n_fused
+    return n_fused
 
 
 # -- the horizon -----------------------------------------------------------------------------------
@@ -818,17 +883,26 @@ def _push_part(es, t_s):
 @nb.njit(cache=True)
 def _fuse_queued(ep, es, t_next_s):
     """Fuse, at the filter's time, every queued measurement taken before ``t_next_s`` (the end of
-    the filter's next step); the number fused."""
+    the filter's next step), one update per sensor and one injection; the number fused."""
     fused = 0
+    for i in range(ERR_SIZE):
+        es.work_dx[i] = 0.0
     for s in range(N_SENSORS):
-        while es.queue_count[s] > 0:
-            head = es.queue_head[s]
-            if es.queue_t_s[s, head] >= t_next_s - _EPS_S:
+        m = 0
+        while m < es.queue_count[s]:
+            slot = (es.queue_head[s] + m) % MEAS_QUEUE_CAPACITY
+            if es.queue_t_s[s, slot] >= t_next_s - _EPS_S:
                 break
-            es.queue_head[s] = (head + 1) % MEAS_QUEUE_CAPACITY
-            es.queue_count[s] -= 1
-            if _fuse(ep, es, s, es.queue_value[s, head], es.queue_t_s[s, head]):
-                fused += 1
+            es.work_t_s[m] = es.queue_t_s[s, slot]
+            for a in range(_MAX_MEAS):
+                es.work_values[m, a] = es.queue_value[s, slot, a]
+            m += 1
+        if m > 0:
+            es.queue_head[s] = (es.queue_head[s] + m) % MEAS_QUEUE_CAPACITY
+            es.queue_count[s] -= m
+            fused += _update(ep, es, s, es.work_values, es.work_t_s, m)
+    if fused > 0:
+        _inject(es, es.work_dx)
     return fused
 
 
@@ -918,7 +992,7 @@ def eskf_imu_into(ep, es, t_s, gyro_B, accel_B):
     Returns
     -------
     int
-        Measurement vectors fused during this call.
+        Measurement samples fused during this call.
     """
     for i in range(3):
         if not (math.isfinite(gyro_B[i]) and math.isfinite(accel_B[i])):
@@ -995,7 +1069,13 @@ def eskf_measure_into(ep, es, sensor, t_sample_s, value):
     if t_sample_s < es.t_s + ep.filter_period_s - _EPS_S:  # before the filter's next step ends
         if t_sample_s <= es.t_s - ep.filter_period_s + _EPS_S:
             es.late[sensor] += 1
-        if _fuse(ep, es, sensor, value, t_sample_s):
+        es.work_t_s[0] = t_sample_s
+        for a in range(SENSOR_SIZES[sensor]):
+            es.work_values[0, a] = value[a]
+        for i in range(ERR_SIZE):
+            es.work_dx[i] = 0.0
+        if _update(ep, es, sensor, es.work_values, es.work_t_s, 1):
+            _inject(es, es.work_dx)
             _output_recompute(ep, es)
         return
     if es.queue_count[sensor] == MEAS_QUEUE_CAPACITY:

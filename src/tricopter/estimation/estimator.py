@@ -304,18 +304,8 @@ def _measure(e, sensor, t_sample, value):
         complementary_measure_into(e.comp_p, e.comp, sensor, t_sample, value)
 
 
-@nb.njit(cache=True)
-def estimator_step_into(e, fs, new):
-    """Hand the estimator what the flight sensors produced in this plant step (``new``, the bits
-    of :func:`tricopter.sensors.flight.sample_flight_into`): the IMU sample first, then each
-    aiding sample that became available."""
-    if e.kind == NONE or new == 0:
-        return
-    if new & NEW_IMU:
-        if e.kind == ESKF:
-            eskf_imu_into(e.eskf_p, e.eskf, fs.imu_t_s, fs.gyro_radps, fs.accel_mps2)
-        else:
-            complementary_imu_into(e.comp_p, e.comp, fs.imu_t_s, fs.gyro_radps, fs.accel_mps2)
+@nb.njit(cache=True, inline="always")
+def _hand_aiding(e, fs, new):
     if new & (1 << (POS + 1)):
         _measure(e, EST_POSITION, fs.avail_t_s[POS], fs.avail[POS, 0:3])
         if e.has_velocity:
@@ -324,6 +314,27 @@ def estimator_step_into(e, fs, new):
         _measure(e, EST_BARO, fs.avail_t_s[BARO], fs.avail[BARO, 0:1])
     if new & (1 << (MAG + 1)):
         _measure(e, EST_HEADING, fs.avail_t_s[MAG], fs.avail[MAG, 0:1])
+
+
+@nb.njit(cache=True)
+def estimator_step_into(e, fs, new):
+    """Hand the estimator what the flight sensors produced in this plant step (``new``, the bits
+    of :func:`tricopter.sensors.flight.sample_flight_into`).
+
+    The complementary filter takes the IMU sample first, then each aiding sample that became
+    available. The ESKF takes the aiding samples first: what its horizon cannot fuse yet waits in
+    its queues, so that the filter step the IMU sample then takes fuses everything it reaches
+    together (one update and one output recomputation per sensor, not one per sample)."""
+    if e.kind == NONE or new == 0:
+        return
+    if e.kind == ESKF:
+        _hand_aiding(e, fs, new)
+        if new & NEW_IMU:
+            eskf_imu_into(e.eskf_p, e.eskf, fs.imu_t_s, fs.gyro_radps, fs.accel_mps2)
+        return
+    if new & NEW_IMU:
+        complementary_imu_into(e.comp_p, e.comp, fs.imu_t_s, fs.gyro_radps, fs.accel_mps2)
+    _hand_aiding(e, fs, new)
 
 
 @nb.njit(cache=True, inline="always")
