@@ -34,9 +34,11 @@ Propagation (at the filter rate, from down-sampled IMU deltas)
     mean bias-corrected specific force; ``Q`` is the diagonal of ``density^2 T`` (gyro and
     accelerometer white noise; isotropic, so ``R Q R^T = Q``) and ``walk^2 T`` (bias random
     walks). ``F P F^T`` is computed in place as 3 x 3 block row operations followed by the same
-    column operations, touching only the blocks of ``F`` that differ from the identity (about
-    1,000 multiply-adds; measured 2.5x faster than a dense ``F @ P @ F.T`` in compiled code), then
-    ``P`` is symmetrized. At the default 100 Hz filter rate (500 Hz IMU) the covariance is
+    column operations, touching only the blocks of ``F`` that differ from the identity (about 800
+    multiply-adds; measured 2.5x faster than a dense ``F @ P @ F.T`` in compiled code): the column
+    operations on the rows of ``p``, ``v`` and ``theta`` only (the bias rows are the transpose of
+    the bias columns the row operations made), then that block is symmetrized. At the default
+    100 Hz filter rate (500 Hz IMU) the covariance is
     propagated five times less often than the samples arrive.
 Measurements (sensor codes)
     :data:`POSITION` ``p_W`` (3), :data:`VELOCITY` ``v_W`` (3), :data:`BARO` altitude ``z`` (1),
@@ -549,16 +551,6 @@ def _move_into(p, v, q, T, c, gravity):
 
 
 # -- covariance ------------------------------------------------------------------------------------
-@nb.njit(cache=True, inline="always")
-def _symmetrize(P):
-    n = ERR_SIZE
-    for i in range(n):
-        for j in range(i + 1, n):
-            s = 0.5 * (P[i, j] + P[j, i])
-            P[i, j] = s
-            P[j, i] = s
-
-
 @nb.njit(cache=True)
 def _propagate_covariance(ep, P, q, T, c, work):
     """``P <- F P F^T + Q`` for a step of ``T`` with the corrected deltas ``c`` (:func:`_corrected`)
@@ -590,8 +582,9 @@ def _propagate_covariance(ep, P, q, T, c, work):
             P[_DP + i, j] += dt * P[_DV + i, j]
             P[_DV + i, j] += A[i, 0] * t0 + A[i, 1] * t1 + A[i, 2] * t2 + B[i, 0] * a0 + B[i, 1] * a1 + B[i, 2] * a2
             P[_DT + i, j] = C[i, 0] * t0 + C[i, 1] * t1 + C[i, 2] * t2 - dt * P[_DBG + i, j]
-    # columns: M F^T
-    for j in range(n):
+    # columns: M F^T on the rows of p, v and theta; the bias rows' are the transpose of the bias
+    # columns the row operations made (F leaves the biases' rows as they are, so M F^T there is (F P^T)^T)
+    for j in range(_DBG):
         t0, t1, t2 = P[j, _DT], P[j, _DT + 1], P[j, _DT + 2]
         a0, a1, a2 = P[j, _DBA], P[j, _DBA + 1], P[j, _DBA + 2]
         for i in range(3):
@@ -607,7 +600,14 @@ def _propagate_covariance(ep, P, q, T, c, work):
         P[_DT + i, _DT + i] += qt
         P[_DBG + i, _DBG + i] += qbg
         P[_DBA + i, _DBA + i] += qba
-    _symmetrize(P)
+    for j in range(_DBG, n):
+        for i in range(_DBG):
+            P[j, i] = P[i, j]
+    for i in range(_DBG):  # the p, v, theta block: both halves were computed, their rounding apart
+        for j in range(i + 1, _DBG):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
 
 
 @nb.njit(cache=True, inline="always")
@@ -765,16 +765,18 @@ def _update(ep, es, sensor, values, t_samples_s, m):
         S[0] = es.P[_DP + 2, _DP + 2] + r[0]
     else:
         q = es.q_WB
-        r00, r01, r02, r10, r11, r12, _, _, _ = rotmat_core(q[0], q[1], q[2], q[3])
-        den = r00 * r00 + r10 * r10
-        roll, pitch, yaw = euler_from_quat_core(q[0], q[1], q[2], q[3])
+        r00, r01, r02, r10, r11, r12, _, r21, r22 = rotmat_core(q[0], q[1], q[2], q[3])
+        den = r00 * r00 + r10 * r10  # cos(pitch)^2
         # yaw = atan2(R10, R00) with R <- R (I + [dtheta]x): dR00 = R01 dθz - R02 dθy, dR10 = R11 dθz - R12 dθy
         heading_ok = den > _MIN_YAW_DEN
         if heading_ok:
+            yaw = math.atan2(r10, r00)
             heading_h0 = (r10 * r02 - r00 * r12) / den
             heading_h1 = (r00 * r11 - r10 * r01) / den
+            # Z-Y-X: yaw rate = (sin(roll) w_y + cos(roll) w_z) / cos(pitch), with
+            # R21 = sin(roll) cos(pitch) and R22 = cos(roll) cos(pitch)
             w = es.w_B_last
-            yaw_rate = (math.sin(roll) * w[1] + math.cos(roll) * w[2]) / math.cos(pitch)
+            yaw_rate = (r21 * w[1] + r22 * w[2]) / den
         for i in range(ERR_SIZE):
             h[0, i] = 0.0
         h[0, _DT + 1], h[0, _DT + 2] = heading_h0, heading_h1
