@@ -22,9 +22,6 @@ from tricopter.sitl.bridge import free_instance
 from tricopter.sitl.fly_sysid import fly_sysid
 from tricopter.sitl.serve import load_sitl_scenario
 
-# it starts ArduCopter and binds the SITL ports: it runs with the other SITL modules, one at a time
-pytestmark = pytest.mark.xdist_group("sitl")
-
 ROOT = Path(__file__).resolve().parents[1]
 SERVED_FILE = "scenarios/sitl_tri_mislabelled.toml"
 NOMINAL_FILE = "scenarios/sitl_tri.toml"
@@ -108,6 +105,7 @@ def test_the_served_scenario_is_generic_y3_mislabelled_in_calm_air():
     assert v.servo == preset.servo and v.geometry == preset.geometry and served.sitl == nominal.sitl
 
 
+@pytest.mark.xdist_group("sitl")  # it binds the SITL ports on this machine: with the other SITL tests, one at a time
 def test_fly_sysid_notices_arducopter_dying_and_still_writes_its_report(tmp_path):
     """A program that dies at once ends the flight at once (the bridge stopped with it), the report
     saying why, in report.json too; there is no log to keep."""
