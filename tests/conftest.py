@@ -12,9 +12,9 @@ settings.load_profile("deterministic")
 _SERIAL_MODULES = ("test_sitl.py", "test_sitl_errors.py", "test_sitl_fuzz.py")
 _FIRST = ("test_sitl_sysid.py", "test_identify_sitl_log.py", "test_sitl.py", "test_fuzz_inputs.py",
           "test_fuzz_flight.py")  # fmt: skip
-"""The modules of the longest tests (3.5, 2.5 and 1.5 minutes: ArduCopter flights and their logs'
-identification, then the fuzzers), collected first so that the workers share them out early
-instead of the suite ending on one of them."""
+"""The modules of the longest tests (the ArduCopter SystemID chain 3.5 minutes, the committed
+log's identification 2.5, the ArduCopter flight of test_sitl.py and the fuzzers 0.5-1.5 each),
+collected first so that the workers share them out early instead of the suite ending on one."""
 
 
 def pytest_collection_modifyitems(config, items):

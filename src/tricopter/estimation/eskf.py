@@ -47,12 +47,15 @@ Measurements (sensor codes)
     sequential scalar updates in the symmetric form ``P <- P - u u^T / S`` (``u = P h^T``, which
     equals the Joseph form for the optimal gain and is symmetric by construction), with the
     innovation of each scalar corrected by the error already estimated from the vector's earlier
-    axes (so the sequence equals the batch update). Samples of one sensor fused at one grid time
-    share their rows of ``H``: they are fused as one update, the mean of their innovations with
-    each axis's noise variance divided by their number, which equals the batch update of the
-    stacked samples (a 200 Hz position source costs the 100 Hz filter one update per step). After
-    the updates at one grid time (every sensor fused there, however many) the error is injected
-    into the nominal state once and reset, which makes them one batch update; the covariance reset
+    axes (so the sequence equals the batch update). The queued samples one filter step reaches are
+    fused together: those of one sensor share their rows of ``H`` and are fused as one update, the
+    mean of their innovations with each axis's noise variance divided by their number (the batch
+    update of the stacked samples), and the error of every sensor fused there is injected into the
+    nominal state once and reset, which makes them one batch update. A sample fused on arrival (the
+    filter already at its grid time) or late is an update and an injection of its own. So a
+    200 Hz position source with a 5 ms latency costs a 100 Hz filter on a 10 ms horizon one update
+    per step; with a latency of a whole number of filter periods (0, 10 ms) every other sample
+    arrives when the filter is at its grid time and is fused at once, as before. The covariance reset
     Jacobian ``G = blockdiag(I, I, I - [dtheta / 2]x, I, I)`` **is applied** (``P <- G P G^T``:
     the covariance of the new attitude error is expressed about the corrected attitude).
 Innovation gate
@@ -742,12 +745,12 @@ def _update(ep, es, sensor, values, t_samples_s, m):
     altitude by ``-v dt + a dt^2 / 2``, velocity by ``-a dt``, the heading by ``-rate dt``), so
     that a vehicle moving at 3 m/s does not read a 100 Hz grid's 5 ms as 15 mm of error.
 
-    Samples of one sensor fused at one grid time share their rows of ``H``, so fusing them one
-    after another is fusing the mean of their innovations with each axis's noise variance divided
-    by their number (the information form); a 200 Hz position source costs a 100 Hz filter one
-    update per step, not two. The innovations, and their gate, are taken about the error already
-    estimated at this time (``H dx``), so that what several sensors fuse before one injection is
-    their batch update."""
+    Samples of one sensor fused together share their rows of ``H``, so fusing them one after
+    another is fusing the mean of their innovations with each axis's noise variance divided by
+    their number (the information form). Each is gated on its own against the same ``S`` (not the
+    posterior of the samples before it). The innovations, and their gate, are taken about the error
+    already estimated at this time (``H dx``), so that what several sensors fuse before one
+    injection is their batch update."""
     size = SENSOR_SIZES[sensor]
     h, nu_sum, r, S = es.work_h, es.work_nu, es.work_r, es.work_s
     heading_h0 = heading_h1 = yaw = yaw_rate = 0.0
@@ -885,7 +888,7 @@ def _push_part(es, t_s):
 @nb.njit(cache=True)
 def _fuse_queued(ep, es, t_next_s):
     """Fuse, at the filter's time, every queued measurement taken before ``t_next_s`` (the end of
-    the filter's next step), one update per sensor and one injection; the number fused."""
+    the filter's next step), one update per sensor and one injection in all; the number fused."""
     fused = 0
     for i in range(ERR_SIZE):
         es.work_dx[i] = 0.0

@@ -324,7 +324,9 @@ def estimator_step_into(e, fs, new):
     The complementary filter takes the IMU sample first, then each aiding sample that became
     available. The ESKF takes the aiding samples first: what its horizon cannot fuse yet waits in
     its queues, so that the filter step the IMU sample then takes fuses everything it reaches
-    together (one update and one output recomputation per sensor, not one per sample)."""
+    together (one update per sensor, one injection and one output recomputation in all, not one
+    each per sample); such a sample, taken after the filter's time before that step, is no longer
+    counted ``late`` for being fused at a grid time after it."""
     if e.kind == NONE or new == 0:
         return
     if e.kind == ESKF:
