@@ -19,10 +19,13 @@ from tricopter.bench import _experiment_scenario, _packed
 from tricopter.control.channels import COLLECTIVE_BOOST
 from tricopter.disturbances.models import sample_disturbances_into
 from tricopter.dynamics.integrate import plant_step_into
+from tricopter.estimation.estimator import estimate_output_into, estimator_step_into
 from tricopter.references.setpoint import reference_into
+from tricopter.sensors.flight import direct_measurement_into, sample_flight_into
 from tricopter.sensors.suite import N_SENSOR_STREAMS, measure_into
 from tricopter.sim.online_metrics import fold_sample_into
 from tricopter.sim.run import build_controller
+from tricopter.state import Q_WB
 
 
 @nb.njit
@@ -57,6 +60,24 @@ def _plant(n, run):
 def _metrics(n, run, sig):
     for k in range(n):
         fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig, run.position_state.traj)
+
+
+@nb.njit
+def _flight_sensors(n, run, through_estimator):
+    """``n`` control steps of the flight sensors (two plant steps each) at the run's frozen initial
+    state, unaccelerated: their direct readings, or through the run's estimator and its output."""
+    t = 0.0
+    streams = run.streams[:N_SENSOR_STREAMS]
+    for _ in range(n):
+        for _ in range(2):
+            t += run.dt_s
+            new = sample_flight_into(run.flight, run.flight_state, streams, t, run.x, run.a_W, run.q_mid)
+            if through_estimator:
+                estimator_step_into(run.estimator, run.flight_state, new)
+        if through_estimator:
+            estimate_output_into(run.estimator, run.y)
+        else:
+            direct_measurement_into(run.flight, run.flight_state, run.y)
 
 
 @nb.njit
@@ -99,6 +120,13 @@ def main() -> None:
     out["reference"] = _ns(_reference, run)
     out["plant step (RK4, normalise, ground)"] = _ns(_plant, run)
     out["online metrics"] = _ns(_metrics, run, np.zeros(8))
+    # the flight sensors (mocap 200 Hz, baro and magnetometer 50 Hz, IMU 500 Hz) per control step, and
+    # the ESKF at its default 100 Hz: its share is what the second adds to the first
+    for name, through in (("direct readings", False), ("through the ESKF (100 Hz)", True)):
+        fl = _packed(_experiment_scenario("adaptive_st", 200.0, estimator="eskf"), build_controller(s))
+        fl.a_W[:] = 0.0
+        fl.q_mid[:] = fl.x[Q_WB]
+        out[f"flight sensors per control step, {name}"] = _ns(_flight_sensors, fl, through)
     # the controllers at rest: the reference is what the sensors read (a static input with an error
     # winds the integrators up into a saturated mixer, whose path is slower and not a flight's)
     run.ref[:] = 0.0
