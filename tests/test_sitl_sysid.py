@@ -124,6 +124,53 @@ def test_fly_sysid_notices_arducopter_dying_and_still_writes_its_report(tmp_path
     assert {"sysid.parm", "ardupilot.log", "bridge.log"} <= {p.name for p in (tmp_path / "o").iterdir()}
 
 
+@pytest.mark.xdist_group("sitl")  # it binds the SITL ports on this machine: with the other SITL tests, one at a time
+def test_fly_sysids_own_limit_bounds_the_waits_to_connect(tmp_path):
+    """A program that starts and never answers MAVLink ends the flight at ``timeout_s`` (60 s, its
+    least), not at the 400 s the waits to connect allow themselves on a loaded machine; the
+    report names the wait."""
+    program = write(tmp_path / "silent-arducopter", "#!/bin/sh\nexec sleep 600\n")
+    program.chmod(0o755)
+    scenario = write(tmp_path / "s.toml", SITL)
+    t0 = time.monotonic()
+    report = fly_sysid(str(scenario), arducopter=str(program), out=tmp_path / "o", timeout_s=60.0,
+                       instance=free_instance())  # fmt: skip
+    wall = time.monotonic() - t0
+    assert not report["passed"], report
+    said = report["failed_at"]
+    assert "no MAVLink heartbeat" in said or "did not start serving" in said, said
+    assert 55.0 < report["wall_s"] < 75.0 and wall < 150.0, (report["wall_s"], wall)
+    assert json.loads((tmp_path / "o" / "report.json").read_text())["failed_at"] == said
+
+
+def test_start_children_leaves_nothing_running_when_the_bridge_cannot_start(tmp_path, monkeypatch):
+    """ArduPilot starts first; if the bridge's process then cannot be made (no memory or no
+    process left), ArduPilot is stopped, the logs are closed, and the error says which."""
+    import errno
+    import os
+
+    from tricopter.sitl import ardupilot_process
+
+    program = write(tmp_path / "sleepy-arducopter", "#!/bin/sh\nexec sleep 600\n")
+    program.chmod(0o755)
+    real_popen, made = subprocess.Popen, []
+
+    def popen(argv, **kwargs):
+        if made:  # the second: the bridge
+            raise OSError(errno.EAGAIN, "Resource temporarily unavailable")
+        made.append(real_popen(argv, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(ardupilot_process.subprocess, "Popen", popen)
+    fds = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(TricopterError) as info:
+        ardupilot_process.start_children(str(program), [], 1.0, 0, "s.toml", tmp_path / "out", tmp_path)
+    assert "the bridge" in str(info.value) and "Resource temporarily unavailable" in str(info.value)
+    assert made[0].poll() is not None  # ArduPilot stopped
+    assert len(os.listdir("/proc/self/fd")) == fds  # both logs closed
+    assert {p.name for p in tmp_path.iterdir()} >= {"bridge.log", "ardupilot.log", "ardupilot"}
+
+
 # -- the whole chain with ArduPilot -------------------------------------------------------------------
 CHIRP_S = 8.0
 SPEEDUP = 5.0

@@ -299,7 +299,7 @@ def start_children(
     Raises
     ------
     TricopterError
-        ArduPilot cannot be started (nothing is left running; the logs are closed).
+        ArduPilot or the bridge cannot be started (nothing is left running; the logs are closed).
     """
     logs = {name: open(work / f"{name}.log", "w") for name in ("bridge", "ardupilot")}
     run_dir = work / "ardupilot"
@@ -315,11 +315,19 @@ def start_children(
             f.close()
         raise TricopterError(f"the ArduCopter program {binary}: cannot start it: {exc.strerror or exc}") from None
     started = time.monotonic()
-    bridge = subprocess.Popen(
-        [sys.executable, "-m", "tricopter", "sitl", scenario_file, "--out", str(out), "--quiet",
-         "--instance", str(instance)],
-        stdout=logs["bridge"], stderr=subprocess.STDOUT, start_new_session=True,
-    )  # fmt: skip
+    try:
+        bridge = subprocess.Popen(
+            [sys.executable, "-m", "tricopter", "sitl", scenario_file, "--out", str(out), "--quiet",
+             "--instance", str(instance)],
+            stdout=logs["bridge"], stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    except OSError as exc:  # (no memory or no processes left): ArduPilot is not left running alone
+        stop_child(ap)
+        for f in logs.values():
+            f.close()
+        raise TricopterError(
+            f"the bridge ({sys.executable} -m tricopter sitl): cannot start it: {exc.strerror or exc}"
+        ) from None
     children = [
         Child("arducopter", ap, work / "ardupilot.log", started),
         Child("the bridge", bridge, work / "bridge.log", time.monotonic()),

@@ -335,7 +335,8 @@ def fly_sysid(
     notify : callable, optional
         Called with a line of progress.
     timeout_s : float
-        The whole flight's wall-time limit (s, 60-86400).
+        The whole flight's wall-time limit (s, 60-86400), the waits for the bridge and ArduPilot's
+        first heartbeat included.
     instance : int
         ArduPilot's ``-I`` (0-100): the bridge on UDP ``9002 + 10 N``, MAVLink on TCP ``5760 + 10 N``.
 
@@ -424,8 +425,10 @@ def fly_sysid(
 
     m = None
     try:
-        wait_serving(work / "bridge.log", _CONNECT_S, children)
-        m = connect_mavlink(MAVLINK_PORT + 10 * instance, _CONNECT_S, children, int(_CONNECT_S))
+        # the waits to connect end at the flight's own limit too, whichever comes first
+        wait_serving(work / "bridge.log", min(_CONNECT_S, t0 + timeout_s - time.monotonic()), children)
+        connect_s = min(_CONNECT_S, t0 + timeout_s - time.monotonic())
+        m = connect_mavlink(MAVLINK_PORT + 10 * instance, connect_s, children, max(1, int(connect_s)))
         steps["mavlink"] = now()
         say("fly-sysid: MAVLink connected; waiting for the EKF to align")
         p = _Pilot(m, children, t0 + timeout_s)
