@@ -253,10 +253,11 @@ def test_the_free_flight_design_flies_the_tracking_case(case, kind, seeds):
         "circle_wind": ("rms_pos_m", 0.04),
         "mission": ("rms_pos_m", 0.05),
     }[case]
+    base = read_toml(path)
+    base["controller"] = {"kind": kind}
     flown = []
     for seed in range(1, seeds + 1):
-        table = copy.deepcopy(read_toml(path))
-        table["controller"] = {"kind": kind}
+        table = copy.deepcopy(base)
         if seeds > 1:
             table["seed"] = seed
         scenario = scenario_from_table(table, base_dir=path.parent)

@@ -614,6 +614,25 @@ def _propagate_covariance(ep, P, q, T, c, work):
 
 
 @nb.njit(cache=True, inline="always")
+def _gain_into(P, dx, u, S, nu_dx, n_est):
+    """The end of a scalar update with ``u = P h^T``, ``S = h P h^T + r`` and the innovation about
+    the error already estimated ``nu_dx = nu - h dx``: ``dx += u nu_dx / S`` on the first ``n_est``
+    states, ``P <- P - u u^T / S`` on the lower triangle (the considered states' own block left as
+    it is); ``u`` is left scaled by ``1 / sqrt(S)``."""
+    n = ERR_SIZE
+    k = nu_dx / S
+    for i in range(n_est):
+        dx[i] += u[i] * k
+    c = 1.0 / math.sqrt(S)
+    for i in range(n):
+        u[i] *= c
+    for i in range(n):
+        wi = u[i]
+        for j in range(n_est if i >= n_est else i + 1):
+            P[i, j] -= wi * u[j]
+
+
+@nb.njit(cache=True, inline="always")
 def _scalar_update(P, dx, h, nu, r, u, n_est, idx):
     """Fuse one scalar ``z = h x + n`` (``var n = r``) with innovation ``nu`` (about the nominal
     state, before ``dx``): ``dx += K (nu - h dx)``, ``P <- P - u u^T / S`` with ``u = P h^T``.
@@ -641,16 +660,7 @@ def _scalar_update(P, dx, h, nu, r, u, n_est, idx):
     for k in range(m):
         S += h[idx[k]] * u[idx[k]]
         hdx += h[idx[k]] * dx[idx[k]]
-    k = (nu - hdx) / S
-    for i in range(n_est):
-        dx[i] += u[i] * k
-    c = 1.0 / math.sqrt(S)
-    for i in range(n):
-        u[i] *= c
-    for i in range(n):
-        wi = u[i]
-        for j in range(n_est if i >= n_est else i + 1):
-            P[i, j] -= wi * u[j]
+    _gain_into(P, dx, u, S, nu - hdx, n_est)
 
 
 @nb.njit(cache=True, inline="always")
@@ -660,17 +670,7 @@ def _unit_update(P, dx, j, nu, r, u, n_est):
     n = ERR_SIZE
     for i in range(n):
         u[i] = P[i, j] if i >= j else P[j, i]
-    S = r + u[j]
-    k = (nu - dx[j]) / S
-    for i in range(n_est):
-        dx[i] += u[i] * k
-    c = 1.0 / math.sqrt(S)
-    for i in range(n):
-        u[i] *= c
-    for i in range(n):
-        wi = u[i]
-        for jj in range(n_est if i >= n_est else i + 1):
-            P[i, jj] -= wi * u[jj]
+    _gain_into(P, dx, u, r + u[j], nu - dx[j], n_est)
 
 
 @nb.njit(cache=True, inline="always")
