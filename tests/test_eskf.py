@@ -568,6 +568,40 @@ def test_samples_fused_at_one_grid_time_equal_their_stacked_batch_update():
     assert np.abs(x1[0] - prior.p_W).max() > 0.01  # the updates moved the state
 
 
+def test_headings_astride_pi_at_one_grid_time_are_averaged_as_angles():
+    """A level filter at yaw 0 with a 1 rad heading std (so that the 5-sigma gate passes them) is
+    sent two headings at +-(pi - 0.01) for one grid time: the vehicle points backwards, its two
+    readings 0.02 rad apart on either side of the seam. Their innovations wrap to +3.13 and -3.13; averaged as numbers
+    they would fuse as no error at all. Averaged as angles they are the textbook batch update of
+    the innovations (pi - 0.01, pi + 0.01), computed here; the yaw moves by more than a radian."""
+    ep = params(filter_rate_hz=FILTER_HZ, heading_std_rad=0.05, align_s=0.0)
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    P0 = np.diag(np.r_[np.full(6, 0.01), 0.01, 0.01, 1.0, np.full(6, 1e-4)])
+
+    def start_and_step(events=()):
+        es = new_record(ESKF_STATE)
+        eskf_reset_into(ep, es, 0.0, np.zeros(3), np.zeros(3), level, np.zeros(3), np.zeros(3), np.ones(ERR_SIZE))
+        es.P[:] = P0
+        for sensor_code, t_s, value in events:
+            eskf_measure_into(ep, es, sensor_code, t_s, value)
+        for k in range(6):  # one filter step, to 10 ms, at rest
+            eskf_imu_into(ep, es, k / RATE_HZ, np.zeros(3), np.array([0.0, 0.0, GRAVITY]))
+        return es
+
+    prior = start_and_step()
+    seam = math.pi - 0.01
+    es = start_and_step([(HEADING, 0.012, np.array([seam])), (HEADING, 0.016, np.array([-seam]))])
+    assert es.fused[HEADING] == 2
+    H = np.zeros((2, ERR_SIZE))
+    H[:, ERR_THETA.start + 2] = 1.0  # level: the yaw is the body z error
+    x = (prior.p_W.copy(), prior.v_W.copy(), prior.q_WB.copy(), prior.b_g.copy(), prior.b_a.copy())
+    x1, P1 = _batch_update(prior.P.copy(), x, H, np.eye(2) * 0.05**2, np.array([seam, 2 * math.pi - seam]))
+    np.testing.assert_allclose(es.P, P1, rtol=1e-9, atol=1e-14)
+    for got, want in zip((es.p_W, es.v_W, es.q_WB, es.b_g, es.b_a), x1, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-14)
+    assert abs(_yaw(es.q_WB)) > 1.0
+
+
 # -- 2. consistency -----------------------------------------------------------------------------------
 N_MC = 30
 

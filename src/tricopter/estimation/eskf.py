@@ -747,8 +747,9 @@ def _update(ep, es, sensor, values, t_samples_s, m):
 
     Samples of one sensor fused together share their rows of ``H``, so fusing them one after
     another is fusing the mean of their innovations with each axis's noise variance divided by
-    their number (the information form). Each is gated on its own against the same ``S`` (not the
-    posterior of the samples before it). The innovations, and their gate, are taken about the error
+    their number (the information form); headings are angles, so each is unwrapped to within
+    ``pi`` of the first accepted before the mean. Each is gated on its own against the same ``S``
+    (not the posterior of the samples before it). The innovations, and their gate, are taken about the error
     already estimated at this time (``H dx``), so that what several sensors fuse before one
     injection is their batch update."""
     size = SENSOR_SIZES[sensor]
@@ -794,6 +795,7 @@ def _update(ep, es, sensor, values, t_samples_s, m):
     dx = es.work_dx
     first = _DV if sensor == VELOCITY else (_DP + 2 if sensor == BARO else _DP)  # unit rows of H from here
     n_fused = 0
+    first_heading = 0.0
     for k in range(m):
         dt = es.t_s - t_samples_s[k]
         hdt2 = 0.5 * dt * dt
@@ -816,6 +818,16 @@ def _update(ep, es, sensor, values, t_samples_s, m):
                 accept = False
             es.test_ratio[sensor, a] = max(es.test_ratio[sensor, a], ratio if not math.isnan(ratio) else math.inf)
         if accept:
+            if sensor == HEADING and n_fused > 0:
+                # headings are angles: one 2 pi away from the first accepted is unwrapped to its side
+                # (samples astride +-pi while the filter aligns from the opposite heading)
+                d = nu[0] - first_heading
+                if d > math.pi:
+                    nu[0] -= 2.0 * math.pi
+                elif d < -math.pi:
+                    nu[0] += 2.0 * math.pi
+            elif sensor == HEADING:
+                first_heading = nu[0]
             for a in range(size):
                 nu_sum[a] += nu[a]
             n_fused += 1
