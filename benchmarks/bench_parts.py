@@ -31,7 +31,8 @@ from tricopter.state import Q_WB
 @nb.njit
 def _measure(n, run):
     for _ in range(n):
-        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+        run.euler_memo[0] = np.nan  # the first reader of a period's state computes its angles
+        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y, run.euler_memo)
 
 
 @nb.njit
@@ -59,7 +60,9 @@ def _plant(n, run):
 @nb.njit
 def _metrics(n, run, sig):
     for k in range(n):
-        fold_sample_into(run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig, run.position_state.traj)
+        fold_sample_into(
+            run.metrics, 10.0 + 1e-3 * k, run.x, run.y, run.ref, sig, run.position_state.traj, run.euler_memo
+        )
 
 
 @nb.njit

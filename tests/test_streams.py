@@ -6,7 +6,15 @@ import numba as nb
 import numpy as np
 import pytest
 
-from tricopter.streams import STREAM_SIZE, bounded_uint64, next_double, next_uint64, standard_normal, stream_state
+from tricopter.streams import (
+    STREAM_SIZE,
+    bounded_uint64,
+    next_double,
+    next_uint64,
+    standard_normal,
+    standard_normals_into,
+    stream_state,
+)
 
 
 @nb.njit(cache=True)
@@ -56,6 +64,36 @@ def test_the_tail_of_the_ziggurat_is_exercised():
     ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(7, spawn_key=(1,)))).standard_normal(10**6)
     np.testing.assert_array_equal(normals, ref)
     assert (np.abs(normals) > 3.6541528853610088).sum() > 100
+
+
+@nb.njit(cache=True)
+def _draw_blocks(s, sizes, n_total):
+    """Blocks of ``sizes`` (cycled) from ``standard_normals_into``, a single ``standard_normal``
+    between blocks, until ``n_total`` draws."""
+    out = np.empty(n_total)
+    i = k = 0
+    while i < n_total:
+        m = min(sizes[k % sizes.shape[0]], n_total - i)
+        standard_normals_into(s, out[i : i + m])
+        i += m
+        k += 1
+        if i < n_total:
+            out[i] = standard_normal(s)
+            i += 1
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 2017, 10**30])
+def test_blocks_of_draws_equal_numpy(seed):
+    """Normals drawn in blocks of 0 to 12 with the state held in registers, single draws between
+    them, are NumPy's sequence bit for bit, the ziggurat's rare paths (about 1 in 400) included
+    many times over; the stream ends where NumPy's does."""
+    s = stream_state(seed, (2, 5))
+    ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(2, 5))))
+    normals = _draw_blocks(s, np.array([3, 12, 0, 1, 9, 7]), 300_000)
+    np.testing.assert_array_equal(normals, ref.standard_normal(300_000))
+    assert (np.abs(normals) > 3.6541528853610088).sum() > 20  # the tail beyond the base strip
+    assert next_uint64(s) == ref.bit_generator.random_raw()
 
 
 def test_negative_seeds_are_refused():

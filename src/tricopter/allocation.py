@@ -75,6 +75,7 @@ MIXER = np.dtype(
         ("speed_min_radps", "f8"),
         ("speed_max_radps", "f8"),
         ("tilt_max_rad", "f8"),
+        ("tan_tilt_max", "f8"),  # tan(tilt_max_rad), of every limit test
     ],
     align=True,
 )
@@ -146,10 +147,12 @@ class MixerModel:
 
     @cached_property
     def record(self) -> np.record:
-        """The mixer as compiled code reads it (:data:`MIXER`, the same field names)."""
+        """The mixer as compiled code reads it (:data:`MIXER`, the same field names, and
+        ``tan_tilt_max``)."""
         rec = new_record(MIXER)
-        for name in MIXER.names:
+        for name in MIXER.names[:-1]:
             setattr(rec, name, getattr(self, name))
+        rec.tan_tilt_max = math.tan(self.tilt_max_rad)
         return rec
 
 
@@ -277,7 +280,7 @@ def force_intervals_core(t0, t1, t2, b, r, m, force_cap):
     c0, c1, c2, c3 = phi_inverse_core(0.0, 0.0, 0.0, 1.0 / m.mass_kg, b, r, m)
     lo_sq = m.speed_min_radps**2
     hi_sq = m.speed_max_radps**2
-    t = math.tan(m.tilt_max_rad)
+    t = m.tan_tilt_max
     f_lo, f_hi = -_INF, force_cap
     f_lo, f_hi = _bound(f_lo, f_hi, a0, c0, lo_sq, hi_sq)
     f_lo, f_hi = _bound(f_lo, f_hi, a1, c1, lo_sq, hi_sq)
@@ -355,7 +358,7 @@ def _feasible(u0, u1, u2, u3, m):
     """Whether ``u`` is inside every actuator limit (then allocation is the plain inverse)."""
     lo, hi = m.speed_min_radps**2, m.speed_max_radps**2
     w3sq = math.hypot(u2, u3)
-    tilt_ok = abs(u2) <= math.tan(m.tilt_max_rad) * u3
+    tilt_ok = abs(u2) <= m.tan_tilt_max * u3
     return lo <= u0 <= hi and lo <= u1 <= hi and u3 > 0.0 and tilt_ok and lo <= w3sq <= hi
 
 

@@ -24,9 +24,11 @@ import numba as nb
 import numpy as np
 
 __all__ = [
+    "EULER_MEMO_SIZE",
     "enu_to_ned",
     "euler_from_quat",
     "euler_from_quat_core",
+    "euler_of_state_core",
     "euler_rate_matrix",
     "euler_rate_matrix_core",
     "euler_rate_matrix_dot",
@@ -81,6 +83,24 @@ def euler_from_quat_core(w, x, y, z):
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+EULER_MEMO_SIZE = 7
+"""A memo of :func:`euler_of_state_core`: a quaternion ``[w, x, y, z]`` and its Euler angles."""
+
+
+@nb.njit(cache=True, inline="always")
+def euler_of_state_core(memo, w, x, y, z):
+    """:func:`euler_from_quat_core` of ``[w, x, y, z]``, remembered in ``memo``
+    (:data:`EULER_MEMO_SIZE` floats) for the next call with the same quaternion: the sensors and
+    the metrics of a control period read the angles of one state. A zero memo is consistent (the
+    angles of the zero quaternion are zero); a NaN quaternion is never taken from it."""
+    if w == memo[0] and x == memo[1] and y == memo[2] and z == memo[3]:
+        return memo[4], memo[5], memo[6]
+    roll, pitch, yaw = euler_from_quat_core(w, x, y, z)
+    memo[0], memo[1], memo[2], memo[3] = w, x, y, z
+    memo[4], memo[5], memo[6] = roll, pitch, yaw
     return roll, pitch, yaw
 
 

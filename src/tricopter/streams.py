@@ -35,6 +35,7 @@ __all__ = [
     "next_uint64",
     "seed_stream",
     "standard_normal",
+    "standard_normals_into",
     "store_stream",
     "stream_of",
     "stream_state",
@@ -202,15 +203,27 @@ def _generate_state_u64(pool, n_words):
 
 # -- PCG64 ---------------------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _step(s):
-    """``state = state * MULT + inc (mod 2**128)``."""
-    hi, lo = s[S_STATE_HI], s[S_STATE_LO]
+def _advance(hi, lo, inc_hi, inc_lo):
+    """``state * MULT + inc (mod 2**128)`` of the state ``(hi, lo)``: the new ``(hi, lo)``."""
     p_hi, p_lo = mul_wide(lo, _PCG_MULT_LO)
     p_hi = add64(p_hi, add64(mul64(lo, _PCG_MULT_HI), mul64(hi, _PCG_MULT_LO)))
-    new_lo = add64(p_lo, s[S_INC_LO])
+    new_lo = add64(p_lo, inc_lo)
     carry = _U64(1) if new_lo < p_lo else _U64(0)
-    s[S_STATE_HI] = add64(add64(p_hi, s[S_INC_HI]), carry)
-    s[S_STATE_LO] = new_lo
+    return add64(add64(p_hi, inc_hi), carry), new_lo
+
+
+@nb.njit(cache=True, inline="always")
+def _output(hi, lo):
+    """PCG64's XSL-RR output of the state ``(hi, lo)``: 64 random bits."""
+    rot = hi >> _U64(58)
+    v = hi ^ lo
+    return (v >> rot) | (v << ((_U64(64) - rot) & _U64(63)))
+
+
+@nb.njit(cache=True, inline="always")
+def _step(s):
+    """``state = state * MULT + inc (mod 2**128)``."""
+    s[S_STATE_HI], s[S_STATE_LO] = _advance(s[S_STATE_HI], s[S_STATE_LO], s[S_INC_HI], s[S_INC_LO])
 
 
 @nb.njit(cache=True)
@@ -235,10 +248,7 @@ def seed_stream(entropy, key, out):
 def next_uint64(s):
     """The next 64 random bits of stream ``s`` (PCG64's XSL-RR output of the stepped state)."""
     _step(s)
-    hi, lo = s[S_STATE_HI], s[S_STATE_LO]
-    rot = hi >> _U64(58)
-    v = hi ^ lo
-    return (v >> rot) | (v << ((_U64(64) - rot) & _U64(63)))
+    return _output(s[S_STATE_HI], s[S_STATE_LO])
 
 
 @nb.njit(cache=True, inline="always")
@@ -262,14 +272,16 @@ def bounded_uint64(s, rng):
 
 @nb.njit(cache=True, inline="always")
 def _candidate(r):
-    """The ziggurat's candidate from 64 random bits: ``(layer, |mantissa|, signed value)``."""
+    """The ziggurat's candidate from 64 random bits: ``(layer, |mantissa|, signed value)``.
+
+    The sign is a multiplication by +-1 and the 52-bit mantissa converts as a signed integer (both
+    exact, so the value is NumPy's); a branch on the random sign bit would be mispredicted half
+    the time."""
     idx = r & _U64(0xFF)
     r = r >> _U64(8)
     rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
-    x = float(rabs) * _WI[idx]
-    if r & _U64(1):
-        x = -x
-    return idx, rabs, x
+    sign = 1.0 - 2.0 * float(np.int64(r & _U64(1)))
+    return idx, rabs, float(np.int64(rabs)) * _WI[idx] * sign
 
 
 @nb.njit(cache=True)
@@ -301,6 +313,26 @@ def standard_normal(s):
     if rabs < _KI[idx]:
         return x
     return _ziggurat_tail(s, idx, rabs, x)
+
+
+@nb.njit(cache=True, inline="always")
+def standard_normals_into(s, out):
+    """``out.shape[0]`` draws of :func:`standard_normal` from stream ``s`` into ``out``, in order:
+    the values of that many calls, bit for bit.
+
+    The stream's state stays in registers through the block and is written back once (and before
+    a rare path, which reads it from ``s``); a call per draw goes through memory between draws,
+    which costs about twice as much per draw (docs/simulation.md)."""
+    hi, lo, inc_hi, inc_lo = s[S_STATE_HI], s[S_STATE_LO], s[S_INC_HI], s[S_INC_LO]
+    for i in range(out.shape[0]):
+        hi, lo = _advance(hi, lo, inc_hi, inc_lo)
+        idx, rabs, x = _candidate(_output(hi, lo))
+        if rabs >= _KI[idx]:
+            s[S_STATE_HI], s[S_STATE_LO] = hi, lo
+            x = _ziggurat_tail(s, idx, rabs, x)
+            hi, lo = s[S_STATE_HI], s[S_STATE_LO]
+        out[i] = x
+    s[S_STATE_HI], s[S_STATE_LO] = hi, lo
 
 
 def stream_state(seed: int, key: tuple[int, ...] = ()) -> np.ndarray:

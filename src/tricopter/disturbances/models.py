@@ -29,7 +29,7 @@ from scipy.linalg import expm, solve_discrete_lyapunov
 
 from ..params import new_record, new_records
 from ..state import EXT_FORCE_B, EXT_SIZE, EXT_TORQUE_B, EXT_WIND_W
-from ..streams import SharedStreams, standard_normal
+from ..streams import SharedStreams, standard_normal, standard_normals_into
 
 __all__ = [
     "DISTURBANCE",
@@ -140,8 +140,7 @@ def _sample_member(t_s, d, st, stream, ext):
     f = _factor(t_s, d)
     if f == 0.0:
         return
-    for j in range(d.n_draws):
-        st.draws[j] = standard_normal(stream)
+    standard_normals_into(stream, st.draws[: d.n_draws])
     if d.kind == WRENCH:
         if d.gust_fraction > 0.0:
             for i in range(EXT_SIZE):

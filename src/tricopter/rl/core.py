@@ -30,6 +30,7 @@ from ..params import new_record, new_records, read_toml
 from ..sim.batch import Uncertain, template_run
 from ..sim.batch_loop import FACTOR_CODE, SETUP_OK
 from ..sim.loop import LOG_ROW, REASONS
+from ..sim.online_metrics import MetricSpec
 from ..sim.run import build_controller
 from ..sim.scenario import Scenario, scenario_from_table
 from .kernels import AGENT, LEFT_VOLUME, MODES, N_PARTS, OBS_SIZE, reset_block, step_block
@@ -311,7 +312,7 @@ class VehicleBatch:
         duration = settings.episode_s + 2.0 / settings.agent_rate_hz
         n_ctrl = math.ceil(duration * rate)
         padded = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, duration_s=n_ctrl / rate))
-        packed = template_run(padded)
+        packed = template_run(padded, metric_spec=MetricSpec(windows={}))  # an episode keeps no metrics
         template = _records(packed.dtype, 1)
         template[0] = packed
         self._template = template

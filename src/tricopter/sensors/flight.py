@@ -53,7 +53,7 @@ import numpy as np
 from ..params import new_record
 from ..rotation import euler_from_quat_core, specific_force_body_core, wrap_angle_core
 from ..state import P_W, Q_WB, V_W, W_B
-from ..streams import standard_normal
+from ..streams import standard_normal, standard_normals_into
 
 __all__ = [
     "AIDING",
@@ -161,6 +161,7 @@ FLIGHT_STATE = np.dtype(
         ("prev_t_s", "f8", (AIDING,)),
         ("prev", "f8", (AIDING, VALUE_SIZE)),
         ("sample", "f8", (VALUE_SIZE,)),  # scratch: the sample being taken
+        ("draws", "f8", (12,)),  # scratch: a sample's normal draws
     ],
     align=True,
 )
@@ -418,12 +419,6 @@ def flight_params(config: FlightSensorConfig, gravity_mps2: float, ground_z_m: f
 
 # -- the compiled sensors ---------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _bias_step(b, a, drive, stream):
-    for i in range(3):
-        b[i] = a * b[i] + drive * standard_normal(stream)
-
-
-@nb.njit(cache=True, inline="always")
 def _sum_imu(fp, fs, x, a_W, q_mid):
     """Add the plant step just taken to the IMU's sums: the body rate at its end and the specific
     force ``a_W - g_W`` (``g_W = [0, 0, -g]``) in the body axes of the attitude ``q_mid`` at its
@@ -444,16 +439,19 @@ def _take_imu(fp, fs, streams, t):
     """One IMU sample at ``t``: the means of its sums over the plant steps since the last one (so
     that a short event, such as the ground stopping the vehicle within one plant step, shows in
     the mean as it does in a real IMU's delta velocity), with biases and noise."""
-    s = streams[STREAM_IMU]
-    _bias_step(fs.gyro_bias_radps, fp.gyro_bias_a, fp.gyro_bias_drive_radps, s)
-    _bias_step(fs.accel_bias_mps2, fp.accel_bias_a, fp.accel_bias_drive_mps2, s)
+    n = fs.draws  # in stream order: the gyro's and accelerometer's bias walks, then their noise
+    standard_normals_into(streams[STREAM_IMU], n[:12])
+    for i in range(3):
+        fs.gyro_bias_radps[i] = fp.gyro_bias_a * fs.gyro_bias_radps[i] + fp.gyro_bias_drive_radps * n[i]
+    for i in range(3):
+        fs.accel_bias_mps2[i] = fp.accel_bias_a * fs.accel_bias_mps2[i] + fp.accel_bias_drive_mps2 * n[3 + i]
     inv = 1.0 / fs.imu_steps
     for i in range(3):
         w = fs.imu_sum_gyro_radps[i] * inv
-        fs.gyro_radps[i] = w + fs.gyro_bias_radps[i] + fp.gyro_white_radps * standard_normal(s)
+        fs.gyro_radps[i] = w + fs.gyro_bias_radps[i] + fp.gyro_white_radps * n[6 + i]
     for i in range(3):
         f = fs.imu_sum_accel_mps2[i] * inv
-        fs.accel_mps2[i] = f + fs.accel_bias_mps2[i] + fp.accel_white_mps2 * standard_normal(s)
+        fs.accel_mps2[i] = f + fs.accel_bias_mps2[i] + fp.accel_white_mps2 * n[9 + i]
     for i in range(3):
         fs.imu_sum_gyro_radps[i] = 0.0
         fs.imu_sum_accel_mps2[i] = 0.0
@@ -491,16 +489,17 @@ def _take_aiding(fp, fs, streams, sensor, t, x, value):
         )
         return 1
     if sensor == POS:
-        s = streams[STREAM_POS]
+        n = fs.draws  # in stream order: the bias walk, the position's noise, the velocity's
+        standard_normals_into(streams[STREAM_POS], n[:9])
         for i in range(3):
-            fs.pos_bias_m[i] += fp.pos_bias_drive_m[i] * standard_normal(s)
+            fs.pos_bias_m[i] += fp.pos_bias_drive_m[i] * n[i]
         glitch = fp.glitch_from_s <= t < fp.glitch_to_s
         for i in range(3):
-            value[i] = x[_P + i] + fs.pos_bias_m[i] + fp.pos_white_m[i] * standard_normal(s)
+            value[i] = x[_P + i] + fs.pos_bias_m[i] + fp.pos_white_m[i] * n[3 + i]
             if glitch:
                 value[i] += fp.glitch_m[i]
         for i in range(3):
-            n_v = fp.vel_white_mps[i] * standard_normal(s)
+            n_v = fp.vel_white_mps[i] * n[6 + i]
             value[3 + i] = x[_V + i] + n_v if fp.has_velocity else math.nan
         if fp.outage_from_s <= t < fp.outage_to_s and t > 0.0:  # the fix from before the run stands
             return 0

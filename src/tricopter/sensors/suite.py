@@ -22,9 +22,9 @@ import numba as nb
 import numpy as np
 
 from ..params import new_record
-from ..rotation import euler_from_quat_core, wrap_angle_core
+from ..rotation import EULER_MEMO_SIZE, euler_of_state_core, wrap_angle_core
 from ..state import P_W, Q_WB, STATE_SIZE, V_W, W_B
-from ..streams import SharedStreams, standard_normal
+from ..streams import SharedStreams, standard_normal, standard_normals_into
 from ..units import rad
 
 __all__ = [
@@ -81,17 +81,27 @@ SENSOR_PARAMS = np.dtype(
     ],
     align=True,
 )
-SENSOR_STATE = np.dtype([("attitude_drift_rad", "f8", (3,)), ("gyro_drift_radps", "f8", (3,))], align=True)
+SENSOR_STATE = np.dtype(
+    [
+        ("attitude_drift_rad", "f8", (3,)),
+        ("gyro_drift_radps", "f8", (3,)),
+        ("draws", "f8", (MEAS_SIZE,)),  # scratch: a sample's normal draws
+    ],
+    align=True,
+)
 _Q, _W, _P, _V = Q_WB.start, W_B.start, P_W.start, V_W.start
 _YAW = I_MEAS_YAW
 
 
 @nb.njit(cache=True, inline="always")
-def gauss_markov_step_into(value, a, drive, stream):
+def gauss_markov_step_into(value, a, drive, stream, draws):
     """Advance a first-order Gauss-Markov process one sample, in place:
-    ``b[k+1] = a b[k] + drive n[k]``, one normal per channel from ``stream``."""
-    for i in range(value.shape[0]):
-        value[i] = a * value[i] + drive[i] * standard_normal(stream)
+    ``b[k+1] = a b[k] + drive n[k]``, one normal per channel from ``stream`` (drawn into the
+    scratch ``draws`` first, as a block)."""
+    n = value.shape[0]
+    standard_normals_into(stream, draws[:n])
+    for i in range(n):
+        value[i] = a * value[i] + drive[i] * draws[i]
 
 
 @nb.njit(cache=True)
@@ -105,7 +115,7 @@ def reset_sensors_into(sp, ss, streams):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def measure_into(x, sp, ss, streams, y):
+def measure_into(x, sp, ss, streams, y, euler_memo):
     """Sample every sensor at the true state ``x`` into ``y`` (MEAS layout); advances the drifts
     by one period.
 
@@ -120,22 +130,26 @@ def measure_into(x, sp, ss, streams, y):
         :data:`SENSOR_PARAMS` and :data:`SENSOR_STATE` (updated).
     streams : numpy.ndarray, shape (N_SENSOR_STREAMS, STREAM_SIZE)
     y : numpy.ndarray, shape (MEAS_SIZE,)
+    euler_memo : numpy.ndarray, shape (EULER_MEMO_SIZE,)
+        The true attitude's Euler angles, shared with the period's metrics
+        (:func:`~tricopter.rotation.euler_of_state_core`).
     """
-    roll, pitch, yaw = euler_from_quat_core(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
-    att = ss.attitude_drift_rad
-    gauss_markov_step_into(att, sp.attitude_a, sp.attitude_drive_rad, streams[0])
+    roll, pitch, yaw = euler_of_state_core(euler_memo, x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    att, draws = ss.attitude_drift_rad, ss.draws
+    gauss_markov_step_into(att, sp.attitude_a, sp.attitude_drive_rad, streams[0], draws)
     y[0] = roll + att[0]
     y[1] = pitch + att[1]
     y[2] = yaw + att[2]
     gyro = ss.gyro_drift_radps
-    gauss_markov_step_into(gyro, sp.gyro_a, sp.gyro_drive_radps, streams[1])
+    gauss_markov_step_into(gyro, sp.gyro_a, sp.gyro_drive_radps, streams[1], draws)
     for i in range(3):
         y[3 + i] = x[_W + i] + gyro[i]
         y[6 + i] = x[_P + i]
         y[9 + i] = x[_V + i]
     white = sp.white
+    standard_normals_into(streams[2], draws)
     for i in range(MEAS_SIZE):
-        y[i] += white[i] * standard_normal(streams[2])
+        y[i] += white[i] * draws[i]
     y[_YAW] = wrap_angle_core(y[_YAW])
 
 
@@ -237,7 +251,8 @@ class SensorSuite:
             raise RuntimeError("reset the SensorSuite with a Generator before measuring")
         y = np.empty(MEAS_SIZE)
         with SharedStreams(self._rngs) as streams:
-            measure_into(np.ascontiguousarray(x, dtype=float).reshape(STATE_SIZE), self.params, self.state, streams, y)
+            x = np.ascontiguousarray(x, dtype=float).reshape(STATE_SIZE)
+            measure_into(x, self.params, self.state, streams, y, np.zeros(EULER_MEMO_SIZE))
         return y
 
 
@@ -281,4 +296,4 @@ class GaussMarkov:
 
 @nb.njit(cache=True)
 def _gm_step(value, a, drive, stream):
-    gauss_markov_step_into(value, a, drive, stream)
+    gauss_markov_step_into(value, a, drive, stream, np.empty(value.shape[0]))

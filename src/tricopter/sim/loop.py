@@ -57,7 +57,7 @@ from ..estimation.estimator import (
 from ..params import VEHICLE
 from ..references.setpoint import REF_SIZE, REFERENCE, reference_into
 from ..references.trajectory import TRAJECTORY
-from ..rotation import euler_from_quat_core, quat_midpoint_core
+from ..rotation import EULER_MEMO_SIZE, euler_from_quat_core, quat_midpoint_core
 from ..sensors.flight import (
     FLIGHT_LOG_SIZE,
     FLIGHT_SENSORS,
@@ -162,6 +162,7 @@ RUN = np.dtype(
         ("v_before_W", "f8", (3,)),  # velocity before the plant step (for the accelerometer)
         ("a_W", "f8", (3,)),  # the plant's acceleration over the last step
         ("q_mid", "f8", (4,)),  # the attitude half-way through it
+        ("euler_memo", "f8", (EULER_MEMO_SIZE,)),  # the true attitude's angles (sensors, metrics)
     ],
     align=True,
 )
@@ -284,7 +285,7 @@ def _measure(run):
     elif run.sensor_kind == FLIGHT:
         direct_measurement_into(run.flight, run.flight_state, run.y)
     else:
-        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y)
+        measure_into(run.x, run.sensors, run.sensor_state, run.streams[:N_SENSOR_STREAMS], run.y, run.euler_memo)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -323,7 +324,7 @@ def fly_period(run, sig, k, stride, log, sig_log, row):
     _sample(run, t, lo, hi, run.ext)
     run.ext_row[:] = run.ext
     row = _log(run, t, sig, stride, k, log, sig_log, row)
-    fold_sample_into(run.metrics, t, run.x, run.y, run.ref, sig, run.position_state.traj)
+    fold_sample_into(run.metrics, t, run.x, run.y, run.ref, sig, run.position_state.traj, run.euler_memo)
     for i in range(INPUT_SIZE):
         if not math.isfinite(run.u[i]):
             return NONFINITE_COMMAND, t, row
@@ -381,7 +382,7 @@ def final_row(run, sig, reason, t_end, stride, log, sig_log, row):
         _log_extra(run, r.extra)
         sig_log[row, :] = sig
         row += 1
-    fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig, run.position_state.traj)
+    fold_sample_into(run.metrics, t_end, run.x, run.y, run.ref, sig, run.position_state.traj, run.euler_memo)
     return row
 
 

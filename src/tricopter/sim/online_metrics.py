@@ -27,7 +27,7 @@ import numpy as np
 
 from ..analysis.metrics import CHANNELS, error_stats, recovery_time, tracking_errors
 from ..params import new_record
-from ..rotation import euler_from_quat_core, wrap_angle_core
+from ..rotation import euler_of_state_core, wrap_angle_core
 from ..state import I_P_Z, P_W, Q_WB
 
 __all__ = [
@@ -233,13 +233,17 @@ def fold_touchdown_into(m, impact_mps):
 
 
 @nb.njit(cache=True)
-def fold_sample_into(m, t, x, y, ref, sig, p_ref):
+def fold_sample_into(m, t, x, y, ref, sig, p_ref, euler_memo):
     """Fold one logged sample (true state ``x``, measurement ``y``, reference ``ref``, controller
     signals ``sig`` at time ``t``; the trajectory's position ``p_ref``, used with
-    ``m.position``) into the :data:`METRICS` record ``m``."""
+    ``m.position``) into the :data:`METRICS` record ``m``; ``euler_memo`` the true attitude's
+    Euler angles, shared with the sensors (:func:`~tricopter.rotation.euler_of_state_core`). A
+    record with nothing to measure (the RL environments') folds nothing."""
+    if m.n_windows == 0 and m.n_events == 0 and m.n_signals == 0 and not m.position:
+        return
     if m.position:
         _fold_position(m, t, x, y, p_ref)
-    roll, pitch, yaw = euler_from_quat_core(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    roll, pitch, yaw = euler_of_state_core(euler_memo, x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
     _fold(m, 0, wrap_angle_core(roll - ref[0]) * _DEG, wrap_angle_core(y[0] - ref[0]) * _DEG, t)
     _fold(m, 1, wrap_angle_core(pitch - ref[1]) * _DEG, wrap_angle_core(y[1] - ref[1]) * _DEG, t)
     _fold(m, 2, wrap_angle_core(yaw - ref[2]) * _DEG, wrap_angle_core(y[2] - ref[2]) * _DEG, t)
