@@ -10,7 +10,7 @@ import pytest
 
 from helpers import ARRAYS, BASE, KINDS, free_flight_table, short_table
 from tricopter.control.base import CompiledController
-from tricopter.sim.online_metrics import MetricSpec, metrics_from_result
+from tricopter.sim.online_metrics import MetricSpec, fold_sample_into, metrics_from_result, metrics_record
 from tricopter.sim.run import build_controller, run_scenario
 from tricopter.sim.scenario import scenario_from_table
 
@@ -94,6 +94,22 @@ def test_online_metrics_equal_offline_metrics():
     assert recovered and len(recovered) < 8  # some channels recover in the record, some never do
     for k in online:
         assert online[k] == pytest.approx(offline[k], rel=1e-12, abs=1e-15, nan_ok=True), k
+
+
+def test_a_metrics_record_with_nothing_to_measure_folds_nothing():
+    """The RL environments' episodes keep no metrics: their record folds nothing and leaves the
+    Euler memo alone, while the default record (one window) counts the sample."""
+    x = np.zeros(17)
+    x[6] = 1.0
+    y, ref, sig = np.zeros(12), np.zeros(4), np.zeros(0)
+    for spec, counted in ((MetricSpec(windows={}), 0.0), (MetricSpec(), 1.0)):
+        m, memo = metrics_record(spec, ()), np.full(7, 5.0)
+        before = m.copy()
+        fold_sample_into(m, 1.0, x, y, ref, sig, np.zeros(3), memo)
+        if counted:
+            assert m.window[0, 0].n == 1.0 and memo[0] == 1.0
+        else:
+            assert m.tobytes() == before.tobytes() and (memo == 5.0).all()
 
 
 def test_metric_signal_unknown_to_controller_is_an_error():

@@ -129,6 +129,15 @@ def test_reset_mask_and_threads_change_nothing_else():
         a.reset(options={"reset_mask": np.zeros(80, dtype=bool)})
 
 
+def test_episodes_keep_no_metrics():
+    """A step's time goes to the flight, not to metrics nobody reads: the runs' metric records
+    measure nothing."""
+    env = VectorHoverEnv(2)
+    m = env.batch.runs[0].metrics
+    assert (m.n_windows, m.n_events, m.n_signals, m.position) == (0, 0, 0, 0)
+    env.close()
+
+
 def test_the_stable_baselines3_adapter_trains():
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed (pip install tricopter[sb3])")
     from stable_baselines3 import PPO

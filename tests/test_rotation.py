@@ -7,6 +7,7 @@ every derivative.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -14,8 +15,10 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
 from tricopter.rotation import (
+    EULER_MEMO_SIZE,
     enu_to_ned,
     euler_from_quat,
+    euler_of_state_core,
     euler_rate_matrix,
     euler_rate_matrix_dot,
     euler_rate_matrix_inv,
@@ -281,3 +284,31 @@ def test_the_midpoint_of_two_attitudes_is_slerps_and_the_specific_force_is_scipy
         np.testing.assert_allclose(f, expected, atol=1e-12)
     level = np.array([1.0, 0.0, 0.0, 0.0])
     assert specific_force_body_core(*level, 0.0, 0.0, 0.0, 9.81) == (0.0, 0.0, 9.81)  # at rest: g, up
+
+
+@nb.njit(cache=True)
+def _euler_memo(memo, q):
+    return euler_of_state_core(memo, q[0], q[1], q[2], q[3])
+
+
+def test_the_euler_memo_is_the_angles_of_its_quaternion():
+    """The memo answers a repeated quaternion from what it keeps, and any other by computing (then
+    keeps that): planted angles come back for their own quaternion only; a zero memo, the
+    state of a fresh record, is consistent; a NaN quaternion is computed each time."""
+    rng = np.random.default_rng(4)
+    memo = np.zeros(EULER_MEMO_SIZE)
+    assert _euler_memo(memo, np.zeros(4)) == (0.0, 0.0, 0.0)
+    for _ in range(50):
+        q = quat_normalize(rng.standard_normal(4))
+        expected = euler_from_quat(q)
+        np.testing.assert_array_equal(_euler_memo(memo, q), expected)
+        np.testing.assert_array_equal(memo, np.r_[q, expected])
+        memo[4:] = (1.0, 2.0, 3.0)  # planted: a hit returns them, so a hit is what was taken
+        assert _euler_memo(memo, q) == (1.0, 2.0, 3.0)
+        q2 = q.copy()
+        q2[3] = np.nextafter(q2[3], 2.0)  # one ulp away is another state
+        np.testing.assert_array_equal(_euler_memo(memo, q2), euler_from_quat(q2))
+    nan = np.array([np.nan, 0.0, 0.0, 0.0])
+    _euler_memo(memo, nan)
+    memo[4:] = 0.0
+    assert np.isnan(_euler_memo(memo, nan)[0])
