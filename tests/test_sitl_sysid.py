@@ -128,10 +128,12 @@ def test_fly_sysid_notices_arducopter_dying_and_still_writes_its_report(tmp_path
 def test_fly_sysids_own_limit_bounds_the_waits_to_connect(tmp_path):
     """A program that starts and never answers MAVLink ends the flight at ``timeout_s`` (60 s, its
     least), not at the 400 s the waits to connect allow themselves on a loaded machine; the
-    report names the wait."""
+    report names the wait. The bridge waits 600 s for its first frame: with the corpus's 0.5 s it
+    ended by itself as soon as it served, which a warm compiled-code cache makes a few seconds
+    (the flight then ended on the bridge's exit, not on the wait this test is about)."""
     program = write(tmp_path / "silent-arducopter", "#!/bin/sh\nexec sleep 600\n")
     program.chmod(0o755)
-    scenario = write(tmp_path / "s.toml", SITL)
+    scenario = write(tmp_path / "s.toml", {**SITL, "sitl": {**SITL["sitl"], "wait_s": 600.0}})
     t0 = time.monotonic()
     report = fly_sysid(str(scenario), arducopter=str(program), out=tmp_path / "o", timeout_s=60.0,
                        instance=free_instance())  # fmt: skip
