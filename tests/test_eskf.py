@@ -569,7 +569,7 @@ def test_samples_fused_at_one_grid_time_equal_their_stacked_batch_update():
 
 
 def test_headings_astride_pi_at_one_grid_time_are_averaged_as_angles():
-    """A level filter at yaw 0 with a 1 rad heading std (so that the 5-sigma gate passes them) is
+    """A level filter at yaw 0 with a prior yaw std of 1 rad (so that the 5-sigma gate passes them) is
     sent two headings at +-(pi - 0.01) for one grid time: the vehicle points backwards, its two
     readings 0.02 rad apart on either side of the seam. Their innovations wrap to +3.13 and -3.13; averaged as numbers
     they would fuse as no error at all. Averaged as angles they are the textbook batch update of

@@ -98,16 +98,19 @@ def test_online_metrics_equal_offline_metrics():
 
 def test_a_metrics_record_with_nothing_to_measure_folds_nothing():
     """The RL environments' episodes keep no metrics: their record folds nothing and leaves the
-    Euler memo alone, while the default record (one window) counts the sample."""
+    Euler memo alone, while the default record (one window) counts the sample and a record of
+    one event and no window follows the recovery."""
     x = np.zeros(17)
     x[6] = 1.0
     y, ref, sig = np.zeros(12), np.zeros(4), np.zeros(0)
-    for spec, counted in ((MetricSpec(windows={}), 0.0), (MetricSpec(), 1.0)):
+    for spec in (MetricSpec(windows={}), MetricSpec(), MetricSpec(windows={}, events={"push": 0.5})):
         m, memo = metrics_record(spec, ()), np.full(7, 5.0)
         before = m.copy()
         fold_sample_into(m, 1.0, x, y, ref, sig, np.zeros(3), memo)
-        if counted:
+        if spec.windows:
             assert m.window[0, 0].n == 1.0 and memo[0] == 1.0
+        elif spec.events:
+            assert m.recovery[0, 0].candidate_s == 1.0 and memo[0] == 1.0
         else:
             assert m.tobytes() == before.tobytes() and (memo == 5.0).all()
 

@@ -305,9 +305,12 @@ def test_the_euler_memo_is_the_angles_of_its_quaternion():
         np.testing.assert_array_equal(memo, np.r_[q, expected])
         memo[4:] = (1.0, 2.0, 3.0)  # planted: a hit returns them, so a hit is what was taken
         assert _euler_memo(memo, q) == (1.0, 2.0, 3.0)
-        q2 = q.copy()
-        q2[3] = np.nextafter(q2[3], 2.0)  # one ulp away is another state
-        np.testing.assert_array_equal(_euler_memo(memo, q2), euler_from_quat(q2))
+        for k in range(4):  # one ulp away in any component is another state
+            q2 = q.copy()
+            q2[k] = np.nextafter(q2[k], 2.0)
+            memo[4:] = (1.0, 2.0, 3.0)
+            np.testing.assert_array_equal(_euler_memo(memo, q2), euler_from_quat(q2))
+            _euler_memo(memo, q)
     nan = np.array([np.nan, 0.0, 0.0, 0.0])
     _euler_memo(memo, nan)
     memo[4:] = 0.0

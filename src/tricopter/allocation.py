@@ -150,8 +150,9 @@ class MixerModel:
         """The mixer as compiled code reads it (:data:`MIXER`, the same field names, and
         ``tan_tilt_max``)."""
         rec = new_record(MIXER)
-        for name in MIXER.names[:-1]:
-            setattr(rec, name, getattr(self, name))
+        for name in MIXER.names:
+            if name != "tan_tilt_max":
+                setattr(rec, name, getattr(self, name))
         rec.tan_tilt_max = math.tan(self.tilt_max_rad)
         return rec
 
