@@ -1,8 +1,10 @@
 """Time each part of the compiled control step on the jin2017 experiment (ns per call).
 
-Run: ``.venv/bin/python benchmarks/bench_parts.py [--calls 200000]``. Prints JSON; nothing is asserted. Each part
-is called in a compiled loop on a packed run record, so the numbers exclude Python overhead;
-``tricopter bench`` times whole runs.
+Run: ``.venv/bin/python benchmarks/bench_parts.py [--calls 200000] [--figure parts.png [--before old.json]]``.
+Prints JSON; nothing is asserted. Each part is called in a compiled loop on a packed run record, so the numbers
+exclude Python overhead; ``tricopter bench`` times whole runs. ``--figure`` draws a control step's time by part (the
+test bed with the fan's gusts active, and the flight sensors through the ESKF), beside an earlier run's printed JSON
+with ``--before``.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numba as nb
 import numpy as np
@@ -100,6 +103,68 @@ def _controller_loop(update):
 
 CALLS = 200_000
 
+# a control step's parts: (label, key of the JSON, calls per control step); the ESKF is what the flight
+# sensors through it add to their direct readings
+_FLIGHT = "flight sensors per control step, direct readings"
+_THROUGH = "flight sensors per control step, through the ESKF (100 Hz)"
+STEPS = {
+    "test bed, the fan's gusts on": [
+        ("sensors", "sensors (18 normal draws)", 1),
+        ("disturbances", "disturbances at the fan (gusts, 9 draws)", 2),
+        ("plant (2 RK4 steps)", "plant step (RK4, normalise, ground)", 2),
+        ("controller (adaptive_st)", "controller update (adaptive_st)", 1),
+        ("metrics and reference", ("online metrics", "reference"), 1),
+    ],
+    "flight sensors + ESKF": [
+        ("sensors", _FLIGHT, 1),
+        ("ESKF", (_THROUGH, "-" + _FLIGHT), 1),
+        ("plant (2 RK4 steps)", "plant step (RK4, normalise, ground)", 2),
+        ("controller (adaptive_st)", "controller update (adaptive_st)", 1),
+        ("metrics and reference", ("online metrics", "reference"), 1),
+    ],
+}
+
+
+def _part_ns(result: dict, key, calls: int) -> float:
+    keys = (key,) if isinstance(key, str) else key
+    return calls * sum(-result[k[1:]] if k.startswith("-") else result[k] for k in keys)
+
+
+def draw(path, now: dict, before: dict | None = None) -> None:
+    """Stacked bars of a control step's parts (ns), for this run and an earlier one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [("before", before), ("now", now)] if before else [("now", now)]
+    labels = list(dict.fromkeys(label for parts in STEPS.values() for label, _, _ in parts))
+    colors = dict(zip(labels, plt.get_cmap("tab10").colors, strict=False))
+    fig, ax = plt.subplots(figsize=(8.0, 1.8 + 0.6 * len(STEPS) * len(runs)))
+    rows, y = [], 0
+    for parts in STEPS.values():
+        for _, result in runs:
+            left = 0.0
+            for label, key, calls in parts:
+                w = _part_ns(result, key, calls)
+                ax.barh(y, w, left=left, color=colors[label], label=label if label not in rows else None)
+                if label not in rows:
+                    rows.append(label)
+                left += w
+            ax.text(left + 10, y, f"{left:.0f} ns", va="center", fontsize=8)
+            y += 1
+        y += 0.5
+    ticks = [i + k * (len(runs) + 0.5) for k in range(len(STEPS)) for i in range(len(runs))]
+    ax.set_yticks(ticks, [f"{step}: {name}" for step in STEPS for name, _ in runs], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("ns per 2 ms control step (compiled parts, no Python between calls)")
+    ax.set_title("Where a control step's time goes (benchmarks/bench_parts.py)", fontsize=10)
+    ax.legend(fontsize=7, ncols=3, loc="upper center", bbox_to_anchor=(0.4, -0.2), frameon=False)
+    ax.set_xlim(0, 1.12 * ax.get_xlim()[1])
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
 
 def _ns(fn, *args, n=None) -> float:
     n = n or CALLS
@@ -113,7 +178,13 @@ def main() -> None:
     global CALLS
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--calls", type=int, default=CALLS, help="calls of each part timed")
-    CALLS = ap.parse_args().calls
+    ap.add_argument("--figure", type=Path, help="draw a control step's time by part into this PNG")
+    ap.add_argument("--before", type=Path, help="an earlier run's printed JSON, drawn beside this one")
+    args = ap.parse_args()
+    if args.before is not None and args.figure is None:
+        ap.error("--before needs --figure")
+    before = json.loads(args.before.read_text()) if args.before is not None else None
+    CALLS = args.calls
     out = {}
     s = _experiment_scenario("adaptive_st", 200.0)
     run = _packed(s, build_controller(s))
@@ -148,7 +219,10 @@ def main() -> None:
     weight = mix.mass_kg * mix.gravity_mps2
     out["mixer, hover demand"] = _ns(_allocate, mix.mixer, np.array([0.0, 0.0, 0.0, weight]), b, r)
     out["mixer, saturated demand"] = _ns(_allocate, mix.mixer, np.array([2.0, -1.0, 0.5, 0.2 * weight]), b, r)
-    print(json.dumps({k: round(v, 1) for k, v in out.items()}, indent=2))
+    result = {k: round(v, 1) for k, v in out.items()}
+    if args.figure is not None:
+        draw(args.figure, result, before)
+    print(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

@@ -14,11 +14,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALLEST = {
-    "bench_parts.py": ["--calls", "1000"],
+    "bench_parts.py": ["--calls", "1000", "--figure", "{tmp}/parts.png", "--before", "{tmp}/before.json"],
     "bench_rl.py": ["--seconds", "0.02", "--out", "{tmp}"],
     "bench_identify.py": ["--seconds", "24"],
     "bench_tune.py": ["--kinds", "pid", "--trials", "2", "--runs", "2"],
 }
+
+
+_PARTS_KEYS = (
+    "sensors (18 normal draws)",
+    "disturbances at the fan (gusts, 9 draws)",
+    "reference",
+    "plant step (RK4, normalise, ground)",
+    "online metrics",
+    "flight sensors per control step, direct readings",
+    "flight sensors per control step, through the ESKF (100 Hz)",
+    "controller update (adaptive_st)",
+)
 
 
 def test_every_benchmark_has_a_smallest_case():
@@ -30,6 +42,8 @@ def test_a_benchmarks_smallest_case_runs(name, tmp_path):
     if name == "bench_rl.py":
         pytest.importorskip("gymnasium", reason="bench_rl needs the rl extra (gymnasium)")
     args = [a.format(tmp=tmp_path) for a in SMALLEST[name]]
+    if name == "bench_parts.py":  # an earlier run's JSON to draw beside this one
+        (tmp_path / "before.json").write_text(json.dumps(dict.fromkeys(_PARTS_KEYS, 100.0)))
     done = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / name), *args], cwd=ROOT, capture_output=True, text=True, timeout=900
     )
@@ -37,6 +51,9 @@ def test_a_benchmarks_smallest_case_runs(name, tmp_path):
     result = json.loads(done.stdout)
     numbers = [v for d in result.values() for v in (d.values() if isinstance(d, dict) else [d])]
     assert numbers and all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in numbers)
+    for a in args:
+        if a.endswith(".png"):
+            assert Path(a).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="VmHWM is Linux's")
