@@ -749,9 +749,9 @@ def _update(ep, es, sensor, values, t_samples_s, m):
     another is fusing the mean of their innovations with each axis's noise variance divided by
     their number (the information form); headings are angles, so each is unwrapped to within
     ``pi`` of the first accepted before the mean. Each is gated on its own against the same ``S``
-    (not the posterior of the samples before it). The innovations, and their gate, are taken about the error
-    already estimated at this time (``H dx``), so that what several sensors fuse before one
-    injection is their batch update."""
+    (not the posterior of the samples before it). The innovations, and their gate, are taken
+    about the error already estimated at this time (``H dx``), so that what several sensors fuse
+    before one injection is their batch update."""
     size = SENSOR_SIZES[sensor]
     h, nu_sum, r, S = es.work_h, es.work_nu, es.work_r, es.work_s
     heading_h0 = heading_h1 = yaw = yaw_rate = 0.0
@@ -818,16 +818,12 @@ def _update(ep, es, sensor, values, t_samples_s, m):
                 accept = False
             es.test_ratio[sensor, a] = max(es.test_ratio[sensor, a], ratio if not math.isnan(ratio) else math.inf)
         if accept:
-            if sensor == HEADING and n_fused > 0:
-                # headings are angles: one 2 pi away from the first accepted is unwrapped to its side
-                # (samples astride +-pi while the filter aligns from the opposite heading)
+            if sensor == HEADING:  # angles: each unwrapped to the first's side (samples astride +-pi)
                 d = nu[0] - first_heading
-                if d > math.pi:
-                    nu[0] -= 2.0 * math.pi
-                elif d < -math.pi:
-                    nu[0] += 2.0 * math.pi
-            elif sensor == HEADING:
-                first_heading = nu[0]
+                if n_fused == 0:
+                    first_heading = nu[0]
+                elif abs(d) > math.pi:
+                    nu[0] -= math.copysign(2.0 * math.pi, d)
             for a in range(size):
                 nu_sum[a] += nu[a]
             n_fused += 1
